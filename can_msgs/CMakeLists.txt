@@ -1,0 +1,27 @@
+cmake_minimum_required(VERSION 3.8)
+project(can_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+
+# Listed explicitly, as ros2/demos pendulum_msgs does: a new file must be added here.
+set(msg_files
+  "msg/RobotState.msg"
+  "msg/ObstacleState.msg"
+  "msg/DoorState.msg"
+  "msg/SpeedLimitState.msg"
+  "msg/ForceDisturbanceState.msg"
+  "msg/Action.msg"
+  "msg/StepReward.msg"
+)
+set(srv_files
+  "srv/Reset.srv"
+)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  ${msg_files}
+  ${srv_files}
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

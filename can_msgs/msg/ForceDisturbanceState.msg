@@ -1,0 +1,15 @@
+# State of the constant force disturbance attribute at one control step.
+#
+# A constant generalized force acts on one joint for the whole episode. It has no reward term:
+# it only changes the dynamics.
+#
+# Units: N on slide joints, N*m on hinges. Invariants: joint_index < number of joints; finite.
+
+string instance             # attribute instance name, e.g. 'force'
+uint32 episode              # as RobotState.episode
+uint64 step                 # as RobotState.step: pairs this message with that step
+int64 stamp_ns              # wall-clock time of publication, ns since the Unix epoch
+
+string joint                # name of the joint the force acts on (see RobotState.joint_names)
+uint32 joint_index          # index of that joint in the robot's action vector
+float64 force               # generalized force, N or N*m

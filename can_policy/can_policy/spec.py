@@ -1,0 +1,110 @@
+"""What a CAN module is, independent of its weights: the record both torch and numpy build on.
+
+A module's network reads an input vector x and outputs a Gaussian over y:
+
+- base module (role 'base', kind 'reach'): x = s_0, y = a_0;
+- attribute module (role 'attribute', kind e.g. 'obstacle'): x = concat(s_i, a_{i-1}),
+  y = a^c_i, and the cascade forms a_i = a_{i-1} + w_i a^c_i.
+
+The network is three linear layers (two tanh hidden layers) on the normalized input
+``clip((x - mean) / sqrt(var + NORM_EPS), -obs_clip, obs_clip)``; the Gaussian has mean
+``action_scale * net(x)`` and the state-independent std ``action_scale * exp(log_std)``.
+"""
+
+import dataclasses
+import math
+from typing import Any, Dict, Mapping, Tuple
+
+ROLE_BASE = 'base'
+ROLE_ATTRIBUTE = 'attribute'
+BASE_KIND = 'reach'
+"""The base attribute's kind and instance name (docs/core_api.md)."""
+
+NORM_EPS = 1e-8
+"""Added to the running variance before the square root in observation normalization."""
+LOG_2PI = math.log(2.0 * math.pi)
+
+
+def instance_kind(instance: str) -> str:
+    """Return the attribute kind of an instance name: 'obstacle_1' -> 'obstacle'."""
+    if instance == BASE_KIND:
+        return BASE_KIND
+    kind, sep, index = instance.rpartition('_')
+    if not sep or not kind or not index.isdigit():
+        raise ValueError(f'not an attribute instance name: {instance!r} (want KIND_K)')
+    return kind
+
+
+@dataclasses.dataclass(frozen=True)
+class ModuleSpec:
+    """Identity and shape of one CAN module; stored in its checkpoint's JSON."""
+
+    name: str
+    """Module name (Action.msg ``module``), e.g. 'point_mass_obstacle'."""
+    role: str
+    """'base' or 'attribute'."""
+    robot: str
+    """Robot the module was trained on: 'point_mass' or 'articulated'."""
+    kind: str
+    """Attribute kind it serves: 'reach' for the base, else e.g. 'obstacle'."""
+    state_fields: Tuple[str, ...]
+    """Names of the columns of S_i it reads, in order (``env.state_fields(instance)``)."""
+    action_dim: int
+    """Size of the robot's action vector."""
+    hidden_sizes: Tuple[int, ...] = (64, 64)
+    """Hidden widths of the MLP."""
+    action_scale: float = 1.0
+    """Output scale of the Gaussian's mean and std."""
+    obs_clip: float = 10.0
+    """Clip of the normalized input."""
+
+    def __post_init__(self):
+        """Validate role/kind consistency."""
+        if self.role not in (ROLE_BASE, ROLE_ATTRIBUTE):
+            raise ValueError(f'role must be {ROLE_BASE!r} or {ROLE_ATTRIBUTE!r}: {self.role!r}')
+        if (self.role == ROLE_BASE) != (self.kind == BASE_KIND):
+            raise ValueError(f'a {self.role} module cannot serve kind {self.kind!r}')
+        if self.action_dim <= 0 or not self.state_fields:
+            raise ValueError('action_dim and state_fields must be non-empty')
+
+    @property
+    def is_attribute(self) -> bool:
+        """Whether this is an attribute (compensation) module."""
+        return self.role == ROLE_ATTRIBUTE
+
+    @property
+    def input_dim(self) -> int:
+        """Size of the network input: |S_i|, plus the upstream action for attribute modules."""
+        return len(self.state_fields) + (self.action_dim if self.is_attribute else 0)
+
+    def tensor_shapes(self) -> Dict[str, Tuple[int, ...]]:
+        """Return the name and shape of every tensor of the module's state dict."""
+        shapes = {}
+        sizes = (self.input_dim,) + tuple(self.hidden_sizes) + (self.action_dim,)
+        for layer, (fan_in, fan_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+            # nn.Sequential numbering: Linear at even indices, Tanh between.
+            shapes[f'net.{2 * layer}.weight'] = (fan_out, fan_in)
+            shapes[f'net.{2 * layer}.bias'] = (fan_out,)
+        shapes['log_std'] = (self.action_dim,)
+        shapes['normalizer.mean'] = (self.input_dim,)
+        shapes['normalizer.var'] = (self.input_dim,)
+        shapes['normalizer.count'] = ()
+        if self.is_attribute:
+            shapes['weight'] = ()
+        return shapes
+
+    def to_json(self) -> Dict[str, Any]:
+        """Return the spec as JSON-ready values."""
+        data = dataclasses.asdict(self)
+        data['state_fields'] = list(self.state_fields)
+        data['hidden_sizes'] = list(self.hidden_sizes)
+        return data
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> 'ModuleSpec':
+        """Build a spec from :meth:`to_json` output (extra keys are ignored)."""
+        names = {field.name for field in dataclasses.fields(cls)}
+        kwargs = {key: value for key, value in data.items() if key in names}
+        kwargs['state_fields'] = tuple(kwargs['state_fields'])
+        kwargs['hidden_sizes'] = tuple(kwargs.get('hidden_sizes', (64, 64)))
+        return cls(**kwargs)

@@ -1,0 +1,25 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>can_policy</name>
+  <version>0.1.0</version>
+  <description>CAN modules as ROS 2 nodes: the base and attribute modules (PyTorch), PPO with GAE
+    and the curriculum, the trainer and evaluator, attribute_node, and MCAP record and replay.</description>
+  <maintainer email="can-stack@example.org">CAN stack developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>can_msgs</exec_depend>
+  <exec_depend>can_sim</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,30 @@
+"""Build script of can_policy (ament_python): console scripts go to lib/can_policy."""
+
+import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'can_policy'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob.glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='CAN stack developers',
+    maintainer_email='can-stack@example.org',
+    description='CAN modules, PPO training and the attribute_node of the CAN stack.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'train = can_policy.train:main',
+            'evaluate = can_policy.evaluate:main',
+        ],
+    },
+)

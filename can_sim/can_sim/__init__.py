@@ -1,0 +1,1 @@
+"""can_sim: MuJoCo simulator core of the CAN stack."""

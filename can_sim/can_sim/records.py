@@ -1,0 +1,163 @@
+"""Typed records of the simulator state, one field per can_msgs message field.
+
+Each record is a frozen dataclass of arrays with a leading env dimension N (N = 1 for one env).
+Field names are those of the message (RobotState, ObstacleState, DoorState, SpeedLimitState,
+ForceDisturbanceState); ``stamp_ns`` is left out because it is wall-clock time, which the ROS
+node adds when it publishes. Fields marked ``shared`` hold one value for every env (robot,
+joint names, instance).
+
+A ROS node fills a message from ``record.to_single(i)`` and rebuilds a record from a message
+with ``Record.from_single(**fields)``; float64 values survive both ways bit for bit, so
+:func:`can_sim.observation_from_records` gives the same S_i on either side.
+"""
+
+import dataclasses
+from typing import Any, Dict, Tuple
+
+import numpy as np
+
+_SHARED = {'shared': True}
+
+
+def _shared():
+    return dataclasses.field(metadata=_SHARED)
+
+
+class _Record:
+    """Conversions between a batched record and the fields of one env's message."""
+
+    def to_single(self, i: int = 0) -> Dict[str, Any]:
+        """Fields of env ``i`` as plain Python values (lists for vectors), ready for a message."""
+        out = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.metadata.get('shared'):
+                out[f.name] = list(value) if isinstance(value, tuple) else value
+            elif isinstance(value, tuple):
+                out[f.name] = value[i]
+            else:
+                item = value[i]
+                out[f.name] = item.tolist() if isinstance(item, np.ndarray) else item.item()
+        return out
+
+    @classmethod
+    def from_single(cls, **fields: Any) -> '_Record':
+        """Build an N = 1 record from one message's fields (extra keys such as stamp_ns ignored)."""
+        kwargs = {}
+        for f in dataclasses.fields(cls):
+            value = fields[f.name]
+            if f.metadata.get('shared'):
+                kwargs[f.name] = tuple(value) if isinstance(value, (list, tuple)) else str(value)
+            elif f.type in ('Tuple[str, ...]', Tuple[str, ...]):
+                kwargs[f.name] = (str(value),)
+            else:
+                dtype = _DTYPES.get(f.name, np.float64)
+                kwargs[f.name] = np.asarray([value], dtype=dtype)
+        return cls(**kwargs)
+
+    @property
+    def num_envs(self) -> int:
+        """N, the leading dimension of the per-env fields."""
+        return len(getattr(self, 'episode'))
+
+
+_DTYPES = {
+    'episode': np.int64, 'step': np.int64, 'joint_index': np.int64,
+    'in_contact': bool, 'open': bool,
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotRecord(_Record):
+    """can_msgs/RobotState: robot state of each env at one control step (m, rad, s)."""
+
+    robot: str = _shared()
+    """'point_mass' or 'articulated'."""
+    joint_names: Tuple[str, ...] = _shared()
+    """('root_x', 'root_y') or ('joint_1', ..., 'joint_4')."""
+    episode: np.ndarray
+    """(N,) int64: episode index of each env, from 0."""
+    step: np.ndarray
+    """(N,) int64: control step within the episode, from 0."""
+    sim_time: np.ndarray
+    """(N,) simulated time since the episode's reset, s (= step * control period)."""
+    joint_positions: np.ndarray
+    """(N, J) m or rad."""
+    joint_velocities: np.ndarray
+    """(N, J) m/s or rad/s."""
+    base_position: np.ndarray
+    """(N,) articulated: base x on its rail, m; point mass: 0."""
+    base_velocity: np.ndarray
+    """(N,) articulated: base speed along x, m/s; point mass: 0."""
+    end_effector: np.ndarray
+    """(N, 2) world (x, y) of the tip or of the mass, m."""
+    target: np.ndarray
+    """(N, 2) world (x, y) of the target zone's centre, m."""
+    target_radius: np.ndarray
+    """(N,) radius of the target zone, m."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ObstacleRecord(_Record):
+    """can_msgs/ObstacleState of one obstacle instance."""
+
+    instance: str = _shared()
+    episode: np.ndarray
+    step: np.ndarray
+    center: np.ndarray
+    """(N, 2) m."""
+    velocity: np.ndarray
+    """(N, 2) m/s."""
+    radius: np.ndarray
+    """(N,) m."""
+    in_contact: np.ndarray
+    """(N,) bool: the robot touches the obstacle."""
+
+
+@dataclasses.dataclass(frozen=True)
+class DoorRecord(_Record):
+    """can_msgs/DoorState of one door instance (m, s)."""
+
+    instance: str = _shared()
+    episode: np.ndarray
+    step: np.ndarray
+    wall_x: np.ndarray
+    thickness: np.ndarray
+    opening_low: np.ndarray
+    opening_high: np.ndarray
+    open: np.ndarray
+    """(N,) bool."""
+    time_to_change: np.ndarray
+    period: np.ndarray
+    open_duration: np.ndarray
+    phase: np.ndarray
+    in_contact: np.ndarray
+    """(N,) bool: the robot touches the wall or the closed panel."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SpeedLimitRecord(_Record):
+    """can_msgs/SpeedLimitState of one speed limit instance."""
+
+    instance: str = _shared()
+    episode: np.ndarray
+    step: np.ndarray
+    limit: np.ndarray
+    """(N,) L(t)."""
+    v_max: np.ndarray
+    """(N,) largest joint speed."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ForceDisturbanceRecord(_Record):
+    """can_msgs/ForceDisturbanceState of one force disturbance instance."""
+
+    instance: str = _shared()
+    episode: np.ndarray
+    step: np.ndarray
+    joint: Tuple[str, ...]
+    """Name of the joint the force acts on, per env."""
+    joint_index: np.ndarray
+    """(N,) int64: index of that joint in the action vector."""
+    force: np.ndarray
+    """(N,) N or N*m."""

@@ -1,0 +1,62 @@
+"""can_msgs: every message and service round-trips, carries its step, and is documented."""
+
+import pathlib
+
+from msg_samples import msg_class, MSG_NAMES, sample_message, srv_class, SRV_NAMES, to_plain
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def test_every_interface_is_listed_in_cmake():
+    cmake = (ROOT / 'can_msgs' / 'CMakeLists.txt').read_text()
+    for name in MSG_NAMES:
+        assert f'"msg/{name}.msg"' in cmake
+    for name in SRV_NAMES:
+        assert f'"srv/{name}.srv"' in cmake
+    assert len(MSG_NAMES) == 7 and SRV_NAMES == ['Reset']
+
+
+@pytest.mark.parametrize('name', MSG_NAMES)
+def test_message_round_trips_through_cdr(name):
+    cls = msg_class(name)
+    for seed in range(3):
+        msg = sample_message(cls, seed)
+        data = serialize_message(msg)
+        back = deserialize_message(data, cls)
+        assert to_plain(back) == to_plain(msg)
+        assert to_plain(back) != to_plain(cls())
+
+
+@pytest.mark.parametrize('part', ['Request', 'Response'])
+def test_reset_service_round_trips_through_cdr(part):
+    cls = getattr(srv_class('Reset'), part)
+    msg = sample_message(cls, 7)
+    back = deserialize_message(serialize_message(msg), cls)
+    assert to_plain(back) == to_plain(msg)
+
+
+@pytest.mark.parametrize('name', MSG_NAMES)
+def test_every_step_message_carries_episode_and_step(name):
+    fields = msg_class(name)().get_fields_and_field_types()
+    assert fields['episode'] == 'uint32'
+    assert fields['step'] == 'uint64'
+    assert fields['stamp_ns'] == 'int64'
+
+
+@pytest.mark.parametrize('path', sorted((ROOT / 'can_msgs').glob('*/*.*')),
+                         ids=lambda p: p.name)
+def test_interfaces_are_documented(path):
+    lines = path.read_text().splitlines()
+    assert lines[0].startswith('# '), f'{path.name} needs a header comment'
+    for line in lines:
+        code = line.split('#')[0].strip()
+        if code and code != '---':
+            assert '#' in line, f'{path.name}: field without a comment: {line!r}'
+
+
+def test_robot_constants():
+    cls = msg_class('RobotState')
+    assert cls.ROBOT_POINT_MASS == 'point_mass'
+    assert cls.ROBOT_ARTICULATED == 'articulated'
