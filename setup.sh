@@ -45,6 +45,7 @@ fi
 echo '== building the colcon workspace ros_ws/'
 # shellcheck source=/dev/null
 source "$root/env.sh"
+mkdir -p ros_ws
 (cd ros_ws && colcon build --symlink-install --base-paths ../can_msgs ../can_sim ../can_policy \
   --event-handlers console_cohesion- summary+ >build.out 2>&1) || {
   cat ros_ws/build.out >&2; echo 'setup.sh: colcon build failed (ros_ws/log/latest_build)' >&2; exit 1; }

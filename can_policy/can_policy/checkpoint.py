@@ -22,12 +22,11 @@ import os
 from pathlib import Path
 from typing import Any, Dict, Mapping, NamedTuple, Optional, Tuple, Union
 
+from can_policy import __version__
+from can_policy.spec import instance_kind, ModuleSpec
 import numpy as np
 from safetensors import SafetensorError
 import safetensors.numpy
-
-from can_policy import __version__
-from can_policy.spec import instance_kind, ModuleSpec
 
 FORMAT = 'can_policy.module/1'
 """Value of the JSON ``format`` key of a module checkpoint."""

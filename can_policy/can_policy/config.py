@@ -77,8 +77,9 @@ class TrainConfig:
     # --- networks ---------------------------------------------------------------------------
     hidden_sizes: Tuple[int, ...] = (64, 64)
     """Hidden widths of the policy and critic MLPs (two hidden layers: three linear layers)."""
-    log_std_init: float = -0.5
-    """Initial log standard deviation of the Gaussian, in units of ``action_scale``."""
+    log_std_init: float = 0.0
+    """Initial log standard deviation of the Gaussian, in units of ``action_scale`` (0: std =
+    the point mass's actuator limit; the sparse reach reward needs that much exploration)."""
     action_scale: float = 1.0
     """Scale of the policy output: mean = action_scale * net(x), std = action_scale *
     exp(log_std). Set it to the order of magnitude of the actuator limits."""
@@ -109,9 +110,10 @@ class TrainConfig:
     """Random level of the first iteration (> 0, since the level grows multiplicatively)."""
     level_increase_rate: float = 0.2
     """On each increase the random level becomes level * (1 + rate), capped at the terminal."""
-    reward_threshold: float = 0.0
-    """The level increases when the mean of the reward queue exceeds this."""
-    reward_queue_size: int = 32
+    reward_threshold: float = 0.8
+    """The level increases when the mean of the reward queue exceeds this (can_sim's reach
+    reward is +1 on reaching the target, so for the base module this is a success rate)."""
+    reward_queue_size: int = 64
     """Length of the queue of episode rewards; it must be full before the threshold is
     checked, and it is cleared on each increase."""
     terminal_random_level: float = 1.0

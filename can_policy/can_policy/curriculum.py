@@ -19,9 +19,8 @@ iteration and returns a :class:`CurriculumLog` for the training log.
 import collections
 from typing import Any, Dict, NamedTuple
 
-import numpy as np
-
 from can_policy.config import TrainConfig
+import numpy as np
 
 
 class CurriculumLog(NamedTuple):

@@ -13,10 +13,9 @@ bit-identical, because BLAS may pick a different kernel for a different batch si
 import math
 from typing import Mapping, NamedTuple, Optional, Sequence, Tuple
 
-import numpy as np
-
 from can_policy import checkpoint as ckpt
 from can_policy.spec import instance_kind, LOG_2PI, ModuleSpec, NORM_EPS, ROLE_BASE
+import numpy as np
 
 
 class StageOutput(NamedTuple):
@@ -50,8 +49,10 @@ class CascadeOutput(NamedTuple):
 
 
 def gaussian_log_prob(sample, mean, log_std, scale):
-    """Log-density of ``sample`` under N(mean, (scale * exp(log_std))^2), summed over the last
-    axis. Works on numpy arrays and torch tensors alike."""
+    """Return log N(sample; mean, (scale * exp(log_std))^2), summed over the last axis.
+
+    Works on numpy arrays and torch tensors alike.
+    """
     z = (sample - mean) / (scale * _exp(log_std))
     return (-0.5 * z * z - log_std - (math.log(scale) + 0.5 * LOG_2PI)).sum(-1)
 

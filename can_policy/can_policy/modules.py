@@ -22,20 +22,22 @@ import math
 from pathlib import Path
 from typing import Dict, Mapping, Optional, Sequence, Tuple
 
-import numpy as np
-import torch
-from torch import nn
-
 from can_policy import checkpoint as ckpt
 from can_policy.inference import (
     _check_stages, CascadeOutput, gaussian_log_prob, NumpyCascade, NumpyModule, StageOutput)
 from can_policy.spec import LOG_2PI, ModuleSpec, NORM_EPS, ROLE_ATTRIBUTE, ROLE_BASE
+import numpy as np
+import torch
+from torch import nn
 
 
 def weight_schedule(iteration: int, initial: float = 0.1, final: float = 1.0,
                     ramp_iterations: int = 50) -> float:
-    """Return w_i at ``iteration``: a linear ramp from ``initial`` (iteration 0) to ``final``
-    (iteration ``ramp_iterations`` and after). ``ramp_iterations == 0`` gives ``final``."""
+    """Return w_i at ``iteration``.
+
+    A linear ramp from ``initial`` (iteration 0) to ``final`` (iteration ``ramp_iterations``
+    and after); ``ramp_iterations == 0`` gives ``final`` throughout.
+    """
     if ramp_iterations <= 0 or iteration >= ramp_iterations:
         return float(final)
     return float(initial + (final - initial) * iteration / ramp_iterations)
@@ -105,7 +107,7 @@ def mlp(sizes: Sequence[int], output_gain: float) -> nn.Sequential:
 class GaussianModule(nn.Module):
     """A CAN module: a Gaussian policy over y (a_0 or a^c_i) given the network input x."""
 
-    def __init__(self, spec: ModuleSpec, log_std_init: float = -0.5):
+    def __init__(self, spec: ModuleSpec, log_std_init: float = 0.0):
         """Build the networks of ``spec`` (random init from torch's global generator)."""
         super().__init__()
         self.spec = spec
@@ -135,7 +137,7 @@ class GaussianModule(nn.Module):
         return state
 
     def mean_from_normalized(self, x_norm: torch.Tensor) -> torch.Tensor:
-        """Gaussian mean for an already-normalized input (float32 training path)."""
+        """Return the Gaussian mean for an already-normalized input (float32 training path)."""
         return self.spec.action_scale * self.net(x_norm)
 
     def log_prob_from_normalized(self, x_norm: torch.Tensor, y: torch.Tensor
@@ -149,7 +151,7 @@ class GaussianModule(nn.Module):
         return (self.log_std + (0.5 * (1.0 + LOG_2PI) + math.log(self.spec.action_scale))).sum()
 
     def std(self) -> torch.Tensor:
-        """Standard deviation per action dim, in action units."""
+        """Return the standard deviation per action dim, in action units."""
         return self.spec.action_scale * self.log_std.exp()
 
     @torch.no_grad()
@@ -195,7 +197,7 @@ class BaseModule(GaussianModule):
 
     def __init__(self, robot: str, state_fields: Sequence[str], action_dim: int,
                  hidden_sizes: Sequence[int] = (64, 64), action_scale: float = 1.0,
-                 log_std_init: float = -0.5, obs_clip: float = 10.0, name: str = ''):
+                 log_std_init: float = 0.0, obs_clip: float = 10.0, name: str = ''):
         """Build a base module for ``robot`` reading S_0 columns ``state_fields``."""
         spec = ModuleSpec(name=name or f'{robot}_reach', role=ROLE_BASE, robot=robot,
                           kind='reach', state_fields=tuple(state_fields),
@@ -209,7 +211,7 @@ class AttributeModule(GaussianModule):
 
     def __init__(self, robot: str, kind: str, state_fields: Sequence[str], action_dim: int,
                  hidden_sizes: Sequence[int] = (64, 64), action_scale: float = 1.0,
-                 log_std_init: float = -0.5, obs_clip: float = 10.0, name: str = ''):
+                 log_std_init: float = 0.0, obs_clip: float = 10.0, name: str = ''):
         """Build an attribute module of ``kind`` reading S_i columns ``state_fields``."""
         spec = ModuleSpec(name=name or f'{robot}_{kind}', role=ROLE_ATTRIBUTE, robot=robot,
                           kind=kind, state_fields=tuple(state_fields),
@@ -218,7 +220,7 @@ class AttributeModule(GaussianModule):
         super().__init__(spec, log_std_init)
 
 
-def module_from_spec(spec: ModuleSpec, log_std_init: float = -0.5) -> GaussianModule:
+def module_from_spec(spec: ModuleSpec, log_std_init: float = 0.0) -> GaussianModule:
     """Build the (untrained) BaseModule or AttributeModule described by ``spec``."""
     cls = AttributeModule if spec.is_attribute else BaseModule
     module = cls.__new__(cls)

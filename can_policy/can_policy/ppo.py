@@ -12,11 +12,10 @@ attribute is inactive.
 
 from typing import NamedTuple, Optional
 
+from can_policy.config import Sizes, TrainConfig
 import numpy as np
 import torch
 from torch import nn
-
-from can_policy.config import Sizes, TrainConfig
 
 
 class GAEResult(NamedTuple):
@@ -65,7 +64,7 @@ def compute_gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray
 
 def clipped_surrogate(log_ratio: torch.Tensor, advantages: torch.Tensor,
                       clip_coef: float) -> torch.Tensor:
-    """PPO's clipped surrogate loss: mean of max(-A r, -A clip(r, 1 - eps, 1 + eps))."""
+    """Return the PPO clipped surrogate: mean of max(-A r, -A clip(r, 1 - eps, 1 + eps))."""
     ratio = log_ratio.exp()
     unclipped = -advantages * ratio
     clipped = -advantages * ratio.clamp(1.0 - clip_coef, 1.0 + clip_coef)

@@ -66,8 +66,6 @@ class DoorConfig:
     """Wall and panel thickness along x, m."""
     opening_width: float = 0.3
     """Doorway width along y, m (fixed: the panel is one MuJoCo box)."""
-    wall_half_length: float = 1.5
-    """Half-length along y of each wall segment below and above the doorway, m."""
     clearance: float = 0.04
     """Least free distance between the robot's initial footprint and the wall, m."""
     gap_fraction_range: Pair = (0.2, 0.8)

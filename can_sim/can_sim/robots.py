@@ -36,6 +36,7 @@ import mujoco
 import numpy as np
 
 from can_sim.config import EnvConfig
+from can_sim.geometry import DOOR_HALF_LENGTH
 from can_sim.task import TaskSpec
 
 MODELS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'models')
@@ -166,7 +167,7 @@ def build_model(spec: TaskSpec, config: EnvConfig) -> mujoco.MjModel:
                           rgba=[0.9, 0.2, 0.2, 0.6], contype=0, conaffinity=0)
         elif kind == 'door':
             door = config.door
-            for part, half in (('lower', door.wall_half_length), ('upper', door.wall_half_length),
+            for part, half in (('lower', DOOR_HALF_LENGTH), ('upper', DOOR_HALF_LENGTH),
                                ('panel', 0.5 * door.opening_width)):
                 name = f'door_{k_door}_{part}'
                 body = world.add_body(name=name, mocap=True, pos=[0, 0, PANEL_PARK_Z])

@@ -1,0 +1,148 @@
+r"""Evaluate a cascade of trained modules on a task (``can_evaluate``; not a ROS node).
+
+Runs exactly N episodes (one per env of a batched ``can_sim`` env, in batches of at most
+``batch`` envs) at one random level and reports the success rate, the mean return (all reward
+terms), and per reward term the violation count: the number of steps at which that term was
+negative. Example::
+
+    can_evaluate --task point_mass:reach+obstacle+obstacle --modules reach=runs/base/module \\
+        obstacle_0=runs/obstacle/module obstacle_1=runs/obstacle/module --episodes 100
+"""
+
+import argparse
+import json
+import sys
+from typing import Callable, Dict, List, NamedTuple, Optional
+
+from can_policy.checkpoint import CheckpointError
+import numpy as np
+
+
+class EvalResult(NamedTuple):
+    """Statistics of N evaluation episodes."""
+
+    task: str
+    episodes: int
+    random_level: float
+    success_rate: float
+    """Fraction of episodes whose last step had ``success``."""
+    mean_return: float
+    """Mean over episodes of the summed total reward."""
+    mean_length: float
+    """Mean episode length in control steps."""
+    term_returns: Dict[str, float]
+    """Mean over episodes of each term's summed reward."""
+    violation_steps: Dict[str, int]
+    """Per term: steps (over all episodes) at which the term was negative."""
+    violation_episodes: Dict[str, int]
+    """Per term: episodes with at least one such step."""
+
+
+def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
+             random_level: float = 1.0, seed: int = 0, deterministic: bool = True,
+             batch: int = 256) -> EvalResult:
+    """Run ``episodes`` episodes of ``cascade`` (a modules.Cascade) and gather statistics."""
+    import torch
+    generator = torch.Generator().manual_seed(seed)
+    returns, lengths, successes = [], [], []
+    term_sums, viol_steps, viol_eps = None, None, None
+    names = None
+    done_so_far = 0
+    chunk = 0
+    while done_so_far < episodes:
+        n = min(batch, episodes - done_so_far)
+        env = env_factory(task, n)
+        names = tuple(env.term_names)
+        if term_sums is None:
+            term_sums = np.zeros(len(names))
+            viol_steps = np.zeros(len(names), np.int64)
+            viol_eps = np.zeros(len(names), np.int64)
+        env.reset(seed=int(np.random.SeedSequence([seed, chunk]).generate_state(1)[0]),
+                  random_level=random_level)
+        active = np.ones(n, bool)
+        ep_return = np.zeros(n)
+        ep_terms = np.zeros((n, len(names)))
+        ep_viol = np.zeros((n, len(names)), bool)
+        length = np.zeros(n, np.int64)
+        success = np.zeros(n, bool)
+        while active.any():
+            obs = {inst: env.observe(inst) for inst in cascade.instances}
+            out = cascade.act(obs, deterministic=deterministic, generator=generator)
+            result = env.step(out.action)
+            neg = result.terms < 0.0
+            ep_return[active] += result.reward[active]
+            ep_terms[active] += result.terms[active]
+            ep_viol[active] |= neg[active]
+            viol_steps += neg[active].sum(0)
+            length[active] += 1
+            done = (result.terminated | result.truncated) & active
+            success[done] = result.success[done]
+            active &= ~done
+            if done.any():
+                # Finished envs keep running from a fresh start; their results are ignored.
+                env.reset_envs(done, random_level)
+        returns.extend(ep_return)
+        lengths.extend(length)
+        successes.extend(success)
+        term_sums += ep_terms.sum(0)
+        viol_eps += ep_viol.sum(0)
+        done_so_far += n
+        chunk += 1
+    return EvalResult(
+        task=task, episodes=episodes, random_level=float(random_level),
+        success_rate=float(np.mean(successes)), mean_return=float(np.mean(returns)),
+        mean_length=float(np.mean(lengths)),
+        term_returns={k: float(v / episodes) for k, v in zip(names, term_sums)},
+        violation_steps={k: int(v) for k, v in zip(names, viol_steps)},
+        violation_episodes={k: int(v) for k, v in zip(names, viol_eps)})
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser."""
+    parser = argparse.ArgumentParser(prog='can_evaluate', description=__doc__.split('\n')[0])
+    parser.add_argument('--task', required=True, help='task string, e.g. point_mass:reach')
+    parser.add_argument('--modules', nargs='+', required=True,
+                        help='INSTANCE=CHECKPOINT (or bare CHECKPOINT, for the next instance '
+                             'in task order); one checkpoint may serve several instances')
+    parser.add_argument('--episodes', type=int, default=100)
+    parser.add_argument('--random-level', type=float, default=1.0)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--stochastic', action='store_true',
+                        help='sample actions instead of using the mean')
+    parser.add_argument('--batch', type=int, default=256, help='envs stepped together')
+    parser.add_argument('--json', default='', help='also write the result to this file')
+    return parser
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Evaluate and print the result; return the exit code."""
+    args = build_parser().parse_args(argv)
+    import can_sim
+    from can_policy.modules import load_cascade
+    from can_policy.trainer import parse_upstream
+    probe = can_sim.make_env(args.task, 1)
+    try:
+        pairs = parse_upstream(args.modules, tuple(probe.instances))
+        order = {inst: k for k, inst in enumerate(probe.instances)}
+        pairs.sort(key=lambda pair: order[pair[0]])
+        cascade = load_cascade(pairs, probe)
+    except (CheckpointError, ValueError) as error:
+        print(f'can_evaluate: {error}', file=sys.stderr)
+        return 1
+    result = evaluate(cascade, can_sim.make_env, args.task, args.episodes, args.random_level,
+                      args.seed, not args.stochastic, args.batch)
+    print(f'{result.task}: {result.episodes} episodes at random level {result.random_level}')
+    print(f'  success rate {result.success_rate:.3f}, mean return {result.mean_return:.3f}, '
+          f'mean length {result.mean_length:.1f}')
+    for name in result.violation_steps:
+        print(f'  {name}: return {result.term_returns[name]:.3f}, negative on '
+              f'{result.violation_steps[name]} steps in {result.violation_episodes[name]} '
+              'episodes')
+    if args.json:
+        with open(args.json, 'w') as stream:
+            json.dump(result._asdict(), stream, indent=1)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

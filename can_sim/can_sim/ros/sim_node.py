@@ -1,0 +1,369 @@
+"""
+sim_node: one CAN environment as a ROS 2 node.
+
+Each control step k it publishes the robot state (``state/robot``), one topic per attribute
+instance (``state/<instance>``, e.g. ``state/obstacle_0``), and, once the action of step k was
+applied, the reward terms and flags of that step (``reward``). It subscribes to the final action
+of the cascade on ``action`` (remap it to the last module's ``action_out``) and offers the
+``reset`` service. All names are node-relative, so a namespace or a remapping moves them.
+
+Two modes:
+
+- ``lockstep``: after publishing the state of step k it waits for an Action with that
+  (episode, step), up to ``action_timeout`` s, and steps as soon as it arrives. Runs are exact
+  and reproducible: the same seed and modules give the same trajectory.
+- ``realtime``: a timer at ``rate_hz`` steps the physics. An action for step k must arrive before
+  the tick that follows the state of step k.
+
+When no valid action for the current step is there in time, sim_node applies the fallback
+action (``fallback``: ``zero``, the default, applies no force; ``hold`` repeats the last applied
+action), sets ``fallback`` and ``fallback_reason`` in that step's StepReward, and counts it.
+
+Bad input never reaches the physics: an action of the wrong length, with NaN or inf, or for a
+step other than the current one is rejected with a logged reason and counted.
+"""
+
+import dataclasses
+import math
+import sys
+import time
+from typing import Any
+
+from can_sim.config import default_config
+from can_sim.env import make_env
+from can_sim.ros.params import declare_config
+from can_sim.task import TaskSpec
+from can_msgs.msg import (Action, DoorState, ForceDisturbanceState, ObstacleState, RobotState,
+                          SpeedLimitState, StepReward)
+from can_msgs.srv import Reset
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+STATE_MESSAGES = {
+    'obstacle': ObstacleState,
+    'door': DoorState,
+    'speed_limit': SpeedLimitState,
+    'force': ForceDisturbanceState,
+}
+"""Message type of each add-on attribute kind's state topic."""
+
+MODES = ('lockstep', 'realtime')
+FALLBACKS = ('zero', 'hold')
+
+
+def control_qos() -> QoSProfile:
+    """QoS of every control-loop topic: reliable, keep last 10."""
+    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+@dataclasses.dataclass(frozen=True)
+class SimNodeConfig:
+    """Parameters of sim_node (see can_sim/config/sim_node.yaml)."""
+
+    task: str = 'point_mass:reach+obstacle'
+    """Task string, ROBOT:reach[+KIND]* (docs/core_api.md)."""
+    mode: str = 'lockstep'
+    """'lockstep' (wait for each action) or 'realtime' (fixed-rate timer)."""
+    rate_hz: float = 50.0
+    """Control rate in realtime mode, Hz."""
+    action_timeout: float = 5.0
+    """Lockstep: how long to wait for the action of a step before the fallback, s."""
+    fallback: str = 'zero'
+    """Fallback action: 'zero' (no force) or 'hold' (repeat the last applied action)."""
+    seed: int = 0
+    """Seed of the environment's random generator."""
+    random_level: float = 1.0
+    """Curriculum random level of every episode's initial state, in [0, 1]."""
+    max_episodes: int = 0
+    """Stop after this many episodes (0: run until shut down)."""
+    min_subscribers: int = 1
+    """Start the first episode once state/robot has this many subscribers and action a
+    publisher (0: start at once)."""
+    start_timeout: float = 0.0
+    """Give up waiting for subscribers after this long and start anyway, s (0: wait forever)."""
+    start_delay: float = 0.5
+    """After the subscribers appeared, wait this long for discovery to settle, s."""
+    episode_steps: int = 0
+    """Time limit in control steps (0: the robot's default)."""
+
+    def __post_init__(self) -> None:
+        TaskSpec.parse(self.task)
+        if self.mode not in MODES:
+            raise ValueError(f'mode {self.mode!r} is not one of {MODES}')
+        if self.fallback not in FALLBACKS:
+            raise ValueError(f'fallback {self.fallback!r} is not one of {FALLBACKS}')
+        if not self.rate_hz > 0:
+            raise ValueError(f'rate_hz must be > 0, got {self.rate_hz}')
+        if not self.action_timeout > 0:
+            raise ValueError(f'action_timeout must be > 0, got {self.action_timeout}')
+        if not 0.0 <= self.random_level <= 1.0:
+            raise ValueError(f'random_level must be in [0, 1], got {self.random_level}')
+        if self.max_episodes < 0 or self.episode_steps < 0 or self.min_subscribers < 0:
+            raise ValueError('max_episodes, episode_steps and min_subscribers must be >= 0')
+
+
+class ActionRejected(ValueError):
+    """An Action message that sim_node will not integrate; the text says why."""
+
+
+def check_action(msg: Action, episode: int, step: int, action_dim: int) -> np.ndarray:
+    """Return the message's action as a float64 array, or raise ActionRejected."""
+    if msg.episode != episode or msg.step != step:
+        raise ActionRejected(
+            f'action for episode {msg.episode} step {msg.step}, current is episode {episode} '
+            f'step {step}')
+    action = np.asarray(msg.action, dtype=np.float64)
+    if action.shape != (action_dim,):
+        raise ActionRejected(f'action has {action.size} values, the robot takes {action_dim}')
+    if not np.all(np.isfinite(action)):
+        raise ActionRejected(f'action is not finite: {action.tolist()}')
+    return action
+
+
+class SimNode(Node):
+    """The simulator: publishes states and rewards, applies the cascade's final action."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('sim_node', **kwargs)
+        self.config: SimNodeConfig = declare_config(self, SimNodeConfig)
+        self.env = self._make_env(self.config.task)
+        self.action_dim: int = self.env.action_dim
+        self.counters: dict[str, int] = {'steps': 0, 'fallbacks': 0, 'rejected': 0,
+                                         'episodes': 0}
+        self.rejections: dict[str, int] = {}
+        self.last_applied = np.zeros(self.action_dim)
+        self.started = False
+        self.finished = False
+        self.awaiting: tuple[int, int] | None = None
+        self.deadline = 0.0
+        self.pending: np.ndarray | None = None
+        self.last_rejection = ''
+        self.connected_since: float | None = None
+        self.wait_started = time.monotonic()
+        self.episode_index = 0
+
+        qos = control_qos()
+        self.robot_pub = self.create_publisher(RobotState, 'state/robot', qos)
+        self.attr_pubs: dict[str, Any] = {}
+        self._make_attribute_publishers()
+        self.reward_pub = self.create_publisher(StepReward, 'reward', qos)
+        self.action_sub = self.create_subscription(Action, 'action', self.on_action, qos)
+        self.reset_srv = self.create_service(Reset, 'reset', self.on_reset)
+        self.env.reset(seed=self.config.seed, random_level=self.config.random_level)
+        self.start_timer = self.create_timer(0.05, self.on_start_timer)
+        if self.config.mode == 'realtime':
+            self.tick_timer = self.create_timer(1.0 / self.config.rate_hz, self.on_tick)
+        else:
+            self.tick_timer = self.create_timer(
+                min(0.01, self.config.action_timeout / 10), self.on_deadline_check)
+        self.get_logger().info(
+            f'{self.config.task} in {self.config.mode} mode; action on '
+            f'{self.action_sub.topic_name}, state on {self.robot_pub.topic_name}')
+
+    # -- environment -------------------------------------------------------------------------
+    def _make_env(self, task: str):
+        config = None
+        if self.config.episode_steps:
+            spec = TaskSpec.parse(task)
+            config = dataclasses.replace(default_config(spec.robot),
+                                         episode_steps=self.config.episode_steps)
+        return make_env(task, num_envs=1, config=config)
+
+    def _make_attribute_publishers(self) -> None:
+        for instance in self.env.instances[1:]:
+            if instance not in self.attr_pubs:
+                kind = self.env.spec.kind_of(instance)
+                self.attr_pubs[instance] = self.create_publisher(
+                    STATE_MESSAGES[kind], f'state/{instance}', control_qos())
+
+    @property
+    def episode(self) -> int:
+        """Index of the current episode since the node started (sim_node numbers episodes)."""
+        return self.episode_index
+
+    @property
+    def step_index(self) -> int:
+        """Control step within the current episode."""
+        return int(self.env.step_count[0])
+
+    # -- start ---------------------------------------------------------------------------------
+    def on_start_timer(self) -> None:
+        """Begin the first episode once the cascade is connected (or the wait timed out)."""
+        if self.started:
+            return
+        now = time.monotonic()
+        connected = (self.robot_pub.get_subscription_count() >= self.config.min_subscribers
+                     and (self.config.min_subscribers == 0
+                          or self.count_publishers(self.action_sub.topic_name) >= 1))
+        if connected:
+            if self.connected_since is None:
+                self.connected_since = now
+            if now - self.connected_since < self.config.start_delay:
+                return
+        elif self.config.start_timeout > 0 and now - self.wait_started > self.config.start_timeout:
+            self.get_logger().warning(
+                f'no cascade connected after {self.config.start_timeout} s: starting anyway')
+        else:
+            self.connected_since = None
+            return
+        self.started = True
+        self.start_timer.cancel()
+        self.publish_state()
+
+    # -- control loop --------------------------------------------------------------------------
+    def publish_state(self) -> None:
+        """Publish the robot and attribute states of the current step and await its action."""
+        stamp = self.get_clock().now().nanoseconds
+        fields = self.env.robot_record().to_single(0)
+        fields['episode'] = self.episode
+        self.robot_pub.publish(RobotState(stamp_ns=stamp, **fields))
+        for instance, pub in self.attr_pubs.items():
+            if instance not in self.env.instances:
+                continue
+            rec = self.env.attribute_record(instance).to_single(0)
+            rec['episode'] = self.episode
+            pub.publish(pub.msg_type(stamp_ns=stamp, **rec))
+        self.awaiting = (self.episode, self.step_index)
+        self.deadline = time.monotonic() + self.config.action_timeout
+        self.pending = None
+        self.last_rejection = ''
+
+    def on_action(self, msg: Action) -> None:
+        """Validate an incoming action; in lockstep, step at once when it is the awaited one."""
+        if self.awaiting is None or self.finished:
+            return
+        try:
+            action = check_action(msg, *self.awaiting, self.action_dim)
+        except ActionRejected as exc:
+            self._reject(str(exc))
+            return
+        if self.config.mode == 'lockstep':
+            self.advance(action, '')
+        else:
+            self.pending = action
+
+    def _reject(self, reason: str) -> None:
+        self.counters['rejected'] += 1
+        key = reason.split(':')[0] if 'not finite' in reason else reason.split(',')[0]
+        self.rejections[key] = self.rejections.get(key, 0) + 1
+        self.last_rejection = reason
+        self.get_logger().warning(f'rejected action: {reason}', throttle_duration_sec=1.0)
+
+    def on_deadline_check(self) -> None:
+        """Lockstep: apply the fallback when the awaited action is late."""
+        if self.awaiting is not None and not self.finished and time.monotonic() > self.deadline:
+            self.advance(None, self._fallback_reason())
+
+    def on_tick(self) -> None:
+        """Realtime: step with the action that arrived for this step, or the fallback."""
+        if self.awaiting is None or self.finished:
+            return
+        self.advance(self.pending, '' if self.pending is not None else self._fallback_reason())
+
+    def _fallback_reason(self) -> str:
+        return f'rejected: {self.last_rejection}' if self.last_rejection else 'timeout'
+
+    def advance(self, action: np.ndarray | None, reason: str) -> None:
+        """Integrate one control step, publish its reward, then the next state."""
+        episode, step = self.awaiting
+        self.awaiting = None
+        if action is None:
+            self.counters['fallbacks'] += 1
+            action = np.zeros(self.action_dim) if self.config.fallback == 'zero' \
+                else self.last_applied.copy()
+            self.get_logger().warning(
+                f'episode {episode} step {step}: fallback ({self.config.fallback}), {reason}',
+                throttle_duration_sec=1.0)
+        result = self.env.step(action[None, :])
+        self.last_applied = result.applied_action[0].copy()
+        self.counters['steps'] += 1
+        self.reward_pub.publish(StepReward(
+            episode=episode, step=step, stamp_ns=self.get_clock().now().nanoseconds,
+            sim_time=float(self.env.sim_time[0]), terms=list(self.env.term_names),
+            rewards=result.terms[0].tolist(), total=float(result.reward[0]),
+            terminated=bool(result.terminated[0]), truncated=bool(result.truncated[0]),
+            success=bool(result.success[0]), random_level=float(self.env.random_level[0]),
+            applied_action=self.last_applied.tolist(), fallback=bool(reason), fallback_reason=reason))
+        if result.terminated[0] or result.truncated[0]:
+            self.counters['episodes'] += 1
+            outcome = 'success' if result.success[0] else (
+                'truncated' if result.truncated[0] else 'terminated')
+            self.get_logger().info(f'episode {episode} ended after {step + 1} steps: {outcome}')
+            if self.config.max_episodes and self.counters['episodes'] >= self.config.max_episodes:
+                self.finished = True
+                return
+            self.env.reset_envs(np.ones(1, bool), self.config.random_level)
+            self.episode_index += 1
+        self.publish_state()
+
+    # -- reset service -------------------------------------------------------------------------
+    def on_reset(self, request: Reset.Request, response: Reset.Response) -> Reset.Response:
+        """Start a new episode, optionally reseeded, at another level or with other attributes."""
+        level = self.config.random_level if request.random_level < 0 else request.random_level
+        if not 0.0 <= level <= 1.0 or not math.isfinite(level):
+            response.success = False
+            response.message = f'random_level must be in [0, 1], got {request.random_level}'
+            return response
+        task = self.config.task
+        if request.attributes:
+            configured = list(TaskSpec.parse(self.config.task).kinds)
+            for kind in request.attributes:
+                if kind not in configured:
+                    response.success = False
+                    response.message = (f'attribute {kind!r} is not in the configured task '
+                                        f'{self.config.task} (or asked for too many times)')
+                    return response
+                configured.remove(kind)
+            task = str(TaskSpec(TaskSpec.parse(task).robot, tuple(request.attributes)))
+        if task != str(self.env.spec):
+            self.env = self._make_env(task)
+            self._make_attribute_publishers()
+        if request.seed >= 0:
+            self.env.reset(seed=int(request.seed), random_level=level)
+        else:
+            self.env.reset_envs(np.ones(1, bool), level)
+        self.episode_index += 1
+        self.config = dataclasses.replace(self.config, random_level=level)
+        response.success = True
+        response.episode = self.episode
+        response.task = str(self.env.spec)
+        response.message = f'episode {self.episode} of {response.task} at level {level}'
+        if self.started:
+            self.publish_state()
+        return response
+
+    def summary(self) -> str:
+        """One line of counters, printed when the node stops."""
+        reasons = ', '.join(f'{k}: {v}' for k, v in sorted(self.rejections.items()))
+        return (f"steps={self.counters['steps']} episodes={self.counters['episodes']} "
+                f"fallbacks={self.counters['fallbacks']} rejected={self.counters['rejected']}"
+                + (f' ({reasons})' if reasons else ''))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run can_sim sim_node``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimNode()
+        while rclpy.ok() and not node.finished:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    except ValueError as exc:
+        print(f'sim_node: {exc}', file=sys.stderr)
+        return 2
+    except Exception:
+        if rclpy.ok():
+            raise
+        return 0  # a callback that ran while SIGINT/SIGTERM shut the context down
+    finally:
+        if node is not None:
+            print(f'sim_node: {node.summary()}', file=sys.stderr, flush=True)
+            node.destroy_node()
+        rclpy.try_shutdown()
+

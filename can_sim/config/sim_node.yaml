@@ -1,0 +1,15 @@
+# Parameters of sim_node (can_sim/can_sim/ros/sim_node.py, SimNodeConfig documents each).
+sim_node:
+  ros__parameters:
+    task: point_mass:reach+obstacle
+    mode: lockstep          # lockstep | realtime
+    rate_hz: 50.0           # realtime control rate
+    action_timeout: 5.0     # lockstep: wait this long for each action, s
+    fallback: zero          # zero | hold
+    seed: 0
+    random_level: 1.0
+    max_episodes: 0         # 0: run until shut down
+    min_subscribers: 1
+    start_timeout: 0.0      # 0: wait for the cascade forever
+    start_delay: 0.5
+    episode_steps: 0        # 0: the robot's default time limit
