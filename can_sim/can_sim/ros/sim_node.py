@@ -29,13 +29,13 @@ import sys
 import time
 from typing import Any
 
+from can_msgs.msg import (Action, DoorState, ForceDisturbanceState, ObstacleState, RobotState,
+                          SpeedLimitState, StepReward)
+from can_msgs.srv import Reset
 from can_sim.config import default_config
 from can_sim.env import make_env
 from can_sim.ros.params import declare_config
 from can_sim.task import TaskSpec
-from can_msgs.msg import (Action, DoorState, ForceDisturbanceState, ObstacleState, RobotState,
-                          SpeedLimitState, StepReward)
-from can_msgs.srv import Reset
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -55,7 +55,7 @@ FALLBACKS = ('zero', 'hold')
 
 
 def control_qos() -> QoSProfile:
-    """QoS of every control-loop topic: reliable, keep last 10."""
+    """Return the QoS of every control-loop topic: reliable, keep last 10."""
     return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -286,7 +286,8 @@ class SimNode(Node):
             rewards=result.terms[0].tolist(), total=float(result.reward[0]),
             terminated=bool(result.terminated[0]), truncated=bool(result.truncated[0]),
             success=bool(result.success[0]), random_level=float(self.env.random_level[0]),
-            applied_action=self.last_applied.tolist(), fallback=bool(reason), fallback_reason=reason))
+            applied_action=self.last_applied.tolist(), fallback=bool(reason),
+            fallback_reason=reason))
         if result.terminated[0] or result.truncated[0]:
             self.counters['episodes'] += 1
             outcome = 'success' if result.success[0] else (
@@ -366,4 +367,3 @@ def main(args: list[str] | None = None) -> int:
             print(f'sim_node: {node.summary()}', file=sys.stderr, flush=True)
             node.destroy_node()
         rclpy.try_shutdown()
-
