@@ -1,4 +1,6 @@
-"""A tiny numpy stand-in for ``can_sim.make_env`` that follows docs/core_api.md.
+"""Fixtures of the can_policy tests: a tiny numpy stand-in for ``can_sim.make_env``.
+
+The stand-in follows docs/core_api.md.
 
 A 2-D point mass (velocity-damped, force-driven) reaching a target, optionally with static
 circular obstacles. It lets the trainer's tests run fast and without MuJoCo; the tests that use
@@ -9,6 +11,7 @@ import dataclasses
 from typing import NamedTuple, Tuple
 
 import numpy as np
+import pytest
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,6 +122,9 @@ class FakeEnv:
         return FakeStep(terms.sum(1), terms, success.copy(), truncated, success.copy(), applied)
 
 
-def make_fake_env(task='point_mass:reach', num_envs=1):
-    """Build a FakeEnv (same signature as ``can_sim.make_env``)."""
-    return FakeEnv(task, num_envs)
+@pytest.fixture
+def fake_env_factory():
+    """Return a factory with the signature of ``can_sim.make_env`` that builds FakeEnvs."""
+    def make(task='point_mass:reach', num_envs=1):
+        return FakeEnv(task, num_envs)
+    return make
