@@ -14,6 +14,8 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob.glob('config/*.yaml')),
+        ('share/' + package_name + '/models', glob.glob('models/*.json')
+         + glob.glob('models/*.safetensors')),
     ],
     install_requires=['setuptools'],
     zip_safe=False,
@@ -23,8 +25,11 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'train = can_policy.train:main',
+            'attribute_node = can_policy.ros.attribute_node:main',
             'evaluate = can_policy.evaluate:main',
+            'player = can_policy.ros.player_node:main',
+            'recorder = can_policy.ros.recorder_node:main',
+            'train = can_policy.train:main',
         ],
     },
 )

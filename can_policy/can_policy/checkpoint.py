@@ -1,4 +1,5 @@
-"""Checkpoint files of CAN modules: safetensors weights beside a JSON metadata file.
+"""
+Checkpoint files of CAN modules: safetensors weights beside a JSON metadata file.
 
 A checkpoint named ``NAME`` is two files:
 
@@ -110,7 +111,8 @@ class Checkpoint(NamedTuple):
 
 
 def checkpoint_stem(path: PathLike) -> Path:
-    """Return the stem ``NAME`` of a checkpoint given as NAME, NAME.json or NAME.safetensors.
+    """
+    Return the stem ``NAME`` of a checkpoint given as NAME, NAME.json or NAME.safetensors.
 
     Raises :class:`CheckpointFormatError` for pickle-based suffixes (``.pt`` ...).
     """
@@ -126,7 +128,8 @@ def checkpoint_stem(path: PathLike) -> Path:
 
 def write_checkpoint(path: PathLike, tensors: Mapping[str, np.ndarray],
                      metadata: Mapping[str, Any]) -> Path:
-    """Write ``NAME.safetensors`` and ``NAME.json`` atomically (temp file + rename).
+    """
+    Write ``NAME.safetensors`` and ``NAME.json`` atomically (temp file + rename).
 
     Returns the stem. Tensors must be numpy arrays (float32/float64/int/uint8).
     """
@@ -148,7 +151,8 @@ def write_checkpoint(path: PathLike, tensors: Mapping[str, np.ndarray],
 
 
 def read_checkpoint(path: PathLike, expected_format: str = FORMAT) -> Checkpoint:
-    """Read a checkpoint's JSON and safetensors files; nothing in them is executed.
+    """
+    Read a checkpoint's JSON and safetensors files; nothing in them is executed.
 
     Raises :class:`CheckpointNotFound` or :class:`CheckpointFormatError`.
     """
@@ -187,6 +191,12 @@ def spec_from_metadata(metadata: Mapping[str, Any], path: Optional[PathLike] = N
         return ModuleSpec.from_json(metadata)
     except (KeyError, TypeError, ValueError) as error:
         raise CheckpointFormatError(f'{path}: invalid module metadata ({error})') from None
+
+
+def shape_fits(found, expected) -> bool:
+    """Whether a stored tensor shape is the expected one (a scalar may be stored as (1,))."""
+    found, expected = tuple(found), tuple(expected)
+    return found == expected or (expected == () and found == (1,))
 
 
 def find_mismatches(spec: ModuleSpec, slot: TaskSlot) -> Tuple[Mismatch, ...]:

@@ -1,4 +1,5 @@
-"""The one configuration record of a CAN training run, and the sizes derived from it.
+"""
+The one configuration record of a CAN training run, and the sizes derived from it.
 
 Every setting of the trainer, PPO and the curriculum is a field of :class:`TrainConfig`, with a
 docstring under it. Defaults follow the CAN paper where it gives a value (Adam, learning rate

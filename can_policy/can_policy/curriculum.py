@@ -1,4 +1,5 @@
-"""Curricula over the simulator's random level (0 = fixed start near the target, 1 = whole space).
+"""
+Curricula over the simulator's random level (0 = fixed start near the target, 1 = whole space).
 
 - :class:`RandomLevelCurriculum` is the CAN paper's Algorithm 1: the initial state starts near
   the goal at a small random level; finished episodes' rewards enter a queue; once the queue's
@@ -61,7 +62,8 @@ class RandomLevelCurriculum:
         self.queue.extend(float(r) for r in np.ravel(rewards))
 
     def step(self) -> CurriculumLog:
-        """End an iteration: if the full queue's mean passes the threshold, raise the level.
+        """
+        End an iteration: if the full queue's mean passes the threshold, raise the level.
 
         The queue must hold ``queue_size`` episodes before the check, so a freshly cleared
         queue does not pass on a single lucky episode.

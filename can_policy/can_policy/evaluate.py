@@ -1,4 +1,5 @@
-r"""Evaluate a cascade of trained modules on a task (``can_evaluate``; not a ROS node).
+r"""
+Evaluate a cascade of trained modules on a task (``can_evaluate``; not a ROS node).
 
 Runs exactly N episodes (one per env of a batched ``can_sim`` env, in batches of at most
 ``batch`` envs) at one random level and reports the success rate, the mean return (all reward

@@ -1,4 +1,5 @@
-"""Numpy-only inference of a CAN cascade, in float64: the path a ROS node calls per message.
+"""
+Numpy-only inference of a CAN cascade, in float64: the path a ROS node calls per message.
 
 :class:`NumpyModule` runs one module and :class:`NumpyCascade` chains them
 (a_i = a_{i-1} + w_i a^c_i). Both accept a single state (``(d,)``) or a batch (``(N, d)``).
@@ -49,7 +50,8 @@ class CascadeOutput(NamedTuple):
 
 
 def gaussian_log_prob(sample, mean, log_std, scale):
-    """Return log N(sample; mean, (scale * exp(log_std))^2), summed over the last axis.
+    """
+    Return log N(sample; mean, (scale * exp(log_std))^2), summed over the last axis.
 
     Works on numpy arrays and torch tensors alike.
     """
@@ -70,12 +72,13 @@ class NumpyModule:
         for name, shape in shapes.items():
             if name not in tensors:
                 raise ckpt.CheckpointFormatError(f'tensor {name!r} is missing')
-            if tuple(tensors[name].shape) != shape:
+            if not ckpt.shape_fits(tensors[name].shape, shape):
                 raise ckpt.CheckpointFormatError(
                     f'tensor {name!r} has shape {tuple(tensors[name].shape)}, '
                     f'the spec implies {shape}')
         self.spec = spec
-        t = {name: np.asarray(tensors[name], dtype=np.float64) for name in shapes}
+        t = {name: np.asarray(tensors[name], dtype=np.float64).reshape(shape)
+             for name, shape in shapes.items()}
         n_layers = len(spec.hidden_sizes) + 1
         self.layers = [
             (t[f'net.{2 * k}.weight'].T.copy(), t[f'net.{2 * k}.bias']) for k in range(n_layers)
@@ -96,7 +99,8 @@ class NumpyModule:
 
     def act(self, state: np.ndarray, upstream_action: Optional[np.ndarray] = None,
             deterministic: bool = True, rng: Optional[np.random.Generator] = None):
-        """Return (a_i, a^c_i, w_i, log_prob) for S_i ``state`` and the upstream a_{i-1}.
+        """
+        Return (a_i, a^c_i, w_i, log_prob) for S_i ``state`` and the upstream a_{i-1}.
 
         For the base module ``upstream_action`` is None and a^c_i is an empty array. With
         ``deterministic=False`` the output is sampled using ``rng``.
@@ -177,7 +181,8 @@ def _check_stages(specs_and_instances):
 
 
 def load_numpy_module(path: str, expect: Optional[ckpt.TaskSlot] = None) -> NumpyModule:
-    """Load a module checkpoint (``<path>.safetensors`` + ``<path>.json``) without torch.
+    """
+    Load a module checkpoint (``<path>.safetensors`` + ``<path>.json``) without torch.
 
     With ``expect`` the checkpoint must fit that task slot, else
     :class:`~can_policy.checkpoint.CheckpointMismatch` says what differs.

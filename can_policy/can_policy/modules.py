@@ -1,4 +1,5 @@
-"""CAN modules in torch: the base policy, attribute (compensation) modules, critics, cascades.
+"""
+CAN modules in torch: the base policy, attribute (compensation) modules, critics, cascades.
 
 Paper notation: the base module is a Gaussian policy pi_0(a_0 | s_0). Attribute module i is a
 Gaussian policy over a compensation a^c_i given (s_i, a_{i-1}); the cascade applies
@@ -33,7 +34,8 @@ from torch import nn
 
 def weight_schedule(iteration: int, initial: float = 0.1, final: float = 1.0,
                     ramp_iterations: int = 50) -> float:
-    """Return w_i at ``iteration``.
+    """
+    Return w_i at ``iteration``.
 
     A linear ramp from ``initial`` (iteration 0) to ``final`` (iteration ``ramp_iterations``
     and after); ``ramp_iterations == 0`` gives ``final`` throughout.
@@ -57,7 +59,8 @@ class RunningNormalizer(nn.Module):
     @torch.no_grad()
     def update(self, batch: np.ndarray, max_count: Optional[float] = None,
                min_var: float = 0.0) -> None:
-        """Merge a batch (B, dim) into the statistics (Chan et al.'s parallel update).
+        """
+        Merge a batch (B, dim) into the statistics (Chan et al.'s parallel update).
 
         ``max_count`` caps the count the old statistics weigh, so they keep tracking a
         distribution that the curriculum widens (beyond the cap the update is an exponential
@@ -157,7 +160,8 @@ class GaussianModule(nn.Module):
     @torch.no_grad()
     def act64(self, state: torch.Tensor, upstream_action: Optional[torch.Tensor],
               deterministic: bool, generator: Optional[torch.Generator] = None):
-        """Float64 evaluation: return (a_i, a^c_i or empty, w_i, log_prob) as tensors.
+        """
+        Float64 evaluation: return (a_i, a^c_i or empty, w_i, log_prob) as tensors.
 
         Mirrors :meth:`can_policy.inference.NumpyModule.act` operation for operation.
         """
@@ -229,7 +233,8 @@ def module_from_spec(spec: ModuleSpec, log_std_init: float = 0.0) -> GaussianMod
 
 
 class ValueNetwork(nn.Module):
-    """Critic V(x) of one module: a three-layer MLP on a running-normalized input.
+    """
+    Critic V(x) of one module: a three-layer MLP on a running-normalized input.
 
     The trainer feeds it the full simulator state (all instances' S_i concatenated): the critic
     is used only in training, so it may see more than the actor (which sees S_i, a_{i-1}).
@@ -272,7 +277,7 @@ class Cascade(nn.Module):
 
     @property
     def stages(self) -> Tuple[Tuple[GaussianModule, str], ...]:
-        """The (module, instance) pairs in cascade order."""
+        """Return the (module, instance) pairs in cascade order."""
         return self._stages
 
     @property
@@ -288,7 +293,8 @@ class Cascade(nn.Module):
     @torch.no_grad()
     def act(self, obs_by_instance: Mapping[str, np.ndarray], deterministic: bool = True,
             generator: Optional[torch.Generator] = None) -> CascadeOutput:
-        """Run the cascade in float64 on numpy S_i arrays (N, d_i) and return every stage.
+        """
+        Run the cascade in float64 on numpy S_i arrays (N, d_i) and return every stage.
 
         With ``deterministic=False`` each stage samples its output with ``generator``.
         """
@@ -346,16 +352,17 @@ def _load_state(module: nn.Module, tensors: Mapping[str, np.ndarray], prefix: st
         key = prefix + name
         if key not in tensors:
             raise ckpt.CheckpointFormatError(f'{path}: tensor {key!r} is missing')
-        if tuple(tensors[key].shape) != tuple(ref.shape):
+        if not ckpt.shape_fits(tensors[key].shape, ref.shape):
             raise ckpt.CheckpointFormatError(
                 f'{path}: tensor {key!r} has shape {tuple(tensors[key].shape)}, the metadata '
                 f'implies {tuple(ref.shape)}')
-        state[name] = torch.from_numpy(np.array(tensors[key])).to(ref.dtype)
+        state[name] = torch.from_numpy(np.array(tensors[key])).to(ref.dtype).reshape(ref.shape)
     module.load_state_dict(state, strict=True)
 
 
 def load_module(path, expect: Optional[ckpt.TaskSlot] = None) -> GaussianModule:
-    """Load a module checkpoint; with ``expect``, check it fits that task slot first.
+    """
+    Load a module checkpoint; with ``expect``, check it fits that task slot first.
 
     Raises :class:`~can_policy.checkpoint.CheckpointMismatch` (what differs),
     :class:`~can_policy.checkpoint.CheckpointFormatError` (bad or unsafe file) or
@@ -382,7 +389,8 @@ def load_critic(path) -> Optional[ValueNetwork]:
 
 
 def load_cascade(pairs: Sequence[Tuple[str, str]], env=None) -> Cascade:
-    """Build a cascade from (instance, checkpoint path) pairs, in cascade order.
+    """
+    Build a cascade from (instance, checkpoint path) pairs, in cascade order.
 
     A path named more than once is loaded once and shared (one obstacle module serving
     obstacle_0 and obstacle_1). With a ``can_sim`` env each module is checked against the

@@ -1,4 +1,5 @@
-"""PPO with GAE for one CAN module, in the order of Schulman et al. (2017) and CleanRL.
+"""
+PPO with GAE for one CAN module, in the order of Schulman et al. (2017) and CleanRL.
 
 Terminated and truncated stay separate into :func:`compute_gae`: a terminal state has value 0,
 while a time limit bootstraps from V(final observation). The update (:func:`ppo_update`)
@@ -30,24 +31,19 @@ class GAEResult(NamedTuple):
 def compute_gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray,
                 terminated: np.ndarray, truncated: np.ndarray, gamma: float,
                 gae_lambda: float) -> GAEResult:
-    """Generalized advantage estimation over a (T, N) rollout of N envs.
+    """
+    Generalized advantage estimation over a (T, N) rollout of N envs.
 
-    Args:
-        rewards: r_t, reward of the transition at step t.
-        values: V(s_t), value of the state the action of step t was taken in.
-        next_values: V(s'_t), value of the state that step t reached, *before* any reset: for
-            an episode that ended at t it is the value of its final observation. (Where no
-            episode ended, ``next_values[t] == values[t + 1]``; the last row bootstraps the
-            rollout.)
-        terminated: the episode ended in a terminal state at t: V(s'_t) counts as 0.
-        truncated: the episode hit its time limit at t: bootstrap from V(s'_t).
-        gamma: discount factor.
-        gae_lambda: GAE lambda.
+    All arrays are (T, N): ``rewards`` r_t of the transition at step t; ``values`` V(s_t) of
+    the state the action of step t was taken in; ``next_values`` V(s'_t) of the state step t
+    reached, *before* any reset (for an episode that ended at t, the value of its final
+    observation; where no episode ended ``next_values[t] == values[t + 1]``, and the last row
+    bootstraps the rollout); ``terminated`` (the episode ended in a terminal state at t, so
+    V(s'_t) counts as 0) and ``truncated`` (the time limit hit at t: bootstrap from V(s'_t)).
 
-    Returns:
-        delta_t = r_t + gamma (1 - terminated_t) V(s'_t) - V(s_t),
-        A_t = delta_t + gamma lambda (1 - done_t) A_{t+1} with done = terminated | truncated
-        and A_T = 0, and returns = A + V.
+    Computes delta_t = r_t + gamma (1 - terminated_t) V(s'_t) - V(s_t) and
+    A_t = delta_t + gamma lambda (1 - done_t) A_{t+1}, with done = terminated | truncated and
+    A_T = 0; returns A and A + V (the value targets).
     """
     rewards = np.asarray(rewards, dtype=np.float64)
     values = np.asarray(values, dtype=np.float64)
@@ -128,7 +124,8 @@ class UpdateStats(NamedTuple):
 def ppo_update(policy: nn.Module, critic: nn.Module, optimizer: torch.optim.Optimizer,
                batch: RolloutBatch, config: TrainConfig, sizes: Sizes,
                generator: torch.Generator) -> UpdateStats:
-    """Run ``config.num_epochs`` epochs of minibatch PPO on ``batch``.
+    """
+    Run ``config.num_epochs`` epochs of minibatch PPO on ``batch``.
 
     ``policy`` is a :class:`~can_policy.modules.GaussianModule`; its output is penalized with
     ``config.compensation_penalty`` when it is an attribute module.

@@ -1,4 +1,5 @@
-"""What a CAN module is, independent of its weights: the record both torch and numpy build on.
+"""
+What a CAN module is, independent of its weights: the record both torch and numpy build on.
 
 A module's network reads an input vector x and outputs a Gaussian over y:
 

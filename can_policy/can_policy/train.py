@@ -1,4 +1,5 @@
-r"""Console entry point: train a CAN base or attribute module (``can_train``; not a ROS node).
+r"""
+Console entry point: train a CAN base or attribute module (``can_train``; not a ROS node).
 
 Every :class:`~can_policy.config.TrainConfig` field is a ``--flag`` (underscores as dashes;
 booleans as ``--flag``/``--no-flag``; tuples as several values). Examples::

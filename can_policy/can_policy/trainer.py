@@ -1,4 +1,5 @@
-"""Training of one CAN module with PPO on a batched ``can_sim`` environment.
+"""
+Training of one CAN module with PPO on a batched ``can_sim`` environment.
 
 The order follows the paper: the base module pi_0 is trained on R_0 alone; attribute module i
 is trained on R_0 + R_i on top of frozen upstream modules (which act with their mean), its
@@ -106,7 +107,8 @@ class _Setup(NamedTuple):
 
 
 def parse_upstream(entries, instances) -> List[Tuple[str, str]]:
-    """Turn ``INSTANCE=PATH`` / bare ``PATH`` entries into (instance, path) pairs.
+    """
+    Turn ``INSTANCE=PATH`` / bare ``PATH`` entries into (instance, path) pairs.
 
     A bare path serves the next instance of the task (in task order) that no earlier entry
     named.
@@ -306,7 +308,8 @@ def _concat_obs(obs, instances):
 
 def train(config: TrainConfig, resume: bool = False,
           env_factory: Optional[Callable[[str, int], object]] = None) -> TrainResult:
-    """Train the module that ``config`` describes; return a :class:`TrainResult`.
+    """
+    Train the module that ``config`` describes; return a :class:`TrainResult`.
 
     ``env_factory(task, num_envs)`` builds the batched env (default ``can_sim.make_env``).
     With ``resume`` the run continues from ``state.*`` in the run directory when it exists.

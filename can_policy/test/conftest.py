@@ -1,4 +1,5 @@
-"""Fixtures of the can_policy tests: a tiny numpy stand-in for ``can_sim.make_env``.
+"""
+Fixtures of the can_policy tests: a tiny numpy stand-in for ``can_sim.make_env``.
 
 The stand-in follows docs/core_api.md.
 

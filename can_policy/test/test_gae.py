@@ -1,7 +1,7 @@
 """GAE against closed-form answers, with and without time-limit bootstrapping."""
 
-import numpy as np
 from can_policy.ppo import compute_gae
+import numpy as np
 import pytest
 
 SETTINGS = [(0.99, 0.95), (0.9, 0.8), (0.5, 1.0), (0.97, 0.0), (1.0, 1.0)]

@@ -1,4 +1,5 @@
-"""Throughput of can_sim.BatchedEnv next to a plain mujoco.mj_step loop, on one core.
+"""
+Throughput of can_sim.BatchedEnv next to a plain mujoco.mj_step loop, on one core.
 
 Run: ``PYTHONPATH=can_sim python can_sim/benchmarks/bench_batched.py [--envs 64] [--steps 3000]``
 
@@ -7,16 +8,16 @@ includes everything a training loop pays: action checks and clipping, the MuJoCo
 attribute's update and reward, and resets of the envs whose episode ended. The baseline steps one
 MjData of the same compiled model (attribute bodies included) with mujoco.mj_step in a Python
 loop and is reported both as physics steps/s and as env-steps/s (divided by ``substeps``).
+Each figure is the best of ``--repeat`` runs, taken in turn, since the machine may be shared.
 """
 
 import argparse
 import os
 import time
 
+import can_sim
 import mujoco
 import numpy as np
-
-import can_sim
 
 
 def bench_env(task: str, num_envs: int, steps: int, observe: bool) -> float:
@@ -60,10 +61,12 @@ def main() -> None:
     parser.add_argument('--envs', type=int, default=64)
     parser.add_argument('--steps', type=int, default=3000, help='batched control steps')
     parser.add_argument('--core', type=int, default=None, help='CPU to pin to (default: first)')
+    parser.add_argument('--repeat', type=int, default=3, help='runs per figure (best kept)')
     args = parser.parse_args()
     core = args.core if args.core is not None else min(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {core})
-    print(f'pinned to CPU {core}; mujoco {mujoco.__version__}; {args.envs} envs')
+    print(f'pinned to CPU {core}; mujoco {mujoco.__version__}; {args.envs} envs; '
+          f'best of {args.repeat}')
     tasks = ('point_mass:reach',
              'point_mass:reach+obstacle+door+speed_limit+force',
              'articulated:reach',
@@ -71,9 +74,11 @@ def main() -> None:
     for task in tasks:
         env = can_sim.make_env(task, 1)
         sub = env.config.substeps
-        phys = bench_mj_step(task, 20 * args.steps)
-        batched = bench_env(task, args.envs, args.steps, observe=False)
-        with_obs = bench_env(task, args.envs, args.steps // 2, observe=True)
+        phys = batched = with_obs = 0.0
+        for _ in range(args.repeat):
+            phys = max(phys, bench_mj_step(task, 20 * args.steps))
+            batched = max(batched, bench_env(task, args.envs, args.steps, observe=False))
+            with_obs = max(with_obs, bench_env(task, args.envs, args.steps // 2, observe=True))
         print(f'{task}\n'
               f'  mj_step loop : {phys:10.0f} physics steps/s = {phys / sub:9.0f} env-steps/s '
               f'({sub} substeps)\n'

@@ -1,4 +1,5 @@
-"""Pure-Python simulation core of the CAN stack (no rclpy here).
+"""
+Pure-Python simulation core of the CAN stack (no rclpy here).
 
 See docs/core_api.md for the contract. Entry points: :func:`make_env` (a :class:`BatchedEnv`),
 :class:`SingleEnv`, :class:`TaskSpec`, :func:`observation_from_records` and the records.

@@ -1,4 +1,5 @@
-"""Add-on attributes of the CAN tasks, one class per kind, all vectorised over the envs.
+"""
+Add-on attributes of the CAN tasks, one class per kind, all vectorised over the envs.
 
 Every reward term of control step k is a function of the state reached after the step (the
 records of step k + 1):
@@ -26,22 +27,21 @@ and held during it. Each class documents how its initial state is drawn (see
 import math
 from typing import Sequence
 
-import numpy as np
-
 from can_sim import geometry
 from can_sim.config import EnvConfig
 from can_sim.records import (DoorRecord, ForceDisturbanceRecord, ObstacleRecord,
                              SpeedLimitRecord)
 from can_sim.robots import PANEL_PARK_Z, RobotGeometry
+import numpy as np
 
 
 def lerp_level(nominal, low, high, u, level):
-    """nominal + level * (Uniform(low, high) - nominal), with ``u`` uniform in [0, 1)."""
+    """Return nominal + level * (Uniform(low, high) - nominal), ``u`` uniform in [0, 1)."""
     return nominal + level * (low + u * (high - low) - nominal)
 
 
 def speed_limit_penalty(v_max, limit, coefficient: float = 0.3):
-    """The paper's speed limit term: -coefficient * max(v_max - L(t), 0)."""
+    """Return the paper's speed limit term, -coefficient * max(v_max - L(t), 0)."""
     return -coefficient * np.maximum(np.asarray(v_max) - np.asarray(limit), 0.0)
 
 
@@ -112,19 +112,20 @@ class Attribute:
         """Recompute the attribute's state for every env at times ``t`` (N,)."""
 
     def term(self) -> np.ndarray:
-        """(N,) reward term for the current state."""
+        """Return the (N,) reward term of the current state."""
         return np.zeros(self.num_envs)
 
     def write_mocap(self, mocap: np.ndarray) -> None:
         """Put this attribute's mocap bodies at their current places in ``mocap`` (N, M, 3)."""
 
     def record(self, episode: np.ndarray, step: np.ndarray):
-        """The attribute's record (copies), paired with (episode, step)."""
+        """Return the attribute's record, as copies, at the given episode and step indices."""
         raise NotImplementedError
 
 
 class Obstacle(Attribute):
-    """Moving circular obstacle, centre(t) = c0 + A sin(2 pi t / T + phi) n (ObstacleConfig).
+    """
+    Moving circular obstacle, centre(t) = c0 + A sin(2 pi t / T + phi) n (ObstacleConfig).
 
     Initial state: c0 at fraction s of the start-to-target segment (so that the obstacle
     crosses the straight path), A, T, phi and the radius, all drawn at the random level.
@@ -155,7 +156,8 @@ class Obstacle(Attribute):
         s = lerp_level(s_nom, *cfg.path_fraction_range, u[:, 0], lv)
         amp = lerp_level(cfg.amplitude_nominal, *cfg.amplitude_range, u[:, 1], lv)
         period = lerp_level(cfg.period_nominal, *cfg.period_range, u[:, 2], lv)
-        phase = lerp_level(self.ordinal * math.pi / self.count, 0.0, 2.0 * math.pi, u[:, 3], lv)
+        phase_nom = 0.5 * math.pi + self.ordinal * math.pi / self.count
+        phase = lerp_level(phase_nom, 0.0, 2.0 * math.pi, u[:, 3], lv)
         radius = lerp_level(cfg.radius_nominal, *cfg.radius_range, u[:, 4], lv)
         path = ctx.target - ctx.ee
         length = np.linalg.norm(path, axis=1)
@@ -193,7 +195,8 @@ class Obstacle(Attribute):
 
 
 class Door(Attribute):
-    """Wall with a doorway whose panel follows a periodic schedule (DoorConfig).
+    """
+    Wall with a doorway whose panel follows a periodic schedule (DoorConfig).
 
     Initial state: the wall is put between the robot's initial footprint and the target, at a
     fraction of the free gap; the doorway is centred on the straight start-to-target line plus
@@ -289,7 +292,8 @@ class Door(Attribute):
 
 
 class SpeedLimit(Attribute):
-    """Speed limit L(t) = mid + amplitude * sin(2 pi t / T + phi) (SpeedLimitConfig).
+    """
+    Speed limit L(t) = mid + amplitude * sin(2 pi t / T + phi) (SpeedLimitConfig).
 
     v_max is the largest |joint velocity| (the articulated robot's base slide included).
     Initial state: T and phi drawn at the random level (nominal phi = 0).
@@ -326,7 +330,8 @@ class SpeedLimit(Attribute):
 
 
 class ForceDisturbance(Attribute):
-    """Constant generalized force on one joint, indexed as the action vector (ForceConfig).
+    """
+    Constant generalized force on one joint, indexed as the action vector (ForceConfig).
 
     Initial state: the joint is the nominal one with probability 1 - level, else uniform; the
     force is nominal_fraction * force_max[joint] moved toward Uniform(-max, max) by the level.

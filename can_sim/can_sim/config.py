@@ -1,4 +1,5 @@
-"""Frozen configuration of the CAN simulator core (one dataclass per concern).
+"""
+Frozen configuration of the CAN simulator core (one dataclass per concern).
 
 Physics constants that belong to the robot (masses, damping, actuator limits, geometry) live in
 the MJCF files under ``can_sim/models``; the dataclasses here hold what a run may tune: time
@@ -25,11 +26,14 @@ Pair = Tuple[float, float]
 
 @dataclasses.dataclass(frozen=True)
 class ObstacleConfig:
-    """Moving circular obstacle: centre(t) = c0 + A sin(2 pi t / T + phi) n.
+    """
+    Moving circular obstacle: centre(t) = c0 + A sin(2 pi t / T + phi) n.
 
     c0 lies on the segment from the robot's initial end effector to the target, at a fraction
     ``s`` of its length; n is the unit normal of that segment, so the obstacle sweeps across the
-    straight path. Instance k of n has nominal s = (k + 1) / (n + 1) and phase k * pi / n.
+    straight path. Instance k of n has nominal s = (k + 1) / (n + 1) and phase
+    pi / 2 + k * pi / n (at level 0 the first one starts beside the path and crosses it at
+    t = T / 4).
     """
 
     penalty: float = 0.3
@@ -52,7 +56,8 @@ class ObstacleConfig:
 
 @dataclasses.dataclass(frozen=True)
 class DoorConfig:
-    """Wall along x = wall_x with a doorway [opening_low, opening_high] and a timed panel.
+    """
+    Wall along x = wall_x with a doorway [opening_low, opening_high] and a timed panel.
 
     The panel closes the doorway except while ``(t - phase) mod period < open_duration``.
     The wall is put between the robot's initial footprint and the target (a fraction of the free
@@ -86,7 +91,8 @@ class DoorConfig:
 
 @dataclasses.dataclass(frozen=True)
 class SpeedLimitConfig:
-    """Time-varying speed limit L(t) = mid + amplitude * sin(2 pi t / T + phi).
+    """
+    Time-varying speed limit L(t) = mid + amplitude * sin(2 pi t / T + phi).
 
     Reward per step: -coefficient * max(v_max - L(t), 0), v_max = max_j |qdot_j|.
     """
@@ -117,7 +123,8 @@ class ForceConfig:
 
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
-    """Everything :func:`can_sim.make_env` needs beyond the task string.
+    """
+    Everything :func:`can_sim.make_env` needs beyond the task string.
 
     Robot state vectors below are in RobotState order: the robot's joints (``joint_names``),
     then, for the articulated robot, the base slide.
@@ -131,9 +138,9 @@ class EnvConfig:
     """Time limit in control steps; reaching it truncates the episode."""
     target_radius: float = 0.1
     """Radius of the target zone, m (reach succeeds when the end effector is inside)."""
-    min_start_distance: float = 0.2
+    min_start_distance: float = 0.15
     """Initial end effector and target are at least this far apart, m (resampled otherwise)."""
-    qpos_nominal: Tuple[float, ...] = (-0.2, 0.0)
+    qpos_nominal: Tuple[float, ...] = (-0.1, 0.0)
     """Initial joint positions at level 0."""
     qpos_low: Tuple[float, ...] = (-0.9, -0.9)
     """Lower bound of the initial joint positions at level 1."""
@@ -141,7 +148,7 @@ class EnvConfig:
     """Upper bound of the initial joint positions at level 1."""
     qvel_max: Tuple[float, ...] = (0.5, 0.5)
     """Initial joint velocities are drawn from [-qvel_max, qvel_max] (nominal 0)."""
-    target_nominal: Pair = (0.2, 0.0)
+    target_nominal: Pair = (0.1, 0.0)
     """Target centre at level 0, m."""
     target_low: Pair = (-0.8, -0.8)
     """Lower corner of the target sampling box, m."""
@@ -170,13 +177,13 @@ ARTICULATED_CONFIG = EnvConfig(
     substeps=4,
     episode_steps=200,
     target_radius=0.08,
-    min_start_distance=0.2,
+    min_start_distance=0.15,
     # joint_1 .. joint_4 (rad), base_slide (m)
     qpos_nominal=(0.3, 0.5, 0.5, 0.4, 0.0),
     qpos_low=(-1.3, -2.2, -2.2, -2.2, -0.8),
     qpos_high=(1.3, 2.2, 2.2, 2.2, 0.8),
     qvel_max=(0.5, 0.5, 0.5, 0.5, 0.2),
-    target_nominal=(-0.45, 0.6),
+    target_nominal=(-0.55, 0.55),
     target_low=(-1.1, 0.25),
     target_high=(1.1, 0.9),
     door=DoorConfig(thickness=0.04, opening_width=0.3, center_bounds=(0.3, 0.85)),

@@ -1,22 +1,22 @@
-"""Scripted reach controllers (no learning), for demos, videos and tests.
+"""
+Scripted reach controllers (no learning), for demos, videos and tests.
 
 Both read only the robot record, so they also run on records rebuilt from messages.
 """
 
-import numpy as np
-
 from can_sim.robots import robot_geometry
+import numpy as np
 
 
 def point_mass_reach(robot_rec, kp: float = 4.0, kd: float = 1.5) -> np.ndarray:
-    """(N, 2) PD force toward the target, clipped to the actuator limits."""
+    """Return the (N, 2) PD force toward the target, clipped to the actuator limits."""
     geom = robot_geometry('point_mass')
     a = kp * (robot_rec.target - robot_rec.end_effector) - kd * robot_rec.joint_velocities
     return np.clip(a, geom.action_low, geom.action_high)
 
 
 def articulated_reach(robot_rec, kp: float = 3.0, kd: float = 0.3) -> np.ndarray:
-    """(N, 5) Jacobian-transpose PD toward the target: [tau_1..tau_4, f_base], clipped."""
+    """Return the (N, 5) Jacobian-transpose PD action toward the target, clipped."""
     geom = robot_geometry('articulated')
     q = robot_rec.joint_positions
     theta = np.cumsum(q, axis=1)
@@ -32,5 +32,5 @@ def articulated_reach(robot_rec, kp: float = 3.0, kd: float = 0.3) -> np.ndarray
 
 
 def reach_controller(robot: str):
-    """The scripted reach controller of ``robot``."""
+    """Return the scripted reach controller of ``robot``."""
     return point_mass_reach if robot == 'point_mass' else articulated_reach

@@ -1,4 +1,5 @@
-"""Batched CAN environment: N envs of one task stepped together (docs/core_api.md).
+"""
+Batched CAN environment: N envs of one task stepped together (docs/core_api.md).
 
 Physics runs in MuJoCo through one persistent ``mujoco.rollout.Rollout`` on the calling thread:
 each control step is a rollout of ``substeps`` physics steps for all N envs at once, with the
@@ -16,16 +17,15 @@ Stepping an ended env continues its episode.
 
 from typing import Dict, NamedTuple, Optional, Union
 
-import mujoco
-from mujoco import rollout as mj_rollout
-import numpy as np
-
 from can_sim import attributes as attrs
 from can_sim.config import default_config, EnvConfig
 from can_sim.observations import observation_from_records, state_fields
 from can_sim.records import RobotRecord
 from can_sim.robots import build_model, capsules, end_effector, robot_geometry
 from can_sim.task import BASE, TaskSpec
+import mujoco
+from mujoco import rollout as mj_rollout
+import numpy as np
 
 CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
                    | mujoco.mjtState.mjSTATE_MOCAP_POS)
@@ -211,7 +211,7 @@ class BatchedEnv:
                                             self.attribute_record(i)) for i in self.instances}
 
     def robot_record(self) -> RobotRecord:
-        """RobotState fields of every env at the current step (copies)."""
+        """Return the RobotState fields of every env at the current step (copies)."""
         self._require_reset()
         k = self._kin
         return RobotRecord(
@@ -223,7 +223,7 @@ class BatchedEnv:
             target_radius=self._target_radius.copy())
 
     def attribute_record(self, instance: str):
-        """The <Kind>Record of an add-on instance; None for 'reach' (its state is in RobotRecord)."""
+        """Return the <Kind>Record of an add-on instance (None for 'reach': see RobotRecord)."""
         self._require_reset()
         if self.spec.kind_of(instance) == BASE:
             return None

@@ -1,4 +1,5 @@
-"""Exact, vectorised planar geometry used for contacts and clearances.
+"""
+Exact, vectorised planar geometry used for contacts and clearances.
 
 The robot is a set of capsules (a segment with a radius; the point mass is a capsule of zero
 length), obstacles are circles and door pieces are axis-aligned rectangles. Every function
@@ -55,7 +56,8 @@ def segment_intersects_rect(a: np.ndarray, b: np.ndarray, lo: np.ndarray,
 
 def segment_rect_distance(a: np.ndarray, b: np.ndarray, lo: np.ndarray,
                           hi: np.ndarray) -> np.ndarray:
-    """Distance between segments ``[a, b]`` and rectangles ``[lo, hi]`` (0 when they meet).
+    """
+    Distance between segments ``[a, b]`` and rectangles ``[lo, hi]`` (0 when they meet).
 
     Two disjoint convex sets in the plane are closest at a vertex of one of them, so the
     distance is the least of the endpoint-to-rectangle and corner-to-segment distances.
@@ -70,7 +72,8 @@ def segment_rect_distance(a: np.ndarray, b: np.ndarray, lo: np.ndarray,
 def door_distance(a: np.ndarray, b: np.ndarray, wall_x: np.ndarray, thickness,
                   low: np.ndarray, high: np.ndarray, is_open: np.ndarray,
                   half_length: float = DOOR_HALF_LENGTH) -> np.ndarray:
-    """Least distance from robot segments (N, S, 2) to a door's blocking boxes, (N, S).
+    """
+    Least distance from robot segments (N, S, 2) to a door's blocking boxes, (N, S).
 
     The door is the lower wall [low - 2 half_length, low], the upper wall
     [high, high + 2 half_length] and, while closed, the panel [low, high] (all in y), each

@@ -1,4 +1,5 @@
-"""Minimal state vectors S_i as pure functions of records (docs/core_api.md).
+"""
+Minimal state vectors S_i as pure functions of records (docs/core_api.md).
 
 S_i = robot features + the features of attribute i. The base S_0 (``'reach'``) adds the target;
 no add-on S_i contains the target. Columns (units m, rad, s, per second):
@@ -25,11 +26,10 @@ messages (``Record.from_single``) gets S_i bit for bit.
 
 from typing import Optional, Tuple
 
-import numpy as np
-
 from can_sim import geometry
 from can_sim.robots import capsules, robot_geometry
 from can_sim.task import BASE
+import numpy as np
 
 _KIND_FIELDS = {
     BASE: ('target_x', 'target_y', 'target_dx', 'target_dy'),
@@ -39,6 +39,7 @@ _KIND_FIELDS = {
              'door_time_to_change', 'door_clearance'),
     'speed_limit': ('limit', 'v_max', 'limit_margin'),
 }
+
 
 def robot_fields(robot: str) -> Tuple[str, ...]:
     """Column names of the robot part of every S_i."""
@@ -72,7 +73,8 @@ def robot_features(robot_rec) -> np.ndarray:
 
 def observation_from_records(kind: str, robot_rec, attr_rec: Optional[object] = None
                              ) -> np.ndarray:
-    """S_i (N, d_i) of an attribute of ``kind`` from the robot record and its own record.
+    """
+    S_i (N, d_i) of an attribute of ``kind`` from the robot record and its own record.
 
     ``kind`` is 'reach' (``attr_rec`` unused: the target is in the robot record), 'obstacle',
     'door', 'speed_limit' or 'force'. Columns are :func:`state_fields` (kind, robot).

@@ -1,4 +1,5 @@
-"""Typed records of the simulator state, one field per can_msgs message field.
+"""
+Typed records of the simulator state, one field per can_msgs message field.
 
 Each record is a frozen dataclass of arrays with a leading env dimension N (N = 1 for one env).
 Field names are those of the message (RobotState, ObstacleState, DoorState, SpeedLimitState,
@@ -42,7 +43,7 @@ class _Record:
 
     @classmethod
     def from_single(cls, **fields: Any) -> '_Record':
-        """Build an N = 1 record from one message's fields (extra keys such as stamp_ns ignored)."""
+        """Build an N = 1 record from one message's fields (extra keys, e.g. stamp_ns, ignored)."""
         kwargs = {}
         for f in dataclasses.fields(cls):
             value = fields[f.name]
@@ -125,7 +126,7 @@ class DoorRecord(_Record):
     thickness: np.ndarray
     opening_low: np.ndarray
     opening_high: np.ndarray
-    open: np.ndarray
+    open: np.ndarray  # noqa: A003 - DoorState.open
     """(N,) bool."""
     time_to_change: np.ndarray
     period: np.ndarray

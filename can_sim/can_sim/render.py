@@ -1,9 +1,10 @@
-"""Offscreen rendering of episodes: a video (MP4 or GIF) and a PNG trajectory plot.
+"""
+Offscreen rendering of episodes: a video (MP4 or GIF) and a PNG trajectory plot.
 
 Frames come from MuJoCo's offscreen renderer (top camera) when an OpenGL backend is available;
 MuJoCo reads ``MUJOCO_GL`` when it is first imported, so set ``MUJOCO_GL=egl`` (GPU or Mesa EGL,
 works here) or ``MUJOCO_GL=osmesa`` before importing can_sim. Without any GL backend the
-renderer falls back to frames drawn by matplotlib (Agg) from the records: same scene, flat
+renderer falls back to frames drawn by matplotlib (Agg canvas) from the records: same scene, flat
 shapes. ``backend='matplotlib'`` forces the fallback.
 
 Command line (scripted reach controller)::
@@ -15,17 +16,15 @@ import argparse
 import os
 from typing import Callable, List, Optional
 
-import matplotlib
-matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402,I100
-from matplotlib.patches import Circle, Rectangle  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from can_sim.controllers import reach_controller  # noqa: E402
-from can_sim.env import BatchedEnv, make_env  # noqa: E402
-from can_sim.geometry import DOOR_HALF_LENGTH  # noqa: E402
-from can_sim.robots import build_model, capsules  # noqa: E402
+from can_sim.controllers import reach_controller
+from can_sim.env import BatchedEnv, make_env
+from can_sim.geometry import DOOR_HALF_LENGTH
+from can_sim.robots import build_model, capsules
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Rectangle
+import mujoco
+import numpy as np
 
 ARENA = {'point_mass': ((-1.1, 1.1), (-1.1, 1.1)), 'articulated': ((-1.7, 1.7), (-0.4, 1.4))}
 """Plot limits (x, y) of each robot's world, m."""
@@ -54,7 +53,7 @@ class FrameRenderer:
                     raise RuntimeError(f'MuJoCo offscreen rendering unavailable: {exc}') from exc
 
     def render(self, i: int = 0) -> np.ndarray:
-        """The current frame of env ``i``."""
+        """Render the current frame of env ``i``."""
         if self.backend == 'mujoco':
             return self._render_mujoco(i)
         return render_matplotlib(self.env, i, self.width, self.height)
@@ -108,21 +107,21 @@ def _draw_scene(ax, env: BatchedEnv, i: int) -> None:
 
 def render_matplotlib(env: BatchedEnv, i: int = 0, width: int = 480, height: int = 480
                       ) -> np.ndarray:
-    """Fallback frame drawn with matplotlib from the records, (H, W, 3) uint8."""
+    """Draw the fallback frame of env ``i`` with matplotlib from the records, (H, W, 3) uint8."""
     dpi = 100
-    fig = plt.figure(figsize=(width / dpi, height / dpi), dpi=dpi)
+    fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
+    canvas = FigureCanvasAgg(fig)
     ax = fig.add_axes([0.08, 0.06, 0.9, 0.88])
     _draw_scene(ax, env, i)
-    fig.canvas.draw()
-    frame = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
-    plt.close(fig)
-    return frame
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
 def run_episode(env: BatchedEnv, policy: Optional[Callable] = None, seed: Optional[int] = 0,
                 random_level: float = 1.0, renderer: Optional[FrameRenderer] = None,
                 env_index: int = 0, frame_every: int = 1):
-    """Run one episode of env ``env_index`` (all envs step); return (trajectory, frames).
+    """
+    Run one episode of env ``env_index`` (all envs step); return (trajectory, frames).
 
     ``policy(env) -> (N, action_dim)`` defaults to the scripted reach controller. The
     trajectory is a dict of per-step arrays: end_effector, target, obstacle centres, reward.
@@ -164,7 +163,9 @@ def save_video(frames: List[np.ndarray], path: str, fps: int = 50) -> str:
 
 def save_trajectory_plot(env: BatchedEnv, trajectory, path: str, env_index: int = 0) -> str:
     """PNG of the end effector's path over the final scene (obstacle paths dotted)."""
-    fig, ax = plt.subplots(figsize=(5, 5), dpi=100)
+    fig = Figure(figsize=(5, 5), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
     _draw_scene(ax, env, env_index)
     p = trajectory['end_effector']
     ax.plot(p[:, 0], p[:, 1], '-', color='tab:orange', lw=1.5, label='end effector')
@@ -176,7 +177,6 @@ def save_trajectory_plot(env: BatchedEnv, trajectory, path: str, env_index: int 
     ax.set_xlabel('x [m]')
     ax.set_ylabel('y [m]')
     fig.savefig(path)
-    plt.close(fig)
     return path
 
 

@@ -1,4 +1,5 @@
-"""Robot models: MJCF loading, attribute bodies, named accessors and planar kinematics.
+"""
+Robot models: MJCF loading, attribute bodies, named accessors and planar kinematics.
 
 =============  =====================================  ========================================
 quantity       point_mass                             articulated
@@ -13,6 +14,10 @@ control step   0.02 s                                 0.02 s
 arena          [-1, 1]^2 m (joint ranges)             rail x in [-1, 1] m, reach 1 m
 target radius  0.1 m                                  0.08 m
 episode        150 steps (3 s)                        200 steps (4 s)
+level 0 start  mass (-0.1, 0), target (0.1, 0)        q = (0.3, 0.5, 0.5, 0.4), base 0,
+                                                      target (-0.55, 0.55) (0.22 m from tip)
+level 1 range  mass [-0.9, 0.9]^2, v +-0.5 m/s,       q_1 +-1.3, q_2..4 +-2.2 rad, base +-0.8 m,
+               target [-0.8, 0.8]^2                   target x [-1.1, 1.1], y [0.25, 0.9]
 =============  =====================================  ========================================
 
 Actions are clipped to the actuator ranges (``ctrlrange``) before they are integrated. Both
@@ -32,12 +37,11 @@ import functools
 import os
 from typing import Tuple
 
-import mujoco
-import numpy as np
-
 from can_sim.config import EnvConfig
 from can_sim.geometry import DOOR_HALF_LENGTH
 from can_sim.task import TaskSpec
+import mujoco
+import numpy as np
 
 MODELS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'models')
 """Directory of the MJCF files."""
@@ -114,10 +118,12 @@ def robot_geometry(robot: str) -> RobotGeometry:
 
 def capsules(geom: RobotGeometry, joint_positions: np.ndarray,
              base_position: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    """End points ``(a, b)``, each (N, S, 2), of the robot's capsules (radii in ``geom``).
+    """
+    Return the end points ``(a, b)``, each (N, S, 2), of the robot's capsules.
 
-    Articulated: the base capsule, then link i from joint i to joint i + 1 (the last ends at
-    the tip). Link i points along (-sin theta_i, cos theta_i), theta_i = q_1 + ... + q_i.
+    Radii are ``geom.capsule_radii``. Articulated: the base capsule, then link i from joint i
+    to joint i + 1 (the last ends at the tip). Link i points along (-sin theta_i, cos theta_i),
+    theta_i = q_1 + ... + q_i.
     """
     if not geom.has_base:
         p = joint_positions[:, None, :]
@@ -137,7 +143,7 @@ def capsules(geom: RobotGeometry, joint_positions: np.ndarray,
 
 def end_effector(geom: RobotGeometry, joint_positions: np.ndarray,
                  base_position: np.ndarray) -> np.ndarray:
-    """(N, 2) world position of the tip site (the mass's centre for the point mass)."""
+    """Return the (N, 2) world position of the tip site (the point mass: its centre)."""
     if not geom.has_base:
         return joint_positions.copy()
     theta = np.cumsum(joint_positions, axis=1)

@@ -2,10 +2,9 @@
 
 from typing import Dict, NamedTuple, Optional
 
-import numpy as np
-
 from can_sim.config import EnvConfig
 from can_sim.env import make_env
+import numpy as np
 
 
 class SingleStepResult(NamedTuple):
@@ -23,7 +22,8 @@ class SingleStepResult(NamedTuple):
 
 
 class SingleEnv:
-    """A :class:`can_sim.BatchedEnv` with num_envs = 1 and unbatched inputs and outputs.
+    """
+    A :class:`can_sim.BatchedEnv` with num_envs = 1 and unbatched inputs and outputs.
 
     ``batched`` is the underlying env: its records (N = 1) are what a node publishes.
     """

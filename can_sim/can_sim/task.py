@@ -15,7 +15,8 @@ BASE = 'reach'
 
 @dataclasses.dataclass(frozen=True)
 class TaskSpec:
-    """A parsed task: the robot, the add-on kinds in task order, and the instance names.
+    """
+    A parsed task: the robot, the add-on kinds in task order, and the instance names.
 
     Instances are ``<kind>_<k>`` with k counting from 0 per kind in task order; the base
     instance is ``'reach'``. ``str(spec)`` gives back the task string.

@@ -1,4 +1,5 @@
-"""Make ``import can_sim`` give the package can_sim/can_sim, not the folder can_sim/.
+"""
+Make ``import can_sim`` give the package can_sim/can_sim, not the folder can_sim/.
 
 With ``--import-mode=importlib`` (pytest.ini) pytest names this file ``can_sim.test.conftest``
 and, to import it, creates a parent module ``can_sim`` from the repository folder can_sim/

@@ -4,11 +4,10 @@ import dataclasses
 import os
 import re
 
-import numpy as np
-import pytest
-
 import can_sim
 from can_sim import records
+import numpy as np
+import pytest
 
 N = 4
 STEPS = 30
@@ -24,7 +23,7 @@ TASKS = (
 
 
 def random_actions(env, steps, seed=0):
-    """(steps, N, action_dim) uniform actions slightly beyond the actuator limits."""
+    """Draw (steps, N, action_dim) uniform actions slightly beyond the actuator limits."""
     rng = np.random.default_rng(seed)
     return rng.uniform(1.2 * env.action_low, 1.2 * env.action_high,
                        (steps, env.num_envs, env.action_dim))

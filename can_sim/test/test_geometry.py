@@ -1,8 +1,7 @@
 """Closed-form checks of the planar geometry."""
 
-import numpy as np
-
 from can_sim import geometry
+import numpy as np
 
 
 def test_point_segment_distance():
@@ -24,7 +23,7 @@ def test_segment_rect_distance_and_intersection():
     a = np.array([[-1.0, 0.5], [-1.0, 2.0], [2.0, 3.0], [0.2, 0.2], [-1.0, -1.0]])
     b = np.array([[3.0, 0.5], [2.0, 2.0], [3.0, 2.0], [0.3, 0.3], [-1.0, 3.0]])
     np.testing.assert_allclose(geometry.segment_rect_distance(a, b, lo, hi),
-                               [0.0, 1.0, np.sqrt(2.0), 0.0, 1.0])
+                               [0.0, 1.0, 3.0 / np.sqrt(2.0), 0.0, 1.0])
     np.testing.assert_array_equal(geometry.segment_intersects_rect(a, b, lo, hi),
                                   [True, False, False, True, False])
 

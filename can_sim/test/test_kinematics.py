@@ -1,10 +1,9 @@
 """The numpy kinematics agree with MuJoCo's, read through named accessors."""
 
-import mujoco
-import numpy as np
-
 from can_sim import make_env
 from can_sim.robots import capsules, end_effector, robot_geometry
+import mujoco
+import numpy as np
 
 
 def test_articulated_kinematics_match_mujoco():

@@ -1,8 +1,7 @@
 """TaskSpec parsing and instance naming."""
 
-import pytest
-
 from can_sim import TaskSpec
+import pytest
 
 
 def test_parse_names_instances_per_kind_in_task_order():

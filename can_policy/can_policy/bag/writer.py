@@ -164,13 +164,17 @@ class BagWriter:
         number where known.
         """
         self._check_open()
+        assert self._stream is not None
         entry = self._topics.get(topic)
         if entry is None:
             raise TopicError(f'topic {topic} was not added to the bag')
+        written = self._stream.tell()
         self._mcap.add_message(
             channel_id=entry.channel_id, log_time=int(log_time_ns), data=bytes(data),
             publish_time=int(log_time_ns if publish_time_ns is None else publish_time_ns),
             sequence=int(sequence) & 0xFFFFFFFF)
+        if self._stream.tell() != written:  # a full chunk went out: hand it to the OS now
+            self._stream.flush()
         entry.count += 1
         self._count += 1
         self._start_ns = min(self._start_ns, int(log_time_ns))

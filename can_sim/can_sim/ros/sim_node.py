@@ -250,7 +250,9 @@ class SimNode(Node):
         key = reason.split(':')[0] if 'not finite' in reason else reason.split(',')[0]
         self.rejections[key] = self.rejections.get(key, 0) + 1
         self.last_rejection = reason
-        self.get_logger().warning(f'rejected action: {reason}', throttle_duration_sec=1.0)
+        # The first few are all logged; after that at most one a second.
+        throttle = 1.0 if self.counters['rejected'] > 10 else 0.0
+        self.get_logger().warning(f'rejected action: {reason}', throttle_duration_sec=throttle)
 
     def on_deadline_check(self) -> None:
         """Lockstep: apply the fallback when the awaited action is late."""

@@ -1,0 +1,107 @@
+"""Training runs: determinism, artifacts, resume, attribute modules, and learning progress."""
+
+import csv
+
+from can_policy.config import TrainConfig
+from can_policy.modules import load_critic, load_module
+from can_policy.train import main as train_main
+from can_policy.trainer import train
+import pytest
+import torch
+
+TINY = {'num_envs': 4, 'num_steps': 32, 'minibatch_size': 64, 'num_epochs': 2,
+        'total_env_steps': 256, 'progress': False, 'plot': False, 'tensorboard': False,
+        'checkpoint_every': 1}
+
+
+def _tensors(module):
+    return {k: v.clone() for k, v in module.state_dict().items()}
+
+
+def test_same_seed_trains_to_same_weights(tmp_path, fake_env_factory):
+    weights = []
+    for run in ('a', 'b'):
+        config = TrainConfig(out_dir=str(tmp_path), run_name=run, seed=3, **TINY)
+        result = train(config, env_factory=fake_env_factory)
+        weights.append(_tensors(load_module(result.module_path)))
+    assert weights[0].keys() == weights[1].keys()
+    for name in weights[0]:
+        torch.testing.assert_close(weights[0][name], weights[1][name], rtol=0, atol=0)
+    other = TrainConfig(out_dir=str(tmp_path), run_name='c', seed=4, **TINY)
+    different = _tensors(load_module(train(other, env_factory=fake_env_factory).module_path))
+    assert not torch.equal(different['net.0.weight'], weights[0]['net.0.weight'])
+
+
+def test_run_writes_log_checkpoint_and_plot(tmp_path, fake_env_factory):
+    config = TrainConfig(out_dir=str(tmp_path), run_name='r', **{**TINY, 'plot': True})
+    result = train(config, env_factory=fake_env_factory)
+    assert result.iterations == 2 and result.env_steps == 256
+    with open(result.run_dir / 'progress.csv') as stream:
+        rows = list(csv.DictReader(stream))
+    assert [int(r['iteration']) for r in rows] == [0, 1]
+    assert {'random_level', 'episode_reward', 'steps_per_second'} <= set(rows[0])
+    assert (result.run_dir / 'training.png').stat().st_size > 0
+    assert load_critic(result.module_path) is not None
+
+
+def test_resume_continues_from_last_state(tmp_path, fake_env_factory):
+    first = TrainConfig(out_dir=str(tmp_path), run_name='r', **TINY)
+    train(first, env_factory=fake_env_factory)
+    longer = TrainConfig(out_dir=str(tmp_path), run_name='r', **{**TINY, 'total_env_steps': 512})
+    result = train(longer, resume=True, env_factory=fake_env_factory)
+    assert [h.iteration for h in result.history] == [0, 1, 2, 3]
+    assert result.env_steps == 512
+    with open(result.run_dir / 'progress.csv') as stream:
+        assert [int(r['iteration']) for r in csv.DictReader(stream)] == [0, 1, 2, 3]
+
+
+def test_attribute_module_on_frozen_base(tmp_path, fake_env_factory):
+    base_cfg = TrainConfig(out_dir=str(tmp_path), run_name='base', **TINY)
+    base = train(base_cfg, env_factory=fake_env_factory)
+    before = _tensors(load_module(base.module_path))
+    cfg = TrainConfig(task='point_mass:reach+obstacle', upstream=(str(base.module_path),),
+                      out_dir=str(tmp_path), run_name='obst', weight_ramp_iterations=4,
+                      **TINY)
+    result = train(cfg, env_factory=fake_env_factory)
+    module = load_module(result.module_path)
+    assert module.spec.kind == 'obstacle' and module.spec.is_attribute
+    assert [h.weight for h in result.history] == [pytest.approx(0.1), pytest.approx(0.325)]
+    assert float(module.weight) == pytest.approx(0.325)
+    after = _tensors(load_module(base.module_path))
+    for name in before:
+        torch.testing.assert_close(before[name], after[name], rtol=0, atol=0)
+
+
+def test_attribute_training_needs_every_instance_served(tmp_path, fake_env_factory):
+    cfg = TrainConfig(task='point_mass:reach+obstacle', out_dir=str(tmp_path), **TINY)
+    with pytest.raises(ValueError, match='served by no module'):
+        train(cfg, env_factory=fake_env_factory)
+
+
+def test_console_rejects_bad_config(capsys):
+    assert train_main(['--num-envs', '0']) == 2
+    assert 'num_envs must be positive' in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_short_run_improves_reach_at_low_level(tmp_path):
+    can_sim = pytest.importorskip('can_sim')
+    from can_policy.evaluate import evaluate
+    from can_policy.modules import Cascade
+    level = 0.05
+    config = TrainConfig(task='point_mass:reach', total_env_steps=40_960, num_envs=32,
+                         num_steps=64, learning_rate=3e-4, curriculum='none',
+                         terminal_random_level=level, out_dir=str(tmp_path), run_name='pm',
+                         progress=False, plot=False, tensorboard=False, seed=0)
+    torch.manual_seed(0)
+    result = train(config)
+    trained = load_module(result.module_path)
+    untrained = train(TrainConfig(**{**config.__dict__, 'total_env_steps': 1,
+                                     'num_envs': 1, 'num_steps': 256, 'run_name': 'u'}))
+    scores = []
+    for path in (untrained.module_path, result.module_path):
+        cascade = Cascade([(load_module(path), 'reach')])
+        scores.append(evaluate(cascade, can_sim.make_env, 'point_mass:reach', episodes=64,
+                               random_level=level, seed=1).success_rate)
+    assert trained.spec.robot == 'point_mass'
+    assert scores[1] >= scores[0] + 0.3, scores

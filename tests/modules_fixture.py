@@ -1,0 +1,26 @@
+"""Checkpoints with random (untrained) weights, to test plumbing without training."""
+
+import pathlib
+
+from can_policy.modules import module_from_spec, save_module
+from can_policy.spec import ModuleSpec, ROLE_ATTRIBUTE, ROLE_BASE
+from can_sim.observations import state_fields
+from can_sim.robots import robot_geometry
+import torch
+
+
+def random_module(folder: pathlib.Path, robot: str, kind: str, seed: int,
+                  name: str = '') -> pathlib.Path:
+    """Write a checkpoint of a module with non-trivial random weights; return its stem."""
+    role = ROLE_BASE if kind == 'reach' else ROLE_ATTRIBUTE
+    spec = ModuleSpec(name=name or f'{robot}_{kind}_random', role=role, robot=robot, kind=kind,
+                      state_fields=state_fields(kind, robot),
+                      action_dim=robot_geometry(robot).action_dim)
+    torch.manual_seed(seed)
+    module = module_from_spec(spec)
+    with torch.no_grad():
+        for param in module.parameters():
+            param.add_(0.3 * torch.randn_like(param))
+        if spec.is_attribute:
+            module.weight.fill_(0.5)
+    return save_module(module, folder / spec.name)

@@ -1,0 +1,121 @@
+"""The cascade as a chain of topics: sim_node + attribute_node processes = in-process cascade."""
+
+import signal
+
+from can_msgs.msg import Action
+from can_policy.inference import load_numpy_module, NumpyCascade
+from can_sim.env import make_env
+from modules_fixture import random_module
+import numpy as np
+import pytest
+import rosproc
+from scripted import PrivateGraph, QOS
+
+pytestmark = pytest.mark.ros
+
+NS = '/chain'
+
+
+def _module_node(path, instance, action_in, action_out, *extra):
+    args = ['-r', f'__ns:={NS}', '-r', f'__node:={instance}_module', '-p', f'module:={path}',
+            '-p', f'instance:={instance}', '-r', f'action_out:={action_out}']
+    if action_in:
+        args += ['-r', f'action_in:={action_in}']
+    return rosproc.start('can_policy', 'attribute_node', *args, *extra)
+
+
+def _run_chain(tmp_path, task, kinds, seed=3, steps=25):
+    """Start sim_node and one attribute_node per stage; return (sim stderr, actions, states)."""
+    robot = task.split(':')[0]
+    paths = [random_module(tmp_path, robot, 'reach', seed=1)]
+    instances = ['reach']
+    counts = {}
+    for k, kind in enumerate(kinds):
+        index = counts.get(kind, 0)
+        counts[kind] = index + 1
+        instances.append(f'{kind}_{index}')
+        if kind not in [p.name.split('_random')[0].split(f'{robot}_')[1] for p in paths[1:]]:
+            paths.append(random_module(tmp_path, robot, kind, seed=10 + k))
+        else:
+            paths.append(next(p for p in paths[1:] if f'_{kind}_' in p.name))
+    topics = [f'{NS}/{inst}/action' for inst in instances]
+    topics[-1] = f'{NS}/action'
+    procs = []
+    graph = PrivateGraph()
+    try:
+        node = graph.add(rclpy_node(graph))
+        seen = {t: [] for t in topics}
+        for t in topics:
+            node.create_subscription(Action, t, seen[t].append, QOS)
+        for i, (path, inst) in enumerate(zip(paths, instances)):
+            procs.append(_module_node(path, inst, topics[i - 1] if i else '', topics[i]))
+        # The probe must see every stage's output from step 0: wait until each is matched.
+        assert graph.spin_until(lambda: all(node.count_publishers(t) >= 1 for t in topics),
+                                timeout=60)
+        graph.spin_until(lambda: False, timeout=1.0)
+        sim = rosproc.start('can_sim', 'sim_node', '-r', f'__ns:={NS}', '-p', f'task:={task}',
+                            '-p', f'seed:={seed}', '-p', 'mode:=lockstep', '-p',
+                            'max_episodes:=1', '-p', f'episode_steps:={steps}',
+                            '-p', f'min_subscribers:={len(instances)}', '-p', 'start_delay:=1.0')
+        procs.append(sim)
+        assert graph.spin_until(lambda: sim.poll() is not None, timeout=120), 'sim did not end'
+        graph.spin_until(lambda: False, timeout=0.3)
+        _, _, err = rosproc.finish(sim, timeout=10)
+        assert sim.returncode == 0, err
+        return err, paths, instances, seen, topics
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for proc in procs:
+            rosproc.finish(proc, timeout=10)
+        graph.close()
+
+
+def rclpy_node(graph):
+    """Return a plain node on the graph's context."""
+    import rclpy
+    return rclpy.create_node('chain_probe', context=graph.context)
+
+
+def _replay_in_process(task, paths, instances, seed, n_steps):
+    env = make_env(task, num_envs=1)
+    env.reset(seed=seed, random_level=1.0)
+    cascade = NumpyCascade([(load_numpy_module(str(p)), inst)
+                            for p, inst in zip(paths, instances)])
+    outputs = []
+    for _ in range(n_steps):
+        out = cascade.act({inst: env.observe(inst)[0] for inst in instances})
+        outputs.append(out)
+        result = env.step(out.action[None, :])
+        if result.terminated[0] or result.truncated[0]:
+            break
+    return outputs
+
+
+@pytest.mark.parametrize('task, kinds', [
+    ('point_mass:reach+obstacle', ['obstacle']),
+    ('point_mass:reach+obstacle+door+speed_limit+force',
+     ['obstacle', 'door', 'speed_limit', 'force']),
+])
+def test_lockstep_chain_equals_the_in_process_cascade(tmp_path, task, kinds):
+    err, paths, instances, seen, topics = _run_chain(tmp_path, task, kinds)
+    assert 'fallbacks=0 rejected=0' in err, err
+    final = seen[topics[-1]]
+    assert len(final) == 25
+    reference = _replay_in_process(task, paths, instances, seed=3, n_steps=len(final))
+    assert len(reference) == len(final)
+    for step, (msg, ref) in enumerate(zip(final, reference)):
+        assert msg.step == step
+        np.testing.assert_allclose(msg.action, ref.action, rtol=0, atol=1e-6)
+        for depth, topic in enumerate(topics):
+            stage_msg = seen[topic][step]
+            stage = ref.stages[depth]
+            assert stage_msg.depth == depth and stage_msg.module == stage.module
+            np.testing.assert_allclose(stage_msg.action, stage.action, rtol=0, atol=1e-6)
+            np.testing.assert_allclose(stage_msg.compensation, stage.compensation,
+                                       rtol=0, atol=1e-6)
+            assert stage_msg.weight == pytest.approx(stage.weight)
+    # The attribute modules changed the action: the chain is not just the base.
+    assert any(np.abs(np.asarray(m.action) - np.asarray(b.action)).max() > 1e-3
+               for m, b in zip(final, seen[topics[0]]))
