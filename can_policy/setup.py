@@ -26,6 +26,7 @@ setup(
     entry_points={
         'console_scripts': [
             'attribute_node = can_policy.ros.attribute_node:main',
+            'compose_up = can_policy.launch.compose_launcher:main',
             'evaluate = can_policy.evaluate:main',
             'player = can_policy.ros.player_node:main',
             'recorder = can_policy.ros.recorder_node:main',

@@ -1,4 +1,4 @@
-"""attribute_node alone: parameters checked at start, malformed input dropped, live re-subscribe."""
+"""attribute_node alone: start-time parameter checks, malformed input dropped, re-subscribe."""
 
 import math
 import signal
@@ -91,13 +91,18 @@ def test_malformed_upstream_is_dropped_and_action_in_can_move(tmp_path):
             parameters=[Parameter(name='action_in', value=value)]))
         assert graph.spin_until(future.done, timeout=20)
         assert future.result().results[0].successful
-        assert graph.spin_until(lambda: pubs['/an/up_b'].get_subscription_count() == 1
-                                and pubs['/an/up_a'].get_subscription_count() == 0, timeout=20)
-        send(3, [0.1, 0.1], topic='/an/up_a')
-        send(4, [0.2, 0.2], topic='/an/up_b')
+        # Make before break: the new subscription is matched while the old one still is.
+        assert graph.spin_until(lambda: pubs['/an/up_b'].get_subscription_count() == 1,
+                                timeout=20)
+        assert pubs['/an/up_a'].get_subscription_count() == 1
+        send(3, [0.2, 0.2], topic='/an/up_b')
         assert graph.spin_until(lambda: len(outs) >= 2, timeout=20)
+        # The first message on the new topic drops the old subscription.
+        assert graph.spin_until(lambda: pubs['/an/up_a'].get_subscription_count() == 0,
+                                timeout=20)
+        send(4, [0.1, 0.1], topic='/an/up_a')
         graph.spin_until(lambda: False, timeout=0.5)
-        assert [m.step for m in outs] == [2, 4]
+        assert [m.step for m in outs] == [2, 3]
     finally:
         proc.send_signal(signal.SIGINT)
         code, _, err = rosproc.finish(proc, timeout=20)

@@ -9,7 +9,7 @@
 # Units: metres, seconds. Invariants: opening_low < opening_high; 0 < open_duration < period;
 # 0 < time_to_change <= period.
 
-string instance             # attribute instance name, e.g. 'door'
+string instance             # attribute instance name, e.g. 'door_0'
 uint32 episode              # as RobotState.episode
 uint64 step                 # as RobotState.step: pairs this message with that step
 int64 stamp_ns              # wall-clock time of publication, ns since the Unix epoch

@@ -5,7 +5,7 @@
 #
 # Units: N on slide joints, N*m on hinges. Invariants: joint_index < number of joints; finite.
 
-string instance             # attribute instance name, e.g. 'force'
+string instance             # attribute instance name, e.g. 'force_0'
 uint32 episode              # as RobotState.episode
 uint64 step                 # as RobotState.step: pairs this message with that step
 int64 stamp_ns              # wall-clock time of publication, ns since the Unix epoch

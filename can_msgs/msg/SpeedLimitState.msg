@@ -6,7 +6,7 @@
 #
 # Units: m/s or rad/s, as the joints they bound. Invariants: limit > 0; finite.
 
-string instance             # attribute instance name, e.g. 'speed_limit'
+string instance             # attribute instance name, e.g. 'speed_limit_0'
 uint32 episode              # as RobotState.episode
 uint64 step                 # as RobotState.step: pairs this message with that step
 int64 stamp_ns              # wall-clock time of publication, ns since the Unix epoch

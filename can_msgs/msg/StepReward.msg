@@ -6,7 +6,7 @@
 # Invariants:
 # - len(terms) == len(rewards); total == sum(rewards)
 # - terms[0] == 'reach' (the base attribute), then one term per add-on attribute instance,
-#   named by the instance ('obstacle_0', 'door', 'speed_limit', 'force', ...)
+#   named by the instance ('obstacle_0', 'obstacle_1', 'door_0', 'speed_limit_0', 'force_0')
 # - terminated and truncated are never both true; success implies terminated
 # - 0 <= random_level <= 1
 

@@ -14,6 +14,9 @@ from typing import Any, Mapping, NamedTuple, Optional, Tuple
 CURRICULUM_MODES = ('random_level', 'reverse', 'none')
 """Curriculum modes: the paper's Algorithm 1, the reverse-curriculum baseline, none."""
 
+UPDATE_BACKENDS = ('numpy', 'torch')
+"""PPO update backends: hand-derived numpy gradients (default), torch autograd (reference)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
@@ -74,6 +77,12 @@ class TrainConfig:
     """Normalize advantages to zero mean, unit std within each minibatch."""
     target_kl: Optional[float] = None
     """Stop the epochs of an iteration early once the approximate KL exceeds this. None: off."""
+    update_backend: str = 'numpy'
+    """'numpy': the PPO update with hand-derived gradients and Adam on flat numpy arrays, and
+    the rollout's policy forward in numpy (:mod:`can_policy.fast_update`; several times faster
+    on these small networks). 'torch': the autograd reference (:func:`can_policy.ppo.ppo_update`).
+    Both compute the same losses, gradients and Adam steps (to float32 rounding) and draw the
+    same random numbers; checkpoints and training states are interchangeable."""
 
     # --- networks ---------------------------------------------------------------------------
     hidden_sizes: Tuple[int, ...] = (64, 64)
@@ -148,6 +157,9 @@ class TrainConfig:
 
     def __post_init__(self):
         """Check the fields that would fail late or silently."""
+        if self.update_backend not in UPDATE_BACKENDS:
+            raise ValueError(
+                f'update_backend must be one of {UPDATE_BACKENDS}, got {self.update_backend!r}')
         if self.curriculum not in CURRICULUM_MODES:
             raise ValueError(
                 f'curriculum must be one of {CURRICULUM_MODES}, got {self.curriculum!r}')

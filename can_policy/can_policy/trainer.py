@@ -32,6 +32,9 @@ from can_policy import __version__
 from can_policy import checkpoint as ckpt
 from can_policy.config import config_to_dict, derive_sizes, Sizes, TrainConfig
 from can_policy.curriculum import make_curriculum
+from can_policy.fast_update import (
+    gaussian_log_prob, make_fast_update, numpy_ppo_update, NumpyPolicy, NumpyValue,
+    upstream_mean_action)
 from can_policy.modules import (
     AttributeModule, BaseModule, Cascade, GaussianModule, load_module, save_module,
     ValueNetwork, weight_schedule)
@@ -175,6 +178,71 @@ def _build(config: TrainConfig, env) -> _Setup:
     reward_terms = (terms.index(BASE_KIND),) + (
         (terms.index(instance),) if instance != BASE_KIND else ())
     return _Setup(upstream, instance, module, critic, instances, reward_terms)
+
+
+class _TorchRollout:
+    """The rollout's policy and critic evaluations with the torch modules (reference path)."""
+
+    def __init__(self, setup: _Setup):
+        self.setup = setup
+        self.std = setup.module.std().detach()
+
+    @torch.no_grad()
+    def upstream_action(self, obs) -> np.ndarray:
+        return self.setup.upstream.mean_action(
+            {inst: torch.from_numpy(obs[inst]).float()
+             for inst in self.setup.upstream.instances}).numpy()
+
+    @torch.no_grad()
+    def sample(self, x_raw: np.ndarray, generator: torch.Generator):
+        module = self.setup.module
+        x_norm = module.normalizer(torch.from_numpy(x_raw).float())
+        mean = module.mean_from_normalized(x_norm)
+        y = mean + self.std * torch.randn(mean.shape, generator=generator)
+        return x_norm.numpy(), y.numpy()
+
+    @torch.no_grad()
+    def critic_inputs(self, raw: np.ndarray) -> np.ndarray:
+        return self.setup.critic.normalizer(torch.from_numpy(raw).float()).numpy()
+
+    @torch.no_grad()
+    def values(self, x_norm: np.ndarray) -> np.ndarray:
+        return self.setup.critic(torch.from_numpy(x_norm)).numpy()
+
+    @torch.no_grad()
+    def log_probs(self, x_norm: np.ndarray, y: np.ndarray) -> np.ndarray:
+        _, log_prob = self.setup.module.log_prob_from_normalized(
+            torch.from_numpy(x_norm), torch.from_numpy(y))
+        return log_prob.numpy()
+
+
+class _NumpyRollout:
+    """The same evaluations in float32 numpy (the fast backend; same expressions and noise)."""
+
+    def __init__(self, setup: _Setup, upstream):
+        self.actor = NumpyPolicy(setup.module)
+        self.critic = NumpyValue(setup.critic)
+        self.upstream = upstream
+        self.log_std = setup.module.log_std.detach().numpy()
+        self.scale = setup.module.spec.action_scale
+
+    def upstream_action(self, obs) -> np.ndarray:
+        return upstream_mean_action(self.upstream, obs)
+
+    def sample(self, x_raw: np.ndarray, generator: torch.Generator):
+        x_norm = self.actor.normalize(x_raw)
+        mean = self.actor.mean(x_norm)
+        noise = torch.randn(mean.shape, generator=generator).numpy()
+        return x_norm, mean + self.actor.std * noise
+
+    def critic_inputs(self, raw: np.ndarray) -> np.ndarray:
+        return self.critic.normalize(raw)
+
+    def values(self, x_norm: np.ndarray) -> np.ndarray:
+        return self.critic(x_norm)
+
+    def log_probs(self, x_norm: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return gaussian_log_prob(y, self.actor.mean(x_norm), self.log_std, self.scale)
 
 
 def _make_optimizer(params, config: TrainConfig) -> torch.optim.Optimizer:
@@ -326,7 +394,14 @@ def train(config: TrainConfig, resume: bool = False,
     generator = torch.Generator().manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     curriculum = make_curriculum(config)
-    optimizer = _make_optimizer(list(module.parameters()) + list(critic.parameters()), config)
+    fast = config.update_backend == 'numpy'
+    if fast:
+        kernel, optimizer = make_fast_update(module, critic, config)
+        upstream_numpy = [(NumpyPolicy(m), inst) for m, inst in setup.upstream.stages
+                          ] if setup.upstream is not None else []
+    else:
+        optimizer = _make_optimizer(list(module.parameters()) + list(critic.parameters()),
+                                    config)
 
     run_dir = run_dir_for(config)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -347,8 +422,8 @@ def train(config: TrainConfig, resume: bool = False,
     d_c = len(critic.fields)
     needed = setup.critic_instances
     actor_raw = np.zeros((t_len, n, d_in))
-    actor_norm = torch.zeros((t_len, n, d_in))
-    outputs = torch.zeros((t_len, n, a_dim))
+    actor_norm = np.zeros((t_len, n, d_in), np.float32)
+    outputs = np.zeros((t_len, n, a_dim), np.float32)
     critic_raw = np.zeros((t_len, n, d_c))
     next_critic_raw = np.zeros((t_len, n, d_c))
     rewards = np.zeros((t_len, n))
@@ -386,68 +461,65 @@ def train(config: TrainConfig, resume: bool = False,
             for group in optimizer.param_groups:
                 group['lr'] = lr
         finished_reward, finished_return, finished_success = [], [], []
-        std = module.std().detach()
+        policy = (_NumpyRollout(setup, upstream_numpy) if fast else _TorchRollout(setup))
 
         # 1. Rollout.
-        with torch.no_grad():
-            for t in range(t_len):
-                critic_raw[t] = _concat_obs(obs, needed)
-                state = obs[setup.instance]
-                if is_attr:
-                    a_prev = setup.upstream.mean_action(
-                        {inst: torch.from_numpy(obs[inst]).float()
-                         for inst in setup.upstream.instances})
-                    actor_raw[t, :, :state.shape[1]] = state
-                    actor_raw[t, :, state.shape[1]:] = a_prev.numpy()
-                else:
-                    actor_raw[t] = state
-                x_norm = module.normalizer(torch.from_numpy(actor_raw[t]).float())
-                mean = module.mean_from_normalized(x_norm)
-                y = mean + std * torch.randn(mean.shape, generator=generator)
-                actor_norm[t] = x_norm
-                outputs[t] = y
-                action = a_prev + weight * y if is_attr else y
-                result = env.step(action.numpy().astype(np.float64))
-                step_reward = result.terms[:, reward_terms].sum(1)
-                rewards[t] = step_reward
-                terminated[t] = result.terminated
-                truncated[t] = result.truncated
+        for t in range(t_len):
+            critic_raw[t] = _concat_obs(obs, needed)
+            state = obs[setup.instance]
+            if is_attr:
+                a_prev = policy.upstream_action(obs)
+                actor_raw[t, :, :state.shape[1]] = state
+                actor_raw[t, :, state.shape[1]:] = a_prev
+            else:
+                actor_raw[t] = state
+            actor_norm[t], outputs[t] = policy.sample(actor_raw[t], generator)
+            action = a_prev + weight * outputs[t] if is_attr else outputs[t]
+            result = env.step(action.astype(np.float64))
+            step_reward = result.terms[:, reward_terms].sum(1)
+            rewards[t] = step_reward
+            terminated[t] = result.terminated
+            truncated[t] = result.truncated
+            obs = {inst: env.observe(inst) for inst in needed}
+            next_critic_raw[t] = _concat_obs(obs, needed)
+            ep_reward += step_reward
+            ep_return += result.reward
+            done = result.terminated | result.truncated
+            if done.any():
+                finished_reward.extend(ep_reward[done])
+                finished_return.extend(ep_return[done])
+                finished_success.extend(result.success[done])
+                curriculum.record(ep_reward[done], result.success[done], start_levels[done])
+                ep_reward[done] = 0.0
+                ep_return[done] = 0.0
+                start_levels[done] = curriculum.levels(int(done.sum()), rng)
+                env.reset_envs(done, start_levels)
                 obs = {inst: env.observe(inst) for inst in needed}
-                next_critic_raw[t] = _concat_obs(obs, needed)
-                ep_reward += step_reward
-                ep_return += result.reward
-                done = result.terminated | result.truncated
-                if done.any():
-                    finished_reward.extend(ep_reward[done])
-                    finished_return.extend(ep_return[done])
-                    finished_success.extend(result.success[done])
-                    curriculum.record(ep_reward[done], result.success[done], start_levels[done])
-                    ep_reward[done] = 0.0
-                    ep_return[done] = 0.0
-                    start_levels[done] = curriculum.levels(int(done.sum()), rng)
-                    env.reset_envs(done, start_levels)
-                    obs = {inst: env.observe(inst) for inst in needed}
 
-            # 2. Values, old log-probs, GAE.
-            both = torch.from_numpy(np.concatenate([critic_raw, next_critic_raw])).float()
-            all_values = critic(critic.normalizer(both.view(-1, d_c))).view(2 * t_len, n)
-            values = all_values[:t_len].numpy().astype(np.float64)
-            next_values = all_values[t_len:].numpy().astype(np.float64)
-            flat_x = actor_norm.view(-1, d_in)
-            flat_y = outputs.view(-1, a_dim)
-            _, old_log_probs = module.log_prob_from_normalized(flat_x, flat_y)
+        # 2. Values, old log-probs, GAE.
+        both = policy.critic_inputs(
+            np.concatenate([critic_raw, next_critic_raw]).reshape(-1, d_c))
+        all_values = policy.values(both).reshape(2 * t_len, n).astype(np.float64)
+        values, next_values = all_values[:t_len], all_values[t_len:]
+        flat_x = actor_norm.reshape(-1, d_in)
+        flat_y = outputs.reshape(-1, a_dim)
+        old_log_probs = policy.log_probs(flat_x, flat_y)
         gae = compute_gae(rewards, values, next_values, terminated, truncated,
                           config.gamma, config.gae_lambda)
         batch = RolloutBatch(
-            actor_inputs=flat_x, outputs=flat_y, log_probs=old_log_probs,
-            critic_inputs=critic.normalizer(both[:t_len].view(-1, d_c)),
+            actor_inputs=torch.from_numpy(flat_x), outputs=torch.from_numpy(flat_y),
+            log_probs=torch.from_numpy(old_log_probs),
+            critic_inputs=torch.from_numpy(both[:t_len * n]),
             values=torch.from_numpy(values.reshape(-1)).float(),
             advantages=torch.from_numpy(gae.advantages.reshape(-1)).float(),
             returns=torch.from_numpy(gae.returns.reshape(-1)).float())
 
         # 3. PPO update.
-        stats: UpdateStats = ppo_update(module, critic, optimizer, batch, config, sizes,
-                                        generator)
+        if fast:
+            stats: UpdateStats = numpy_ppo_update(kernel, optimizer, batch, config, sizes,
+                                                  generator)
+        else:
+            stats = ppo_update(module, critic, optimizer, batch, config, sizes, generator)
 
         # 4. Normalizers, curriculum, logs, checkpoints.
         module.normalizer.update(actor_raw.reshape(-1, d_in), config.norm_max_count,

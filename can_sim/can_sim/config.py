@@ -130,9 +130,9 @@ class EnvConfig:
     then, for the articulated robot, the base slide.
     """
 
-    timestep: float = 0.01
+    timestep: float = 0.02
     """MuJoCo physics timestep, s."""
-    substeps: int = 2
+    substeps: int = 1
     """Physics steps per control step (control period = timestep * substeps)."""
     episode_steps: int = 150
     """Time limit in control steps; reaching it truncates the episode."""

@@ -80,6 +80,10 @@ class BatchedEnv:
         self._dof_of_action = [int(model.jnt_dofadr[model.joint(j).id])
                                for j in geom.action_joints]
         self._actuator_ids = [model.actuator(a).id for a in geom.action_names]
+        # Columns of the rollout state (time, qpos, qvel) in robot-state order: a plain slice
+        # (a view, cheaper than fancy indexing) when they are contiguous.
+        self._qcols = _as_slice(1 + self._qadr)
+        self._vcols = _as_slice(1 + model.nq + self._vadr)
         nu, nv, nmocap = model.nu, model.nv, model.nmocap
         nstate = mujoco.mj_stateSize(model, STATE_SPEC)
         ncontrol = mujoco.mj_stateSize(model, CONTROL_SPEC)
@@ -123,6 +127,7 @@ class BatchedEnv:
         self._num_robot_uniforms = 2 * len(geom.state_joints) + 2
         self._num_attr_uniforms = sum(a.num_uniforms for a in self.attributes)
 
+        self._zeros = np.zeros(n)
         self._target = np.zeros((n, 2))
         self._target_radius = np.full(n, self.config.target_radius)
         self._terms = np.zeros((n, len(self.term_names)))
@@ -257,9 +262,8 @@ class BatchedEnv:
         """Recompute the kinematics and every attribute from the MuJoCo state and the time."""
         s = self._state
         geom = self.geometry
-        nq = self.model.nq
-        qpos = s[:, 1 + self._qadr]
-        speeds = s[:, 1 + nq + self._vadr]
+        qpos = s[:, self._qcols]
+        speeds = s[:, self._vcols]
         nj = len(geom.joint_names)
         q, qd = qpos[:, :nj], speeds[:, :nj]
         if geom.has_base:
@@ -267,7 +271,7 @@ class BatchedEnv:
             ee = end_effector(geom, q, base)
             cap_a, cap_b = capsules(geom, q, base)
         else:
-            base = base_v = np.zeros(self.num_envs)
+            base = base_v = self._zeros
             ee = q
             cap_a = cap_b = q[:, None, :]
         self._kin = kin = attrs.Kinematics(q, qd, base, base_v, speeds, ee, cap_a, cap_b)
@@ -345,6 +349,13 @@ def make_env(task: Union[str, TaskSpec], num_envs: int = 1,
     """Build a :class:`BatchedEnv` for a task string such as 'point_mass:reach+obstacle'."""
     spec = task if isinstance(task, TaskSpec) else TaskSpec.parse(task)
     return BatchedEnv(spec, num_envs=num_envs, config=config)
+
+
+def _as_slice(index: np.ndarray):
+    """Return ``index`` as a slice when it is a run of consecutive integers."""
+    if len(index) and (np.diff(index) == 1).all():
+        return slice(int(index[0]), int(index[-1]) + 1)
+    return index
 
 
 def _check_config(cfg: EnvConfig, geom) -> None:

@@ -9,7 +9,8 @@ action         [f_x, f_y], each in [-1, 1] N          [tau_1..tau_4, f_base]: +-
                                                       +-0.15 N*m, +-1.5 N
 damping        0.5 N*s/m per slide                    0.5, 0.3, 0.15, 0.08 N*m*s/rad; base 2 N*s/m
 mass           0.5 kg sphere, radius 0.05 m           base 0.5 kg, links 0.1 kg, 0.25 m long
-physics step   0.01 s, 2 substeps                     0.005 s, 4 substeps
+physics step   0.02 s, 1 substep (Euler, implicit     0.005 s, 4 substeps (Euler, implicit
+               damping; contact solref 0.04 s)        damping; default contact solref)
 control step   0.02 s                                 0.02 s
 arena          [-1, 1]^2 m (joint ranges)             rail x in [-1, 1] m, reach 1 m
 target radius  0.1 m                                  0.08 m
@@ -162,6 +163,8 @@ def build_model(spec: TaskSpec, config: EnvConfig) -> mujoco.MjModel:
     target.add_geom(name='target', type=mujoco.mjtGeom.mjGEOM_CYLINDER,
                     size=[config.target_radius, 0.004, 0], rgba=[0.2, 0.8, 0.2, 0.5],
                     contype=0, conaffinity=0)
+    # Door contacts: MuJoCo's default time constant, but never under 2 physics steps.
+    solref = [max(0.02, 2.0 * config.timestep), 1.0]
     k_obstacle = k_door = 0
     for kind in spec.kinds:
         if kind == 'obstacle':
@@ -180,6 +183,6 @@ def build_model(spec: TaskSpec, config: EnvConfig) -> mujoco.MjModel:
                 rgba = [0.6, 0.4, 0.2, 1] if part == 'panel' else [0.35, 0.35, 0.35, 1]
                 body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX,
                               size=[0.5 * door.thickness, half, 0.06], rgba=rgba,
-                              contype=0, conaffinity=1, condim=1)
+                              contype=0, conaffinity=1, condim=1, solref=solref)
             k_door += 1
     return mj.compile()

@@ -13,3 +13,4 @@ sim_node:
     start_timeout: 0.0      # 0: wait for the cascade forever
     start_delay: 0.5
     episode_steps: 0        # 0: the robot's default time limit
+    action_topic: action    # the final action; `ros2 param set` moves it at runtime

@@ -41,6 +41,7 @@ from can_sim.records import (DoorRecord, ForceDisturbanceRecord, ObstacleRecord,
 from can_sim.robots import robot_geometry
 from can_sim.ros.convert import message_to_dict
 from can_sim.ros.params import declare_config, ParameterError
+from can_sim.ros.switchable import SwitchableSubscription
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -127,11 +128,11 @@ class AttributeNode(Node):
     def _subscribe_upstream(self, topic: str) -> None:
         if self.is_base:
             return
-        if self.action_in_sub is not None:
-            self.destroy_subscription(self.action_in_sub)
-        self.upstream.clear()
-        self.action_in_sub = self.create_subscription(Action, topic, self.on_upstream_action,
-                                                      control_qos())
+        if self.action_in_sub is None:
+            self.action_in_sub = SwitchableSubscription(
+                self, Action, topic, self.on_upstream_action, control_qos())
+        else:
+            self.action_in_sub.switch(topic)
 
     def on_set_parameters(self, params: list) -> SetParametersResult:
         """Re-subscribe when ``action_in`` changes; the other parameters are fixed at start."""
@@ -141,7 +142,7 @@ class AttributeNode(Node):
                     return SetParametersResult(successful=False,
                                                reason='action_in must be a topic name')
                 self._subscribe_upstream(param.value)
-                self.get_logger().info(f're-subscribed upstream to {param.value}')
+                self.get_logger().info(f'upstream moves to {param.value}')
             elif param.name in ('module', 'instance', 'robot', 'explore'):
                 return SetParametersResult(
                     successful=False, reason=f'{param.name} is fixed at start: start a new node')

@@ -42,6 +42,7 @@ from can_policy.bag.qos import adapt_offer_to_recorded
 from can_policy.ros.qos import to_rclpy
 from can_sim.ros.convert import get_interface_class, MessageTypeError
 import rclpy
+from rclpy.exceptions import InvalidTopicNameException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -68,6 +69,9 @@ class PlayerConfig:
     """Matched subscriptions each publisher waits for before playback."""
     wait_timeout_s: float = 10.0
     """How long to wait for them, s."""
+    delay_s: float = 0.0
+    """Wait this long after the subscribers matched before the first message, s (rosbag2's
+    --delay): DDS discovery completes on the subscriber's side a little after the publisher's."""
 
 
 def _string_list(node: Node, name: str) -> tuple[str, ...]:
@@ -90,7 +94,8 @@ class Player(Node):
             remaps=tuple(parse_remaps(_string_list(self, 'remap')).items()),
             loop=self.declare_parameter('loop', False).value,
             wait_subscribers=self.declare_parameter('wait_subscribers', 0).value,
-            wait_timeout_s=float(self.declare_parameter('wait_timeout', 10.0).value))
+            wait_timeout_s=float(self.declare_parameter('wait_timeout', 10.0).value),
+            delay_s=float(self.declare_parameter('delay', 0.0).value))
         if not self.config.bag:
             raise ValueError("parameter 'bag' is required, e.g. -p bag:=bags/run1")
         if self.config.rate <= 0:
@@ -165,6 +170,9 @@ def main(args: Optional[list[str]] = None) -> int:
             node.get_logger().error(f'not every topic had {node.config.wait_subscribers} '
                                     f'subscriber(s) within {node.config.wait_timeout_s} s')
             return 1
+        end = time.monotonic() + node.config.delay_s
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
         node.play_once()
         while node.config.loop and rclpy.ok():
             node.play_once()
@@ -176,7 +184,7 @@ def main(args: Optional[list[str]] = None) -> int:
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
-    except (BagError, ValueError) as exc:
+    except (BagError, InvalidTopicNameException, ValueError) as exc:
         print(f'player: {exc}', file=sys.stderr, flush=True)
         return 2
     finally:

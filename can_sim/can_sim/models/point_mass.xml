@@ -8,8 +8,11 @@
 -->
 <mujoco model="point_mass">
   <compiler angle="radian"/>
-  <!-- Euler integrates joint damping implicitly (eulerdamp); the control period is 2 steps. -->
-  <option timestep="0.01" gravity="0 0 0" integrator="Euler">
+  <!-- One physics step per 0.02 s control step (EnvConfig.timestep overrides this). Euler
+       integrates the joint damping implicitly (eulerdamp), so the 1 s velocity time constant is
+       integrated stably; contacts and joint limits use solref time constant 0.04 s = 2 steps,
+       MuJoCo's stability floor (it would raise a shorter one to this anyway). -->
+  <option timestep="0.02" gravity="0 0 0" integrator="Euler">
     <flag warmstart="disable"/>
   </option>
 
@@ -25,9 +28,9 @@
   </asset>
 
   <default>
-    <joint type="slide" damping="0.5" limited="true" range="-1 1"/>
+    <joint type="slide" damping="0.5" limited="true" range="-1 1" solreflimit="0.04 1"/>
     <!-- Only the robot (contype 1) and the door walls (conaffinity 1) collide. -->
-    <geom contype="0" conaffinity="0" condim="1"/>
+    <geom contype="0" conaffinity="0" condim="1" solref="0.04 1"/>
     <motor ctrllimited="true" ctrlrange="-1 1"/>
   </default>
 

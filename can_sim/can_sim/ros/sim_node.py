@@ -35,8 +35,10 @@ from can_msgs.srv import Reset
 from can_sim.config import default_config
 from can_sim.env import make_env
 from can_sim.ros.params import declare_config
+from can_sim.ros.switchable import SwitchableSubscription
 from can_sim.task import TaskSpec
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -88,6 +90,8 @@ class SimNodeConfig:
     """After the subscribers appeared, wait this long for discovery to settle, s."""
     episode_steps: int = 0
     """Time limit in control steps (0: the robot's default)."""
+    action_topic: str = 'action'
+    """Topic of the cascade's final action; settable at runtime (the node re-subscribes)."""
 
     def __post_init__(self) -> None:
         TaskSpec.parse(self.task)
@@ -150,7 +154,9 @@ class SimNode(Node):
         self.attr_pubs: dict[str, Any] = {}
         self._make_attribute_publishers()
         self.reward_pub = self.create_publisher(StepReward, 'reward', qos)
-        self.action_sub = self.create_subscription(Action, 'action', self.on_action, qos)
+        self.action_sub = SwitchableSubscription(self, Action, self.config.action_topic,
+                                                 self.on_action, qos)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
         self.reset_srv = self.create_service(Reset, 'reset', self.on_reset)
         self.env.reset(seed=self.config.seed, random_level=self.config.random_level)
         self.start_timer = self.create_timer(0.05, self.on_start_timer)
@@ -162,6 +168,20 @@ class SimNode(Node):
         self.get_logger().info(
             f'{self.config.task} in {self.config.mode} mode; action on '
             f'{self.action_sub.topic_name}, state on {self.robot_pub.topic_name}')
+
+    def on_set_parameters(self, params: list) -> SetParametersResult:
+        """Move the action subscription when ``action_topic`` changes; the rest is fixed."""
+        for param in params:
+            if param.name == 'action_topic':
+                if not isinstance(param.value, str) or not param.value:
+                    return SetParametersResult(successful=False,
+                                               reason='action_topic must be a topic name')
+                self.action_sub.switch(param.value)
+                self.get_logger().info(f'action subscription moves to {param.value}')
+            elif param.name in {f.name for f in dataclasses.fields(SimNodeConfig)}:
+                return SetParametersResult(
+                    successful=False, reason=f'{param.name} is fixed at start')
+        return SetParametersResult(successful=True)
 
     # -- environment -------------------------------------------------------------------------
     def _make_env(self, task: str):

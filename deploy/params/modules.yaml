@@ -1,0 +1,18 @@
+# The attribute_node of each stage of the compose graph (compose.yaml), keyed by node name.
+# `module` comes from the command line (CAN_*_MODULE in compose.yaml); every parameter is
+# documented in can_policy/config/attribute_node.yaml and AttributeNodeConfig.
+/can/base:
+  ros__parameters:
+    instance: reach
+/can/obstacle_0:
+  ros__parameters:
+    instance: obstacle_0
+    explore: false
+/can/door_0:
+  ros__parameters:
+    instance: door_0
+    explore: false
+/can/speed_limit_0:
+  ros__parameters:
+    instance: speed_limit_0
+    explore: false
