@@ -14,24 +14,45 @@ def executable(package: str, name: str) -> str:
     return path
 
 
-def start(package: str, name: str, *ros_args: str, **kwargs) -> subprocess.Popen:
-    """Start ``ros2 run package name --ros-args ros_args...`` as a child process."""
+def start(package: str, name: str, *ros_args: str, log: str | None = None,
+          **kwargs) -> subprocess.Popen:
+    """
+    Start ``ros2 run package name --ros-args ros_args...`` as a child process.
+
+    Output goes to pipes (read them with :func:`finish`), or, with ``log``, to that file: a
+    long-running node must not block on a full pipe that nobody reads.
+    """
     cmd = [executable(package, name)]
     if ros_args:
         cmd += ['--ros-args', *ros_args]
+    if log is not None:
+        stream = open(log, 'w')
+        proc = subprocess.Popen(cmd, stdout=stream, stderr=subprocess.STDOUT, text=True,
+                                **kwargs)
+        stream.close()
+        proc.log_path = log
+        return proc
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             **kwargs)
 
 
 def finish(proc: subprocess.Popen, timeout: float) -> tuple[int, str, str]:
-    """Wait for ``proc`` up to ``timeout`` s (then kill it); return (code, stdout, stderr)."""
+    """
+    Wait for ``proc`` up to ``timeout`` s (then kill it); return (code, stdout, stderr).
+
+    For a process started with ``log``, stdout is '' and stderr is the log file's text.
+    """
     try:
         out, err = proc.communicate(timeout=timeout)
+        code = proc.returncode
     except subprocess.TimeoutExpired:
         proc.kill()
         out, err = proc.communicate()
-        return -9, out, err
-    return proc.returncode, out, err
+        code = -9
+    if getattr(proc, 'log_path', None):
+        with open(proc.log_path) as stream:
+            out, err = '', stream.read()
+    return code, out, err
 
 
 def wait_until(condition, timeout: float, interval: float = 0.05) -> bool:

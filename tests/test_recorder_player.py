@@ -12,9 +12,9 @@ from can_policy.bag import (
     BagWriter, open_bag, reindex, TopicMetadata, TruncatedBagWarning, WriterOptions)
 from can_sim.ros.convert import dict_to_message, message_to_dict
 import pytest
+import rclpy
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.rosbag2 import Reader as RosbagsReader
-import rclpy
 import rosproc
 from scripted import PrivateGraph, QOS
 

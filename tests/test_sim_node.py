@@ -160,3 +160,16 @@ def test_bad_parameters_stop_the_node_with_a_clear_message():
 
 def _fields(msg):
     return {f: getattr(msg, f) for f in msg.get_fields_and_field_types()}
+
+
+def test_parameter_file_applies_in_a_namespace(tmp_path, repo_root):
+    params = tmp_path / 'sim.yaml'
+    text = (repo_root / 'can_sim' / 'config' / 'sim_node.yaml').read_text()
+    params.write_text(text.replace('task: point_mass:reach+obstacle', 'task: point_mass:reach+door')
+                      .replace('mode: lockstep', 'mode: realtime'))
+    proc = rosproc.start('can_sim', 'sim_node', '--params-file', str(params),
+                         '-r', '__ns:=/deep/ns', '-p', 'max_episodes:=1', '-p',
+                         'start_timeout:=0.5', '-p', 'episode_steps:=5', '-p', 'rate_hz:=100.0')
+    code, _, err = rosproc.finish(proc, timeout=60)
+    assert code == 0, err
+    assert 'point_mass:reach+door in realtime mode' in err

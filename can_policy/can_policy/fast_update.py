@@ -91,7 +91,7 @@ def mlp_backward(grad_out: np.ndarray, acts: Sequence[np.ndarray], layers: Layer
     for k in range(len(layers) - 1, -1, -1):
         grad_w, grad_b = grads[k]
         np.matmul(g.T, acts[k], out=grad_w)
-        np.sum(g, axis=0, out=grad_b)
+        np.add.reduce(g, axis=0, out=grad_b)
         if k:
             g = g @ layers[k][0]
             h = acts[k]
@@ -116,8 +116,8 @@ def normalization(normalizer: nn.Module, dtype=np.float32) -> Normalization:
     """
     Snapshot a :class:`~can_policy.modules.RunningNormalizer` for numpy use.
 
-    The same float32 expressions as the module's ``forward`` (statistics in float64, then cast),
-    so the result is bit-identical to it.
+    The same expressions as the module's ``forward`` (statistics in float64, then cast to the
+    training dtype); the results agree to rounding.
     """
     mean = normalizer.mean.numpy().astype(dtype)
     std = np.sqrt(normalizer.var.numpy() + NORM_EPS).astype(dtype)
@@ -315,6 +315,58 @@ class LossTerms(NamedTuple):
     clip_fraction: float
 
 
+class SampleTerms(NamedTuple):
+    """
+    Per-sample loss terms of minibatches, (K, m) rows (K minibatches of m samples).
+
+    The kernel writes them while it computes the gradient; the means over a row are the
+    minibatch's :class:`LossTerms` (reduced once per epoch, not once per gradient step).
+    """
+
+    surrogate: np.ndarray
+    """max(-A r, -A clip(r)) per sample."""
+    value: np.ndarray
+    """0.5 (V - R)^2 (or its clipped form) per sample."""
+    penalty: np.ndarray
+    """||mu^c||^2 per sample (zeros for the base module)."""
+    log_ratio: np.ndarray
+    """log r per sample (approximate KL and clip fraction follow from it)."""
+    log_std: np.ndarray
+    """(K, A): log_std at each minibatch's gradient step (the entropy follows from it)."""
+
+    @classmethod
+    def zeros(cls, rows: int, size: int, action_dim: int, dtype) -> 'SampleTerms':
+        """Allocate ``rows`` minibatches of ``size`` samples."""
+        return cls(*(np.zeros((rows, size), dtype) for _ in range(4)),
+                   log_std=np.zeros((rows, action_dim), dtype))
+
+    def loss_terms(self, clip_coef: float, entropy_const: float) -> np.ndarray:
+        """Return (K, 6): the :class:`LossTerms` of each minibatch, in float64."""
+        log_ratio = self.log_ratio.astype(np.float64)
+        ratio = np.exp(log_ratio)
+        return np.stack([
+            self.surrogate.mean(1, dtype=np.float64),
+            self.value.mean(1, dtype=np.float64),
+            (self.log_std.astype(np.float64) + entropy_const).sum(1),
+            self.penalty.mean(1, dtype=np.float64),
+            ((ratio - 1.0) - log_ratio).mean(1),
+            (np.abs(ratio - 1.0) > clip_coef).mean(1),
+        ], axis=1)
+
+
+def normalize_advantages(advantages: np.ndarray) -> np.ndarray:
+    """
+    Normalize each row of (K, m) advantages to zero mean, unit std (Bessel, eps 1e-8).
+
+    Row k is minibatch k, so this is :func:`~can_policy.ppo.normalize` per minibatch, for all
+    minibatches of an epoch at once.
+    """
+    mean = advantages.mean(-1, keepdims=True)
+    centered = advantages - mean
+    std = np.sqrt((centered * centered).sum(-1, keepdims=True) / (advantages.shape[-1] - 1))
+    return centered / (std + 1e-8)
+
+
 class PPOKernel:
     """
     Losses, hand-derived gradients and gradient clipping of one module and its critic.
@@ -341,74 +393,90 @@ class PPOKernel:
         self.critic_grads = views(critic.net, self.flat.grad_views)
         self.log_std = self.flat.views[self.flat.index(policy.log_std)]
         self.log_std_grad = self.flat.grad_views[self.flat.index(policy.log_std)]
+        self.action_dim = int(policy.spec.action_dim)
         self.scale = float(policy.spec.action_scale)
         self.penalty_coef = config.compensation_penalty if policy.spec.is_attribute else 0.0
         self.entropy_const = 0.5 * (1.0 + LOG_2PI) + math.log(self.scale)
+        self.log_prob_const = math.log(self.scale) + 0.5 * LOG_2PI
 
-    def loss_and_grad(self, x: np.ndarray, y: np.ndarray, old_log_prob: np.ndarray,
-                      advantages: np.ndarray, critic_x: np.ndarray, old_values: np.ndarray,
-                      returns: np.ndarray) -> LossTerms:
+    def gradient(self, x: np.ndarray, y: np.ndarray, old_log_prob: np.ndarray,
+                 advantages: np.ndarray, critic_x: np.ndarray, old_values: np.ndarray,
+                 returns: np.ndarray, terms: SampleTerms, row: int) -> None:
         """
-        Compute the loss terms of one minibatch and write the gradient of the total into flat.
+        Write the gradient of one minibatch's loss into ``flat.grad``.
 
-        The total is ``L_clip + vf_coef L_V - ent_coef H + compensation_penalty mean||mu||^2``,
-        exactly as :func:`~can_policy.ppo.ppo_update` builds it; the arguments are the
-        minibatch's rows of the :class:`~can_policy.ppo.RolloutBatch` fields, in order.
+        The loss is ``L_clip + vf_coef L_V - ent_coef H + compensation_penalty mean||mu||^2``,
+        as :func:`~can_policy.ppo.ppo_update` builds it. The arguments are the minibatch's rows
+        of the :class:`~can_policy.ppo.RolloutBatch` fields, in order, except that
+        ``advantages`` are already normalized when the config asks for it. The per-sample loss
+        terms go to row ``row`` of ``terms``.
         """
         cfg = self.config
         n = x.shape[0]
         eps = cfg.clip_coef
         log_std = self.log_std
+        terms.log_std[row] = log_std
 
-        # Actor forward: mu, log pi, ratio.
+        # Actor: mu = scale * net(x); z = (y - mu) / sigma; log pi = -z.z / 2 - sum log_std - c.
         acts = mlp_forward(x, self.actor)
         mean = self.scale * acts[-1]
         sigma = self.scale * np.exp(log_std)
-        z = (y - mean) / sigma
-        log_prob = (-0.5 * z * z - log_std - (math.log(self.scale) + 0.5 * LOG_2PI)).sum(-1)
-        log_ratio = log_prob - old_log_prob
+        z = y - mean
+        z /= sigma
+        log_ratio = np.einsum('ij,ij->i', z, z)
+        log_ratio *= -0.5
+        log_ratio -= old_log_prob + (float(log_std.sum()) + self.action_dim * self.log_prob_const)
+        terms.log_ratio[row] = log_ratio
         ratio = np.exp(log_ratio)
-        if cfg.normalize_advantages:
-            advantages = (advantages - advantages.mean()) / (advantages.std(ddof=1) + 1e-8)
 
-        # Clipped surrogate and its gradient with respect to log pi.
-        unclipped = -advantages * ratio
-        clipped = -advantages * np.clip(ratio, 1.0 - eps, 1.0 + eps)
-        policy_loss = float(np.maximum(unclipped, clipped).mean())
-        grad_log_prob = np.where(unclipped >= clipped, advantages, 0.0) * ratio
+        # Clipped surrogate; d/d log pi = -A r / n where the unclipped term is the larger.
+        unclipped = advantages * ratio
+        clipped = np.minimum(np.maximum(ratio, 1.0 - eps), 1.0 + eps)
+        clipped *= advantages
+        np.negative(np.minimum(unclipped, clipped), out=terms.surrogate[row])
+        grad_log_prob = unclipped * (unclipped <= clipped)
         grad_log_prob *= -1.0 / n
         # d log pi / d mu = z / sigma; d log pi / d log_std = z^2 - 1.
-        z_over_sigma = z / sigma
-        grad_mean = grad_log_prob[:, None] * z_over_sigma
         self.log_std_grad[...] = grad_log_prob @ (z * z - 1.0) - cfg.ent_coef
+        grad_out = grad_log_prob[:, None] * z
+        grad_out *= self.scale / sigma
         if self.penalty_coef:
-            penalty = float((mean * mean).sum(-1).mean())
-            grad_mean += (2.0 * self.penalty_coef / n) * mean
-        else:
-            penalty = 0.0
-        grad_mean *= self.scale
-        mlp_backward(grad_mean, acts, self.actor, self.actor_grads)
+            np.einsum('ij,ij->i', mean, mean, out=terms.penalty[row])
+            grad_out += (2.0 * self.penalty_coef * self.scale / n) * mean
+        mlp_backward(grad_out, acts, self.actor, self.actor_grads)
 
         # Critic: value loss, optionally clipped around the rollout's values.
         critic_acts = mlp_forward(critic_x, self.critic_layers)
-        diff = critic_acts[-1][:, 0] - returns
+        values = critic_acts[-1][:, 0]
+        diff = values - returns
+        grad_v = diff * diff
         if cfg.clip_value_loss:
-            clipped_diff = old_values + np.clip(critic_acts[-1][:, 0] - old_values, -eps, eps)
+            clipped_diff = np.minimum(np.maximum(values - old_values, -eps), eps)
+            clipped_diff += old_values
             clipped_diff -= returns
-            sq = diff * diff
-            sq_clipped = clipped_diff * clipped_diff
-            value_loss = 0.5 * float(np.maximum(sq, sq_clipped).mean())
-            grad_v = np.where(sq >= sq_clipped, diff, 0.0)
+            clipped_diff *= clipped_diff
+            np.maximum(grad_v, clipped_diff, out=terms.value[row])
+            diff *= grad_v >= clipped_diff
         else:
-            value_loss = 0.5 * float((diff * diff).mean())
-            grad_v = diff.copy()
-        grad_v *= cfg.vf_coef / n
-        mlp_backward(grad_v[:, None], critic_acts, self.critic_layers, self.critic_grads)
+            np.copyto(terms.value[row], grad_v)
+        terms.value[row] *= 0.5
+        diff *= cfg.vf_coef / n
+        mlp_backward(diff[:, None], critic_acts, self.critic_layers, self.critic_grads)
 
-        entropy = float((log_std + self.entropy_const).sum())
-        approx_kl = float(((ratio - 1.0) - log_ratio).mean())
-        clip_fraction = float((np.abs(ratio - 1.0) > eps).mean())
-        return LossTerms(policy_loss, value_loss, entropy, penalty, approx_kl, clip_fraction)
+    def loss_and_grad(self, x: np.ndarray, y: np.ndarray, old_log_prob: np.ndarray,
+                      advantages: np.ndarray, critic_x: np.ndarray, old_values: np.ndarray,
+                      returns: np.ndarray) -> LossTerms:
+        """
+        Compute one minibatch's loss terms and write the gradient of the total into flat.
+
+        As :meth:`gradient`, with the raw advantages (normalized here when the config asks).
+        """
+        if self.config.normalize_advantages:
+            advantages = normalize_advantages(advantages)
+        terms = SampleTerms.zeros(1, x.shape[0], self.action_dim, self.dtype)
+        self.gradient(x, y, old_log_prob, advantages, critic_x, old_values, returns, terms, 0)
+        values = terms.loss_terms(self.config.clip_coef, self.entropy_const)[0]
+        return LossTerms(*(float(value) for value in values))
 
     def clip_grad_norm(self, max_norm: float) -> float:
         """Scale the gradient to global norm at most ``max_norm`` (torch's rule); return it."""
@@ -433,25 +501,28 @@ def numpy_ppo_update(kernel: PPOKernel, optimizer: FlatAdam, batch: RolloutBatch
     columns = [np.asarray(t.detach().numpy(), dtype=dtype) for t in (
         batch.actor_inputs, batch.outputs, batch.log_probs, batch.advantages,
         batch.critic_inputs, batch.values, batch.returns)]
+    m, k_count = config.minibatch_size, sizes.num_minibatches
+    used = k_count * m
+    terms = SampleTerms.zeros(k_count, m, kernel.action_dim, dtype)
     totals = np.zeros(6)
     steps = 0
     epochs = 0
-    m = config.minibatch_size
     for _ in range(config.num_epochs):
         epochs += 1
-        order = torch.randperm(sizes.batch_size, generator=generator).numpy()
+        order = torch.randperm(sizes.batch_size, generator=generator).numpy()[:used]
         # One gather per epoch; the minibatches are then contiguous slices.
-        shuffled = [column[order[:sizes.num_minibatches * m]] for column in columns]
-        epoch_kl = 0.0
-        for k in range(sizes.num_minibatches):
+        shuffled = [column[order] for column in columns]
+        if config.normalize_advantages:
+            shuffled[3] = normalize_advantages(shuffled[3].reshape(k_count, m)).reshape(-1)
+        for k in range(k_count):
             rows = slice(k * m, (k + 1) * m)
-            terms = kernel.loss_and_grad(*(column[rows] for column in shuffled))
+            kernel.gradient(*(column[rows] for column in shuffled), terms=terms, row=k)
             kernel.clip_grad_norm(config.max_grad_norm)
             optimizer.step()
-            totals += terms
-            epoch_kl = terms.approx_kl
-            steps += 1
-        if config.target_kl is not None and epoch_kl > config.target_kl:
+        per_minibatch = terms.loss_terms(config.clip_coef, kernel.entropy_const)
+        totals += per_minibatch.sum(0)
+        steps += k_count
+        if config.target_kl is not None and per_minibatch[-1, 4] > config.target_kl:
             break
     kernel.flat.push()
     means = (totals / max(steps, 1)).tolist()

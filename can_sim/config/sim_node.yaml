@@ -1,5 +1,5 @@
 # Parameters of sim_node (can_sim/can_sim/ros/sim_node.py, SimNodeConfig documents each).
-sim_node:
+/**/sim_node:  # any namespace (a bare "sim_node:" key only matches the root namespace)
   ros__parameters:
     task: point_mass:reach+obstacle
     mode: lockstep          # lockstep | realtime

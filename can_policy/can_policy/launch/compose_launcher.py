@@ -1,10 +1,10 @@
 r"""
 compose_up: run the services of a compose file as local processes, where no container runs.
 
-    ./can-env compose_up                                  # the default graph of compose.yaml
-    ./can-env compose_up --env-file deploy/door.env       # a variant (profiles and wiring)
-    ./can-env compose_up --exit-code-from sim             # a finite run ends the whole graph
-    ./can-env compose_up --dry-run                        # print what would run, start nothing
+    ./can-env ros2 run can_policy compose_up                   # compose.yaml's default graph
+    ./can-env ros2 run can_policy compose_up --env-file deploy/door.env   # a graph variant
+    ./can-env ros2 run can_policy compose_up --exit-code-from sim   # a finite run ends it all
+    ./can-env ros2 run can_policy compose_up --dry-run         # print what would run
 
 It reads the file the way ``docker compose up`` does and runs each service's ``command`` with
 the same arguments and environment, on this machine:
@@ -288,7 +288,8 @@ def load_documents(files: Iterable[Path]) -> List[Dict[str, Any]]:
     return documents
 
 
-def load_project(files: Iterable[os.PathLike] = (), project_directory: Optional[os.PathLike] = None,
+def load_project(files: Iterable[os.PathLike] = (),
+                 project_directory: Optional[os.PathLike] = None,
                  env_file: Optional[os.PathLike] = None,
                  environ: Optional[Mapping[str, str]] = None) -> Project:
     """Read, merge and interpolate the compose files; the environment defaults to os.environ."""
@@ -744,7 +745,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('-f', '--file', action='append', default=[], dest='files',
                         help=f'compose file; several are merged in order (default: '
                         f'{DEFAULT_FILE})')
-    parser.add_argument('--project-directory', help='default: the first file\'s directory')
+    parser.add_argument('--project-directory', help="default: the first file's directory")
     parser.add_argument('--env-file', help='variables for interpolation (default: .env of the '
                         'project directory, if it exists)')
     parser.add_argument('--profile', action='append', default=[],
@@ -752,7 +753,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--abort-on-container-exit', action='store_true',
                         help='stop every service when any exits')
     parser.add_argument('--exit-code-from', default='', metavar='SERVICE',
-                        help='exit with this service\'s status; implies '
+                        help="exit with this service's status; implies "
                         '--abort-on-container-exit')
     parser.add_argument('-t', '--timeout', type=float, default=10.0,
                         help='seconds between the stop signal and SIGTERM (default: 10), unless '
@@ -760,7 +761,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--allow-network-discovery', action='store_true',
                         help=f'start services without {"=".join(LOCAL_DISCOVERY)}')
     parser.add_argument('--dry-run', action='store_true',
-                        help='print each service\'s command, directory and environment '
+                        help="print each service's command, directory and environment "
                         'changes as JSON, and start nothing')
     return parser
 

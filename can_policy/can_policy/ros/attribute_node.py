@@ -174,11 +174,14 @@ class AttributeNode(Node):
             reason = f'not finite: {action.tolist()}'
         if reason:
             self.counters['malformed_upstream'] += 1
-            # The first few are all logged; after that at most one a second.
-            throttle = 1.0 if self.counters['malformed_upstream'] > LOG_EVERY_FIRST else 0.0
-            self.get_logger().warning(
-                f'malformed upstream action for episode {msg.episode} step {msg.step} '
-                f'from {msg.module!r}: {reason}; not passed on', throttle_duration_sec=throttle)
+            text = (f'malformed upstream action for episode {msg.episode} step {msg.step} '
+                    f'from {msg.module!r}: {reason}; not passed on')
+            # The first few are all logged; after that at most one a second. rclpy fixes the
+            # throttle of a call site at its first call, hence two call sites.
+            if self.counters['malformed_upstream'] <= LOG_EVERY_FIRST:
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().warning(text, throttle_duration_sec=1.0)
             return
         key = (msg.episode, msg.step)
         self.upstream[key] = msg

@@ -112,18 +112,24 @@ class SimNodeConfig:
 class ActionRejected(ValueError):
     """An Action message that sim_node will not integrate; the text says why."""
 
+    def __init__(self, category: str, text: str) -> None:
+        super().__init__(text)
+        self.category = category
+        """'wrong step', 'wrong size' or 'not finite': what the counters group by."""
+
 
 def check_action(msg: Action, episode: int, step: int, action_dim: int) -> np.ndarray:
     """Return the message's action as a float64 array, or raise ActionRejected."""
     if msg.episode != episode or msg.step != step:
         raise ActionRejected(
-            f'action for episode {msg.episode} step {msg.step}, current is episode {episode} '
-            f'step {step}')
+            'wrong step', f'action for episode {msg.episode} step {msg.step}, current is '
+            f'episode {episode} step {step}')
     action = np.asarray(msg.action, dtype=np.float64)
     if action.shape != (action_dim,):
-        raise ActionRejected(f'action has {action.size} values, the robot takes {action_dim}')
+        raise ActionRejected(
+            'wrong size', f'action has {action.size} values, the robot takes {action_dim}')
     if not np.all(np.isfinite(action)):
-        raise ActionRejected(f'action is not finite: {action.tolist()}')
+        raise ActionRejected('not finite', f'action is not finite: {action.tolist()}')
     return action
 
 
@@ -258,21 +264,23 @@ class SimNode(Node):
         try:
             action = check_action(msg, *self.awaiting, self.action_dim)
         except ActionRejected as exc:
-            self._reject(str(exc))
+            self._reject(exc)
             return
         if self.config.mode == 'lockstep':
             self.advance(action, '')
         else:
             self.pending = action
 
-    def _reject(self, reason: str) -> None:
+    def _reject(self, exc: ActionRejected) -> None:
         self.counters['rejected'] += 1
-        key = reason.split(':')[0] if 'not finite' in reason else reason.split(',')[0]
-        self.rejections[key] = self.rejections.get(key, 0) + 1
-        self.last_rejection = reason
-        # The first few are all logged; after that at most one a second.
-        throttle = 1.0 if self.counters['rejected'] > 10 else 0.0
-        self.get_logger().warning(f'rejected action: {reason}', throttle_duration_sec=throttle)
+        self.rejections[exc.category] = self.rejections.get(exc.category, 0) + 1
+        self.last_rejection = str(exc)
+        # The first few are all logged; after that at most one a second. rclpy fixes the
+        # throttle of a call site at its first call, hence two call sites.
+        if self.counters['rejected'] <= 10:
+            self.get_logger().warning(f'rejected action: {exc}')
+        else:
+            self.get_logger().warning(f'rejected action: {exc}', throttle_duration_sec=1.0)
 
     def on_deadline_check(self) -> None:
         """Lockstep: apply the fallback when the awaited action is late."""

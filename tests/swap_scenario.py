@@ -1,0 +1,160 @@
+"""
+Swap modules in a running realtime graph and count the control steps that fell back.
+
+Used by tests/test_swap.py (loose bounds, a loaded CI machine) and by
+can_policy/benchmarks/bench_swap.py (prints the figures). The graph: sim_node in realtime mode,
+the base module and an obstacle module, each in its own process; then
+
+1. replace the obstacle module by another (start the new one with the same remappings, wait
+   until its first action arrives, stop the old one);
+2. insert a door module after it (start it on the obstacle's output, then move sim_node's
+   ``action_topic`` parameter to the door's output);
+3. remove the door module (move ``action_topic`` back, stop the door node);
+4. kill the obstacle module with SIGKILL mid-episode, let sim_node fall back, start a
+   replacement and check that full control returns.
+"""
+
+import dataclasses
+import pathlib
+import signal
+import subprocess
+import time
+
+from can_msgs.msg import Action, StepReward
+from modules_fixture import random_module
+import rclpy
+import rosproc
+from scripted import PrivateGraph, QOS
+
+NS = '/swap'
+TASK = 'point_mass:reach+obstacle+door'
+
+
+@dataclasses.dataclass
+class SwapReport:
+    """Fallback counts per phase of the scenario (at ``rate_hz``)."""
+
+    rate_hz: float
+    steady: int = 0
+    steady_steps: int = 0
+    replace: int = 0
+    insert: int = 0
+    remove: int = 0
+    kill_fallbacks: int = 0
+    after_recovery: int = 0
+    recovery_steps: int = 0
+
+
+def _module(path, instance, name, action_in, action_out):
+    remaps = ['-r', f'action_in:={action_in}'] if action_in else []
+    return rosproc.start('can_policy', 'attribute_node', '-r', f'__ns:={NS}',
+                         '-r', f'__node:={name}', '-p', f'module:={path}',
+                         '-p', f'instance:={instance}', '-r', f'action_out:={action_out}',
+                         *remaps, log=str(path.parent / f'{name}.log'))
+
+
+def _param_set(node, name, value):
+    proc = rosproc.start('can_sim', 'param_set', '-p', f'node:={node}', '-p', f'name:={name}',
+                         '-p', f'value:={value}')
+    code, out, err = rosproc.finish(proc, timeout=30)
+    assert code == 0, out + err
+
+
+def run(workdir: pathlib.Path, rate_hz: float = 50.0, window: float = 1.5) -> SwapReport:
+    """Run the scenario; return the fallback counts."""
+    report = SwapReport(rate_hz)
+    base = random_module(workdir, 'point_mass', 'reach', 1, name='base_a')
+    obstacle_a = random_module(workdir, 'point_mass', 'obstacle', 2, name='obstacle_a')
+    obstacle_b = random_module(workdir, 'point_mass', 'obstacle', 3, name='obstacle_b')
+    door = random_module(workdir, 'point_mass', 'door', 4, name='door_a')
+    procs: dict[str, subprocess.Popen] = {}
+    graph = PrivateGraph()
+    try:
+        probe = graph.add(rclpy.create_node('swap_probe', context=graph.context))
+        rewards: list[StepReward] = []
+        finals: list[Action] = []
+        probe.create_subscription(StepReward, f'{NS}/reward', rewards.append, QOS)
+        probe.create_subscription(Action, f'{NS}/action', finals.append, QOS)
+        procs['base'] = _module(base, 'reach', 'base', '', f'{NS}/base/action')
+        procs['obstacle_a'] = _module(obstacle_a, 'obstacle_0', 'obstacle_a',
+                                      f'{NS}/base/action', f'{NS}/action')
+        procs['sim'] = rosproc.start(
+            'can_sim', 'sim_node', '-r', f'__ns:={NS}', '-p', f'task:={TASK}',
+            '-p', 'mode:=realtime', '-p', f'rate_hz:={rate_hz}', '-p', 'min_subscribers:=2',
+            '-p', 'episode_steps:=100000', log=str(workdir / 'sim.log'))
+
+        def fallbacks_during(action, settle=window):
+            start = len(rewards)
+            action()
+            graph.spin_until(lambda: False, timeout=settle)
+            return sum(r.fallback for r in rewards[start:])
+
+        assert graph.spin_until(lambda: len(rewards) > rate_hz, timeout=60), _logs(workdir)
+        first = len(rewards)
+        graph.spin_until(lambda: False, timeout=2.0)
+        report.steady = sum(r.fallback for r in rewards[first:])
+        report.steady_steps = len(rewards) - first
+
+        def replace():
+            procs['obstacle_b'] = _module(obstacle_b, 'obstacle_0', 'obstacle_b',
+                                          f'{NS}/base/action', f'{NS}/action')
+            assert graph.spin_until(lambda: any(m.module == 'obstacle_b' for m in finals[-5:]),
+                                    timeout=30), _logs(workdir)
+            _stop(procs.pop('obstacle_a'))
+        report.replace = fallbacks_during(replace)
+
+        def insert():
+            procs['door'] = _module(door, 'door_0', 'door', f'{NS}/action', f'{NS}/door/action')
+            assert graph.spin_until(lambda: probe.count_publishers(f'{NS}/door/action') == 1,
+                                    timeout=30)
+            graph.spin_until(lambda: False, timeout=0.5)
+            _param_set(f'{NS}/sim_node', 'action_topic', f'{NS}/door/action')
+        report.insert = fallbacks_during(insert)
+
+        def remove():
+            _param_set(f'{NS}/sim_node', 'action_topic', f'{NS}/action')
+            _stop(procs.pop('door'))
+        report.remove = fallbacks_during(remove)
+
+        def kill():
+            procs['obstacle_b'].send_signal(signal.SIGKILL)
+            procs.pop('obstacle_b').communicate()
+        report.kill_fallbacks = fallbacks_during(kill, settle=1.0)
+
+        procs['obstacle_c'] = _module(obstacle_a, 'obstacle_0', 'obstacle_c',
+                                      f'{NS}/base/action', f'{NS}/action')
+        assert graph.spin_until(lambda: any(not r.fallback for r in rewards[-3:]), timeout=30)
+        graph.spin_until(lambda: False, timeout=0.5)
+        start = len(rewards)
+        graph.spin_until(lambda: False, timeout=2.0)
+        report.after_recovery = sum(r.fallback for r in rewards[start:])
+        report.recovery_steps = len(rewards) - start
+        assert procs['sim'].poll() is None, 'sim_node died'
+        return report
+    finally:
+        for proc in procs.values():
+            _stop(proc)
+        graph.close()
+
+
+def _logs(workdir: pathlib.Path) -> str:
+    """Return the tail of every node's log, for an assertion message."""
+    return '\n'.join(f'--- {p.name}\n' + p.read_text()[-1500:]
+                     for p in sorted(workdir.glob('*.log')))
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        proc.communicate(timeout=15)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+
+
+if __name__ == '__main__':
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        print(run(pathlib.Path(tmp)))
+    time.sleep(0)

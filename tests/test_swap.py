@@ -1,0 +1,19 @@
+"""Swapping, inserting and removing modules in a running realtime graph; killing one."""
+
+import pytest
+import swap_scenario
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def test_swap_insert_remove_and_recover_from_a_killed_module(tmp_path):
+    report = swap_scenario.run(tmp_path)
+    print(report)
+    # The timing figures (at most one fallback per swap at 50 Hz) come from
+    # can_policy/benchmarks/bench_swap.py on a quiet machine; here only what cannot flake:
+    # every phase ran, the killed module made sim_node fall back at (nearly) every step, and
+    # control came back once the replacement was up.
+    assert report.steady_steps > 0.8 * 2.0 * report.rate_hz
+    assert report.kill_fallbacks >= 0.5 * report.rate_hz * 1.0
+    assert report.recovery_steps > 0.8 * 2.0 * report.rate_hz
+    assert report.after_recovery < 0.5 * report.recovery_steps
