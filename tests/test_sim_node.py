@@ -165,8 +165,8 @@ def _fields(msg):
 def test_parameter_file_applies_in_a_namespace(tmp_path, repo_root):
     params = tmp_path / 'sim.yaml'
     text = (repo_root / 'can_sim' / 'config' / 'sim_node.yaml').read_text()
-    params.write_text(text.replace('task: point_mass:reach+obstacle', 'task: point_mass:reach+door')
-                      .replace('mode: lockstep', 'mode: realtime'))
+    text = text.replace('task: point_mass:reach+obstacle', 'task: point_mass:reach+door')
+    params.write_text(text.replace('mode: lockstep', 'mode: realtime'))
     proc = rosproc.start('can_sim', 'sim_node', '--params-file', str(params),
                          '-r', '__ns:=/deep/ns', '-p', 'max_episodes:=1', '-p',
                          'start_timeout:=0.5', '-p', 'episode_steps:=5', '-p', 'rate_hz:=100.0')
