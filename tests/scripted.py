@@ -31,6 +31,7 @@ class ScriptedController(Node):
         self.corrupt = corrupt
         self.answering = True
         self.states: list[RobotState] = []
+        self.finals: list[RobotState] = []
         self.rewards: list[StepReward] = []
         self.sent: list[Action] = []
         self.pub = self.create_publisher(Action, 'action', QOS)
@@ -39,6 +40,9 @@ class ScriptedController(Node):
 
     def on_state(self, msg: RobotState) -> None:
         """Record the state and publish the scripted action for its step."""
+        if msg.final:
+            self.finals.append(msg)  # the state after an episode's last step: no answer
+            return
         self.states.append(msg)
         if not self.answering:
             return

@@ -75,8 +75,10 @@ def test_lockstep_episode_is_exact_and_reproducible(graph):
             assert reward.terminated == bool(result.terminated[0])
             assert reward.truncated == bool(result.truncated[0])
             env.reset_envs(np.ones(1, bool), 1.0)
-    assert len(obstacles) == len(ctrl.states)
-    assert all(o.step == s.step for o, s in zip(obstacles, ctrl.states))
+    # Each episode's final state (after its last step) is published too, with its obstacle.
+    assert [(m.episode, m.step) for m in ctrl.finals] == [
+        (r.episode, r.step + 1) for r in ctrl.rewards if r.terminated or r.truncated]
+    assert len(obstacles) == len(ctrl.states) + len(ctrl.finals)
 
 
 def test_realtime_steps_at_its_rate_and_falls_back_when_the_controller_stops(graph):

@@ -12,6 +12,9 @@
 # - articulated: joint_names == ['joint_1', ..., 'joint_4'] (hinges, rad), base_position and
 #   base_velocity are the base's slide along x
 # - every float is finite
+# - final == true only on the state after an episode's last step (step == last step + 1); it
+#   is published (with its attribute states) so that logs hold s' of the last transition, the
+#   state a time-limit truncation bootstraps from; modules do not answer it
 #
 # This package uses its own stamp (stamp_ns) instead of std_msgs/Header: see the README,
 # section "Messages", for why.
@@ -33,3 +36,4 @@ float64 base_velocity       # articulated: base speed along x, m/s; point_mass: 
 float64[2] end_effector     # world (x, y) of the tip (point_mass: the mass), m
 float64[2] target           # world (x, y) of the target zone's centre, m
 float64 target_radius       # radius of the target zone, m
+bool final                  # the episode ended in this state: no action is expected for it

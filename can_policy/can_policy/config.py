@@ -147,7 +147,8 @@ class TrainConfig:
     checkpoint_every: int = 10
     """Write the resumable training state every this many iterations (and at the end)."""
     torch_threads: int = 1
-    """torch intra-op threads (1 is fastest for these small networks)."""
+    """Intra-op threads of torch and of numpy's OpenBLAS (1 is fastest for these small
+    networks)."""
     progress: bool = True
     """Show a tqdm progress bar."""
     tensorboard: bool = True

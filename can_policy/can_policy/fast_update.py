@@ -30,6 +30,7 @@ same gradient, so the sum is the full one. Outside it a tie needs A = 0 (policy)
 midway between V and V_clip (value), which this kernel treats as 'unclipped is larger'.
 """
 
+import ctypes
 import math
 from typing import Dict, List, NamedTuple, Sequence, Tuple
 
@@ -42,6 +43,36 @@ from torch import nn
 
 Layers = List[Tuple[np.ndarray, np.ndarray]]
 """(weight (out, in), bias (out,)) per linear layer, as torch's ``nn.Linear`` stores them."""
+
+
+def limit_blas_threads(threads: int) -> bool:
+    """
+    Set the thread count of the OpenBLAS libraries loaded in this process; return success.
+
+    numpy's OpenBLAS splits matrices as small as 256 x 64 x 64 over threads, which only costs
+    time at these sizes (the threads wait for each other, worse on a busy machine). This is
+    what ``threadpoolctl.threadpool_limits`` does, without the dependency: find the libraries
+    in /proc/self/maps and call their ``*set_num_threads*``. Elsewhere it does nothing.
+    """
+    try:
+        with open('/proc/self/maps') as stream:
+            paths = {line.split()[-1] for line in stream if 'openblas' in line.lower()}
+    except OSError:
+        return False
+    done = False
+    for path in sorted(paths):
+        try:
+            library = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in ('scipy_openblas_set_num_threads64_', 'scipy_openblas_set_num_threads',
+                     'openblas_set_num_threads64_', 'openblas_set_num_threads'):
+            setter = getattr(library, name, None)
+            if setter is not None:
+                setter(int(threads))
+                done = True
+                break
+    return done
 
 
 def linear_layers(net: nn.Sequential) -> List[nn.Linear]:
@@ -497,37 +528,47 @@ def numpy_ppo_update(kernel: PPOKernel, optimizer: FlatAdam, batch: RolloutBatch
     module and critic weights are read at the start and written back at the end.
     """
     kernel.flat.pull()
-    dtype = kernel.dtype
-    columns = [np.asarray(t.detach().numpy(), dtype=dtype) for t in (
-        batch.actor_inputs, batch.outputs, batch.log_probs, batch.advantages,
-        batch.critic_inputs, batch.values, batch.returns)]
+    fields = [t.detach().numpy() for t in batch]
+    # All fields side by side in one (B, columns) array: one gather per epoch shuffles them
+    # all, and the minibatches are then row slices (views) of it.
+    packed = np.concatenate([f.reshape(len(f), -1) for f in fields], axis=1).astype(
+        kernel.dtype, copy=False)
+    widths = np.cumsum([0] + [f.reshape(len(f), -1).shape[1] for f in fields])
+    vector = [f.ndim == 1 for f in fields]
     m, k_count = config.minibatch_size, sizes.num_minibatches
     used = k_count * m
-    terms = SampleTerms.zeros(k_count, m, kernel.action_dim, dtype)
-    totals = np.zeros(6)
+    terms = SampleTerms.zeros(config.num_epochs * k_count, m, kernel.action_dim, kernel.dtype)
+    adv_column = RolloutBatch._fields.index('advantages')
+    order_of_args = [RolloutBatch._fields.index(name) for name in (
+        'actor_inputs', 'outputs', 'log_probs', 'advantages', 'critic_inputs', 'values',
+        'returns')]
     steps = 0
     epochs = 0
     for _ in range(config.num_epochs):
         epochs += 1
         order = torch.randperm(sizes.batch_size, generator=generator).numpy()[:used]
-        # One gather per epoch; the minibatches are then contiguous slices.
-        shuffled = [column[order] for column in columns]
+        shuffled = packed.take(order, axis=0)
+        columns = [shuffled[:, a] if one else shuffled[:, a:b]
+                   for a, b, one in zip(widths[:-1], widths[1:], vector)]
         if config.normalize_advantages:
-            shuffled[3] = normalize_advantages(shuffled[3].reshape(k_count, m)).reshape(-1)
+            columns[adv_column] = normalize_advantages(
+                columns[adv_column].reshape(k_count, m)).reshape(-1)
+        args = [columns[index] for index in order_of_args]
         for k in range(k_count):
             rows = slice(k * m, (k + 1) * m)
-            kernel.gradient(*(column[rows] for column in shuffled), terms=terms, row=k)
+            kernel.gradient(*(arg[rows] for arg in args), terms=terms, row=steps)
             kernel.clip_grad_norm(config.max_grad_norm)
             optimizer.step()
-        per_minibatch = terms.loss_terms(config.clip_coef, kernel.entropy_const)
-        totals += per_minibatch.sum(0)
-        steps += k_count
-        if config.target_kl is not None and per_minibatch[-1, 4] > config.target_kl:
-            break
+            steps += 1
+        if config.target_kl is not None:
+            last = terms.log_ratio[steps - 1].astype(np.float64)
+            if float(((np.exp(last) - 1.0) - last).mean()) > config.target_kl:
+                break
     kernel.flat.push()
-    means = (totals / max(steps, 1)).tolist()
-    returns = columns[6].astype(np.float64)
-    values = columns[5].astype(np.float64)
+    used_terms = SampleTerms(*(field[:steps] for field in terms))
+    means = used_terms.loss_terms(config.clip_coef, kernel.entropy_const).mean(0).tolist()
+    returns = fields[RolloutBatch._fields.index('returns')].astype(np.float64)
+    values = fields[RolloutBatch._fields.index('values')].astype(np.float64)
     var = float(returns.var(ddof=1))
     explained = float('nan') if var == 0.0 else 1.0 - float((returns - values).var(ddof=1)) / var
     return UpdateStats(*means, explained_variance=explained, epochs=epochs)

@@ -33,8 +33,8 @@ from can_policy import checkpoint as ckpt
 from can_policy.config import config_to_dict, derive_sizes, Sizes, TrainConfig
 from can_policy.curriculum import make_curriculum
 from can_policy.fast_update import (
-    gaussian_log_prob, make_fast_update, numpy_ppo_update, NumpyPolicy, NumpyValue,
-    upstream_mean_action)
+    gaussian_log_prob, limit_blas_threads, make_fast_update, numpy_ppo_update, NumpyPolicy,
+    NumpyValue, upstream_mean_action)
 from can_policy.modules import (
     AttributeModule, BaseModule, Cascade, GaussianModule, load_module, save_module,
     ValueNetwork, weight_schedule)
@@ -383,6 +383,7 @@ def train(config: TrainConfig, resume: bool = False,
     With ``resume`` the run continues from ``state.*`` in the run directory when it exists.
     """
     torch.set_num_threads(config.torch_threads)
+    limit_blas_threads(config.torch_threads)
     torch.manual_seed(config.seed)
     if env_factory is None:
         import can_sim

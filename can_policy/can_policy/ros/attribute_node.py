@@ -154,6 +154,8 @@ class AttributeNode(Node):
             self.get_logger().error(f'robot state of {msg.robot!r}, module is for {self.robot!r}',
                                     throttle_duration_sec=5.0)
             return
+        if msg.final:
+            return  # the state after an episode's last step: nothing to answer
         key = (msg.episode, msg.step)
         self.robot_msgs[key] = msg
         self._try(key)

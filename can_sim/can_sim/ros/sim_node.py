@@ -240,18 +240,25 @@ class SimNode(Node):
         self.publish_state()
 
     # -- control loop --------------------------------------------------------------------------
-    def publish_state(self) -> None:
-        """Publish the robot and attribute states of the current step and await its action."""
+    def publish_state(self, final: bool = False) -> None:
+        """
+        Publish the robot and attribute states of the current step and await its action.
+
+        With ``final`` the states are those reached by the episode's last step: published for
+        the logs (s' of the last transition), with no action awaited.
+        """
         stamp = self.get_clock().now().nanoseconds
         fields = self.env.robot_record().to_single(0)
         fields['episode'] = self.episode
-        self.robot_pub.publish(RobotState(stamp_ns=stamp, **fields))
+        self.robot_pub.publish(RobotState(stamp_ns=stamp, final=final, **fields))
         for instance, pub in self.attr_pubs.items():
             if instance not in self.env.instances:
                 continue
             rec = self.env.attribute_record(instance).to_single(0)
             rec['episode'] = self.episode
             pub.publish(pub.msg_type(stamp_ns=stamp, **rec))
+        if final:
+            return
         self.awaiting = (self.episode, self.step_index)
         self.deadline = time.monotonic() + self.config.action_timeout
         self.pending = None
@@ -319,6 +326,7 @@ class SimNode(Node):
             applied_action=self.last_applied.tolist(), fallback=bool(reason),
             fallback_reason=reason))
         if result.terminated[0] or result.truncated[0]:
+            self.publish_state(final=True)
             self.counters['episodes'] += 1
             outcome = 'success' if result.success[0] else (
                 'truncated' if result.truncated[0] else 'terminated')

@@ -1,0 +1,48 @@
+"""
+Shipped modules still solve their tasks: a regression test of can_policy/models.
+
+Each shipped module runs on its own task at the terminal random level (1.0): the base modules
+alone on ``ROBOT:reach``, each attribute module on top of its robot's shipped base on
+``ROBOT:reach+KIND``. The episodes are batched and deterministic (the policy mean, one fixed
+seed), so a run gives the same numbers every time and a drop shows a changed module, simulator
+or cascade. The full 100-episode figures are in docs/results.md (tools/make_results.py).
+"""
+
+import can_sim
+from can_policy.evaluate import evaluate
+from can_policy.modules import load_cascade
+from can_policy.shipped import resolve_module, shipped_names
+import pytest
+
+ROBOTS = ('point_mass', 'articulated')
+KINDS = ('obstacle', 'door', 'speed_limit', 'force')
+EPISODES = 16
+"""Episodes per module, one batch; at 1.0 the whole file takes a few seconds."""
+MIN_SUCCESS = 0.875
+"""At least 14 of the 16 episodes reach the target (the shipped modules reach >= 95 %)."""
+
+EXPECTED = tuple(f'{robot}_base' for robot in ROBOTS) + tuple(
+    f'{robot}_{kind}' for robot in ROBOTS for kind in KINDS)
+
+
+def _task_and_modules(name):
+    robot = next(r for r in ROBOTS if name.startswith(r + '_'))
+    kind = name[len(robot) + 1:]
+    base = str(resolve_module(f'{robot}_base'))
+    if kind == 'base':
+        return f'{robot}:reach', [('reach', base)]
+    return f'{robot}:reach+{kind}', [('reach', base), (f'{kind}_0', str(resolve_module(name)))]
+
+
+@pytest.mark.parametrize('name', EXPECTED)
+def test_shipped_module_reaches_targets(name):
+    if name not in shipped_names():
+        pytest.skip(f'{name} is not shipped yet (tools/train_modules.sh {name})')
+    task, pairs = _task_and_modules(name)
+    cascade = load_cascade(pairs, can_sim.make_env(task, 1))
+    result = evaluate(cascade, can_sim.make_env, task, episodes=EPISODES, random_level=1.0,
+                      seed=0, deterministic=True, batch=EPISODES)
+    assert result.episodes == EPISODES
+    assert result.success_rate >= MIN_SUCCESS, (
+        f'{name} on {task}: success {result.success_rate:.3f} < {MIN_SUCCESS} '
+        f'(violation steps {result.violation_steps})')
