@@ -119,14 +119,26 @@ def mlp_backward(grad_out: np.ndarray, acts: Sequence[np.ndarray], layers: Layer
     ``layers`` (views into a flat gradient), overwritten.
     """
     g = grad_out
+    ones = _ones(g.shape[0], g.dtype)
     for k in range(len(layers) - 1, -1, -1):
         grad_w, grad_b = grads[k]
         np.matmul(g.T, acts[k], out=grad_w)
-        np.add.reduce(g, axis=0, out=grad_b)
+        np.matmul(ones, g, out=grad_b)  # the batch sum, as a BLAS call (faster than reduce)
         if k:
             g = g @ layers[k][0]
-            h = acts[k]
-            g -= g * h * h  # through tanh: g * (1 - h^2)
+            through_tanh = acts[k] * acts[k]
+            through_tanh *= g
+            g -= through_tanh  # g * (1 - h^2)
+
+
+_ONES: Dict[Tuple[int, np.dtype], np.ndarray] = {}
+
+
+def _ones(size: int, dtype) -> np.ndarray:
+    key = (size, np.dtype(dtype))
+    if key not in _ONES:
+        _ONES[key] = np.ones(size, dtype)
+    return _ONES[key]
 
 
 class Normalization(NamedTuple):
