@@ -29,8 +29,10 @@ setup(
             'compose_up = can_policy.launch.compose_launcher:main',
             'evaluate = can_policy.evaluate:main',
             'player = can_policy.ros.player_node:main',
+            'ppo_loop = can_policy.ros.ppo_loop:main',
             'recorder = can_policy.ros.recorder_node:main',
             'train = can_policy.train:main',
+            'train_from_bags = can_policy.bag_train:main',
         ],
     },
 )

@@ -8,11 +8,12 @@ seed), so a run gives the same numbers every time and a drop shows a changed mod
 or cascade. The full 100-episode figures are in docs/results.md (tools/make_results.py).
 """
 
-import can_sim
 from can_policy.evaluate import evaluate
 from can_policy.modules import load_cascade
 from can_policy.shipped import resolve_module, shipped_names
+import can_sim
 import pytest
+import torch
 
 ROBOTS = ('point_mass', 'articulated')
 KINDS = ('obstacle', 'door', 'speed_limit', 'force')
@@ -23,6 +24,15 @@ MIN_SUCCESS = 0.875
 
 EXPECTED = tuple(f'{robot}_base' for robot in ROBOTS) + tuple(
     f'{robot}_{kind}' for robot in ROBOTS for kind in KINDS)
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Run the small networks on one thread (several times faster on a busy machine)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 def _task_and_modules(name):

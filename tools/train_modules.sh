@@ -3,6 +3,7 @@
 #   tools/train_modules.sh base        the two base modules (point_mass_base, articulated_base)
 #   tools/train_modules.sh attributes  the eight attribute modules, on the shipped bases
 #   tools/train_modules.sh NAME...     only those modules (e.g. point_mass_obstacle)
+#   tools/train_modules.sh --print NAME...   print each module's trainer command, train nothing
 # Each run writes runs/<name>/ (module, progress.csv, training.png, resumable state); a finished
 # run is copied to can_policy/models/<name>.{safetensors,json} with its log and plot in
 # can_policy/models/logs/<name>/. Run it inside the environment: ./can-env tools/train_modules.sh
@@ -13,6 +14,29 @@ models=can_policy/models
 
 # name | task | extra trainer arguments (the paper's PPO defaults otherwise: Adam, lr 1e-4,
 # minibatch 256, 20 epochs per iteration; curriculum Algorithm 1).
+# Attribute modules: task ROBOT:reach+KIND on the frozen shipped ROBOT_base, reward R_0 + R_i.
+# Curriculum threshold per attribute (on the episode reward R_0 + R_i; a success is +1), and
+# iterations at the terminal level:
+#   obstacle: threshold 0.0, 300 terminal iterations. Near random level 0 the obstacle starts
+#     beside the robot and sweeps across its path (the frozen base alone scores -1.9 at level
+#     0.05, -3.1 at 0.3, -1.4 at 1.0 on this task: 0.3 per contact step), so a contact-free
+#     episode is rare there. With the paper's 0.8 the curriculum stalled at level 0.05 (900k
+#     env steps, queue mean 0.2-0.5), with 0.5 at 0.072 (1.2M env steps); logs in
+#     runs/stalled/. 0.0 raises the level once the module has removed more than the +1 of a
+#     success's worth of contacts; the longer terminal phase trains at the evaluated level.
+#   door: 0.5. A door-contact step costs 0.01, and the base pushes on the closed panel while it
+#     waits; with 0.8 the curriculum stalled at level 0.37 (articulated, 570k env steps, queue
+#     mean 0.55-0.68; runs/stalled/).
+#   speed_limit, force: the paper's 0.8 (force has no reward term: 0.8 is a success rate).
+# The terminal-level evaluation measures the contacts either way (docs/results.md).
+attribute_args() {
+  case $1 in
+    obstacle) echo "--reward-threshold 0.0 --stop-after-terminal 300" ;;
+    door) echo "--reward-threshold 0.5 --stop-after-terminal 100" ;;
+    *) echo "--reward-threshold 0.8 --stop-after-terminal 100" ;;
+  esac
+}
+
 spec() {
   case $1 in
     point_mass_base) echo "point_mass:reach|--total-env-steps 2000000 --stop-after-terminal 150" ;;
@@ -21,9 +45,19 @@ spec() {
       local robot=articulated kind
       [[ $1 == point_mass_* ]] && robot=point_mass
       kind=${1#"${robot}"_}
-      echo "$robot:reach+$kind|--upstream reach=$models/${robot}_base --total-env-steps 3000000 --stop-after-terminal 100" ;;
+      echo "$robot:reach+$kind|--upstream reach=$models/${robot}_base --total-env-steps 3000000" \
+        "$(attribute_args "$kind")" ;;
     *) echo "unknown module $1" >&2; return 1 ;;
   esac
+}
+
+command_of() {
+  local name=$1 line task extra
+  line=$(spec "$name")
+  task=${line%%|*}
+  extra=${line#*|}
+  echo "python -m can_policy.train --task $task --module-name $name --out-dir runs" \
+    "--run-name $name --no-progress --resume $extra"
 }
 
 train_one() {
@@ -41,10 +75,14 @@ train_one() {
   cp "runs/$name/progress.csv" "runs/$name/training.png" "$models/logs/$name/"
 }
 
+print_only=0
+if [[ ${1:-} == --print ]]; then print_only=1; shift; fi
 case ${1:-} in
   base) set -- point_mass_base articulated_base ;;
   attributes) set -- point_mass_obstacle point_mass_door point_mass_speed_limit point_mass_force \
     articulated_obstacle articulated_door articulated_speed_limit articulated_force ;;
-  '') sed -n '2,8p' "$0"; exit 2 ;;
+  '') sed -n '2,9p' "$0"; exit 2 ;;
 esac
-for name in "$@"; do train_one "$name"; done
+for name in "$@"; do
+  if ((print_only)); then command_of "$name"; else train_one "$name"; fi
+done

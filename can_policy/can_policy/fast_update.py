@@ -5,7 +5,8 @@ Torch's per-op and autograd overhead dominates on the CAN networks (three layers
 minibatches of 256): about 1.5 ms per gradient step, 160 steps per iteration with the paper's
 settings. This module computes the same losses as :func:`can_policy.ppo.ppo_update` and their
 gradients by hand, on flat numpy arrays, and applies global-norm clipping and Adam (torch's
-formulas) to them: about ten times fewer interpreter round trips per gradient step.
+formulas) to them: about a hundred numpy calls per gradient step, a few times faster than
+autograd here (the benchmark is ``can_policy/benchmarks/bench_vs_sb3.py``).
 
 The torch modules stay the source of truth for the weights: :class:`PPOKernel` copies them
 into its flat array at the start of an update and back at its end (``pull`` / ``push``), so
@@ -125,20 +126,30 @@ def mlp_backward(grad_out: np.ndarray, acts: Sequence[np.ndarray], layers: Layer
         np.matmul(g.T, acts[k], out=grad_w)
         np.matmul(ones, g, out=grad_b)  # the batch sum, as a BLAS call (faster than reduce)
         if k:
-            g = g @ layers[k][0]
+            weight = layers[k][0]
+            # A single output (the critic's): an outer product, which BLAS does slowly.
+            g = g * weight if weight.shape[0] == 1 else g @ weight
             through_tanh = acts[k] * acts[k]
             through_tanh *= g
             g -= through_tanh  # g * (1 - h^2)
 
 
-_ONES: Dict[Tuple[int, np.dtype], np.ndarray] = {}
+_CONSTANTS: Dict[Tuple[int, float, np.dtype], np.ndarray] = {}
+
+
+def _full(size: int, value: float, dtype) -> np.ndarray:
+    key = (size, value, np.dtype(dtype))
+    if key not in _CONSTANTS:
+        _CONSTANTS[key] = np.full(size, value, dtype)
+    return _CONSTANTS[key]
 
 
 def _ones(size: int, dtype) -> np.ndarray:
-    key = (size, np.dtype(dtype))
-    if key not in _ONES:
-        _ONES[key] = np.ones(size, dtype)
-    return _ONES[key]
+    return _full(size, 1.0, dtype)
+
+
+def _minus_halves(size: int, dtype) -> np.ndarray:
+    return _full(size, -0.5, dtype)
 
 
 class Normalization(NamedTuple):
@@ -177,7 +188,6 @@ class NumpyPolicy:
 
     def __init__(self, module: nn.Module, dtype=np.float32):
         """Snapshot the normalizer of ``module`` (a GaussianModule) and view its weights."""
-        self.module = module
         self.spec = module.spec
         self.normalize = normalization(module.normalizer, dtype)
         self.layers = numpy_layers(module.net)
@@ -367,9 +377,9 @@ class SampleTerms(NamedTuple):
     """
 
     surrogate: np.ndarray
-    """max(-A r, -A clip(r)) per sample."""
+    """min(A r, A clip(r)) per sample (the surrogate loss is minus its mean)."""
     value: np.ndarray
-    """0.5 (V - R)^2 (or its clipped form) per sample."""
+    """(V - R)^2 (or its clipped form) per sample (the value loss is half its mean)."""
     penalty: np.ndarray
     """||mu^c||^2 per sample (zeros for the base module)."""
     log_ratio: np.ndarray
@@ -388,8 +398,8 @@ class SampleTerms(NamedTuple):
         log_ratio = self.log_ratio.astype(np.float64)
         ratio = np.exp(log_ratio)
         return np.stack([
-            self.surrogate.mean(1, dtype=np.float64),
-            self.value.mean(1, dtype=np.float64),
+            -self.surrogate.mean(1, dtype=np.float64),
+            0.5 * self.value.mean(1, dtype=np.float64),
             (self.log_std.astype(np.float64) + entropy_const).sum(1),
             self.penalty.mean(1, dtype=np.float64),
             ((ratio - 1.0) - log_ratio).mean(1),
@@ -460,29 +470,30 @@ class PPOKernel:
         log_std = self.log_std
         terms.log_std[row] = log_std
 
-        # Actor: mu = scale * net(x); z = (y - mu) / sigma; log pi = -z.z / 2 - sum log_std - c.
+        # Actor: mu = scale net(x); z = (y - mu) / sigma; log pi = -z.z / 2 - sum log_std - c.
         acts = mlp_forward(x, self.actor)
-        mean = self.scale * acts[-1]
-        sigma = self.scale * np.exp(log_std)
+        mean = acts[-1] if self.scale == 1.0 else self.scale * acts[-1]
+        inv_sigma = np.exp(-log_std) / self.scale
         z = y - mean
-        z /= sigma
-        log_ratio = np.einsum('ij,ij->i', z, z)
-        log_ratio *= -0.5
-        log_ratio -= old_log_prob + (float(log_std.sum()) + self.action_dim * self.log_prob_const)
-        terms.log_ratio[row] = log_ratio
+        z *= inv_sigma
+        z_sq = z * z
+        log_ratio = terms.log_ratio[row]
+        np.subtract(z_sq @ _minus_halves(self.action_dim, z.dtype), old_log_prob, out=log_ratio)
+        log_ratio -= float(log_std.sum()) + self.action_dim * self.log_prob_const
         ratio = np.exp(log_ratio)
 
-        # Clipped surrogate; d/d log pi = -A r / n where the unclipped term is the larger.
+        # Clipped surrogate -mean min(A r, A clip(r)); d/d log pi = -A r / n where the
+        # unclipped term is the smaller (the max of the negatives) or they tie.
         unclipped = advantages * ratio
         clipped = np.minimum(np.maximum(ratio, 1.0 - eps), 1.0 + eps)
         clipped *= advantages
-        np.negative(np.minimum(unclipped, clipped), out=terms.surrogate[row])
-        grad_log_prob = unclipped * (unclipped <= clipped)
-        grad_log_prob *= -1.0 / n
-        # d log pi / d mu = z / sigma; d log pi / d log_std = z^2 - 1.
-        self.log_std_grad[...] = grad_log_prob @ (z * z - 1.0) - cfg.ent_coef
+        np.minimum(unclipped, clipped, out=terms.surrogate[row])
+        grad_log_prob = np.where(unclipped <= clipped, unclipped, 0.0)
+        # d log pi / d log_std = z^2 - 1; d log pi / d mu = z / sigma (the -1/n goes last).
+        self.log_std_grad[...] = (grad_log_prob @ z_sq - grad_log_prob.sum()) * (-1.0 / n)
+        self.log_std_grad -= cfg.ent_coef
         grad_out = grad_log_prob[:, None] * z
-        grad_out *= self.scale / sigma
+        grad_out *= inv_sigma * (-self.scale / n)
         if self.penalty_coef:
             np.einsum('ij,ij->i', mean, mean, out=terms.penalty[row])
             grad_out += (2.0 * self.penalty_coef * self.scale / n) * mean
@@ -492,17 +503,16 @@ class PPOKernel:
         critic_acts = mlp_forward(critic_x, self.critic_layers)
         values = critic_acts[-1][:, 0]
         diff = values - returns
-        grad_v = diff * diff
         if cfg.clip_value_loss:
+            sq = diff * diff
             clipped_diff = np.minimum(np.maximum(values - old_values, -eps), eps)
             clipped_diff += old_values
             clipped_diff -= returns
             clipped_diff *= clipped_diff
-            np.maximum(grad_v, clipped_diff, out=terms.value[row])
-            diff *= grad_v >= clipped_diff
+            np.maximum(sq, clipped_diff, out=terms.value[row])
+            diff *= sq >= clipped_diff
         else:
-            np.copyto(terms.value[row], grad_v)
-        terms.value[row] *= 0.5
+            np.multiply(diff, diff, out=terms.value[row])
         diff *= cfg.vf_coef / n
         mlp_backward(diff[:, None], critic_acts, self.critic_layers, self.critic_grads)
 
@@ -525,7 +535,9 @@ class PPOKernel:
         """Scale the gradient to global norm at most ``max_norm`` (torch's rule); return it."""
         grad = self.flat.grad
         total = math.sqrt(float(np.dot(grad, grad)))
-        grad *= min(max_norm / (total + 1e-6), 1.0)
+        coef = max_norm / (total + 1e-6)
+        if coef < 1.0:  # torch multiplies by min(coef, 1): a no-op at 1
+            grad *= coef
         return total
 
 

@@ -8,7 +8,8 @@ minimizes, per minibatch,
     L = L_clip + vf_coef * L_V - ent_coef * H + compensation_penalty * mean ||mu^c||^2
 
 where the last term (attribute modules only) keeps the compensation near zero where the
-attribute is inactive.
+attribute is inactive. This autograd version is the reference; the trainer's default runs the
+same update with hand-derived gradients (:mod:`can_policy.fast_update`).
 """
 
 from typing import NamedTuple, Optional

@@ -11,7 +11,11 @@ One iteration:
 1. roll out ``num_steps`` steps of ``num_envs`` envs (one batched env step, one policy forward
    per step; values and old log-probs are computed afterwards in one batch each);
 2. GAE with separate terminated / truncated (truncation bootstraps from V(final obs));
-3. ``num_epochs`` epochs of minibatch PPO;
+3. ``num_epochs`` epochs of minibatch PPO: by default (``update_backend='numpy'``) with the
+   hand-derived gradients and Adam of :mod:`can_policy.fast_update`, which also runs the
+   rollout's policy and critic forward in numpy; ``'torch'`` is the autograd reference
+   (:func:`~can_policy.ppo.ppo_update`). Both draw the same random numbers and agree to float32
+   rounding;
 4. update the observation normalizers with the rollout (so the rollout and the update saw the
    same normalization), step the curriculum, log a CSV row, checkpoint periodically.
 

@@ -58,7 +58,7 @@ def _batch(policy, critic, size: int, dtype=torch.float64, seed: int = 1) -> Rol
 
 
 def _torch_loss(policy, critic, batch: RolloutBatch, config: TrainConfig) -> torch.Tensor:
-    """The minibatch loss of :func:`can_policy.ppo.ppo_update`, term for term."""
+    """Return the minibatch loss of :func:`can_policy.ppo.ppo_update`, term for term."""
     mean, log_prob = policy.log_prob_from_normalized(batch.actor_inputs, batch.outputs)
     log_ratio = log_prob - batch.log_probs
     advantages = batch.advantages

@@ -14,3 +14,4 @@
     start_delay: 0.5
     episode_steps: 0        # 0: the robot's default time limit
     action_topic: action    # the final action; `ros2 param set` moves it at runtime
+    paused: false           # settable at runtime: hold the simulation between two steps

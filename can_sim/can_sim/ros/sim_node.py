@@ -92,6 +92,9 @@ class SimNodeConfig:
     """Time limit in control steps (0: the robot's default)."""
     action_topic: str = 'action'
     """Topic of the cascade's final action; settable at runtime (the node re-subscribes)."""
+    paused: bool = False
+    """Hold the simulation between two steps; settable at runtime (e.g. while modules are
+    swapped or retrained). An action that arrives while paused is applied on resume."""
 
     def __post_init__(self) -> None:
         TaskSpec.parse(self.task)
@@ -178,7 +181,14 @@ class SimNode(Node):
     def on_set_parameters(self, params: list) -> SetParametersResult:
         """Move the action subscription when ``action_topic`` changes; the rest is fixed."""
         for param in params:
-            if param.name == 'action_topic':
+            if param.name == 'paused':
+                if not isinstance(param.value, bool):
+                    return SetParametersResult(successful=False, reason='paused is a bool')
+                self.config = dataclasses.replace(self.config, paused=param.value)
+                if not param.value:
+                    self._resume()
+                self.get_logger().info('paused' if param.value else 'resumed')
+            elif param.name == 'action_topic':
                 if not isinstance(param.value, str) or not param.value:
                     return SetParametersResult(successful=False,
                                                reason='action_topic must be a topic name')
@@ -273,7 +283,7 @@ class SimNode(Node):
         except ActionRejected as exc:
             self._reject(exc)
             return
-        if self.config.mode == 'lockstep':
+        if self.config.mode == 'lockstep' and not self.config.paused:
             self.advance(action, '')
         else:
             self.pending = action
@@ -291,12 +301,21 @@ class SimNode(Node):
 
     def on_deadline_check(self) -> None:
         """Lockstep: apply the fallback when the awaited action is late."""
+        if self.config.paused:
+            return
         if self.awaiting is not None and not self.finished and time.monotonic() > self.deadline:
             self.advance(None, self._fallback_reason())
 
+    def _resume(self) -> None:
+        """Leave the pause: the deadline restarts; a lockstep action already there is applied."""
+        self.deadline = time.monotonic() + self.config.action_timeout
+        if self.config.mode == 'lockstep' and self.awaiting is not None \
+                and self.pending is not None and not self.finished:
+            self.advance(self.pending, '')
+
     def on_tick(self) -> None:
         """Realtime: step with the action that arrived for this step, or the fallback."""
-        if self.awaiting is None or self.finished:
+        if self.awaiting is None or self.finished or self.config.paused:
             return
         self.advance(self.pending, '' if self.pending is not None else self._fallback_reason())
 

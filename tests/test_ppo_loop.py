@@ -1,0 +1,53 @@
+"""PPO from bags: the closed loop on live nodes improves the module; bags are checked."""
+
+import json
+
+from can_policy.bag_train import train_from_bags
+from can_policy.bag_transitions import load_transitions, TransitionError
+from can_policy.config import TrainConfig
+from can_policy.modules import save_module
+from can_policy.ros.ppo_loop import run_loop
+from can_policy.trainer import _build
+from can_sim.env import make_env
+import numpy as np
+import pytest
+import torch
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+TASK = 'point_mass:reach'
+
+
+def _fresh_base(path):
+    """Write a freshly initialized base module (as the trainer makes it) with its critic."""
+    torch.manual_seed(0)
+    setup = _build(TrainConfig(task=TASK, module_name='loop_base'), make_env(TASK, 1))
+    return save_module(setup.module, path, critic=setup.critic)
+
+
+def test_record_train_swap_loop_improves_the_return(tmp_path):
+    init = _fresh_base(tmp_path / 'init')
+    lines = []
+    results = run_loop(TASK, str(init), tmp_path / 'loop', iterations=4, episodes=16,
+                       random_level=0.2, seed=0, config=TrainConfig(learning_rate=1e-3),
+                       log=lines.append)
+    assert [json.loads(line)['iteration'] for line in lines] == [0, 1, 2, 3]
+    for r in results:
+        # Every recorded episode but the one cut by the pause is complete and usable.
+        assert r['episodes'] == 16 and r['skipped_episodes'].get('incomplete', 0) <= 2, r
+        assert r['mean_return'] == pytest.approx(r['success_rate'])
+    first, last = results[0], results[-1]
+    assert last['mean_return'] > first['mean_return'] + 0.1
+    assert last['steps'] < 0.9 * first['steps']  # episodes end sooner: the target is reached
+
+    # The bags hold what the module did, step by step, with sampled outputs.
+    bag = results[0]['bag']
+    t = load_transitions([bag], TASK, 'reach')
+    assert t.num_steps == first['steps'] and t.truncated.sum() + t.terminated.sum() == 16
+    assert np.isfinite(t.log_prob).all() and (t.log_prob != 0).all()
+    # A checkpoint that did not record the bag is refused: its log-probabilities differ.
+    with pytest.raises(TransitionError, match='not sampled by'):
+        train_from_bags([bag], results[2]['checkpoint'], str(tmp_path / 'x'),
+                        TrainConfig(task=TASK, instance='reach'))
+    with pytest.raises(TransitionError, match='no Action'):
+        load_transitions([bag], 'point_mass:reach+obstacle', 'obstacle_0')

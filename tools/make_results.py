@@ -1,0 +1,467 @@
+"""
+Regenerate docs/results.md and docs/figures/ (project issue #5) from shipped modules and logs.
+
+Usage (inside the environment; nothing is trained)::
+
+    ./can-env python tools/make_results.py [--episodes 100] [--skip-eval]
+
+It evaluates the shipped modules with ``python -m can_policy.evaluate`` (called in-process
+through ``can_policy.evaluate.main`` with the same argument list as the printed command; each
+result is also written as JSON under runs/results/eval/), measures compensation sparsity from
+rollouts of the shipped cascades, and reads the training logs:
+
+- can_policy/models/logs/<module>/progress.csv, written by ``tools/train_modules.sh``;
+- runs/comparison/<method>_seed<k>/progress.csv, written by ``tools/run_comparison.sh``.
+
+``--skip-eval`` reuses the JSON files of an earlier run instead of evaluating again.
+"""
+
+import argparse
+import contextlib
+import csv
+import datetime
+import io
+import json
+import os
+from pathlib import Path
+import platform
+import subprocess
+import sys
+from typing import Dict, List, Optional, Sequence, Tuple
+
+from can_policy import evaluate as can_evaluate
+from can_policy.modules import load_cascade
+import can_sim
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = 'can_policy/models'
+ROBOTS = ('point_mass', 'articulated')
+KINDS = ('obstacle', 'door', 'speed_limit', 'force')
+EVAL_DIR = Path('runs/results/eval')
+COMPARISON_DIR = Path('runs/comparison')
+DOC = Path('docs/results.md')
+FIGURES = Path('docs/figures')
+
+ZERO_SHOT = (
+    ('obstacle', 'obstacle'),
+    ('obstacle', 'obstacle', 'obstacle'),
+    ('obstacle', 'door'),
+    ('obstacle', 'speed_limit'),
+    ('obstacle', 'door', 'speed_limit', 'force'),
+)
+"""Attribute lists of the zero-shot cascades (no module was trained on these tasks)."""
+
+SPARSITY = (
+    ('obstacle', 'obstacle_clearance', (0.0, 0.05, 0.1, 0.2, 0.4)),
+    ('door', 'door_clearance', (0.0, 0.05, 0.1, 0.2, 0.4)),
+    ('speed_limit', 'limit_margin', (0.0, 0.1, 0.2, 0.4)),
+)
+"""(kind, state field, bin edges): a^c_i against how far attribute i is from acting."""
+
+COMPARISON_NOTES = [
+    'Runs: `./can-env tools/run_comparison.sh can|scratch|reverse [SEED...]` (`--print` shows '
+    'the exact trainer commands; the CAN arm repeats the point_mass_obstacle spec of '
+    'tools/train_modules.sh with seeds 0, 1, 2, the baselines get 10x its step budget).',
+    '',
+    '**The two PPO-from-scratch baselines cannot run with the current trainer.** '
+    '`python -m can_policy.train --task point_mass:reach+obstacle --instance reach` (no '
+    'upstream) stops with `ValueError: instances [\'obstacle_0\'] of task '
+    'point_mass:reach+obstacle are served by no module; add upstream checkpoints for them` '
+    '(`can_policy.trainer._build`), and a base module would see S_0 (robot + target) only, '
+    'so it could not perceive the obstacle anyway. What a from-scratch baseline needs from the '
+    'trainer: (1) a policy trained with no upstream whose input is the concatenation of every '
+    'instance\'s S_i in task order (the same `INSTANCE/FIELD` columns the critic already gets), '
+    '(2) the reward of all terms (`StepResult.reward`, not R_0 + R_i), (3) a checkpoint role '
+    'for it (for example `monolithic`) that the cascade loader refuses to chain but '
+    '`can_evaluate` can run alone. The reverse curriculum (`--curriculum reverse`) and the '
+    'random-level curriculum already exist and need no change.',
+    '',
+]
+"""Text under the comparison table (what was run and what the trainer lacks)."""
+
+
+def shipped(name: str) -> bool:
+    """Return whether ``can_policy/models/<name>`` exists."""
+    return (ROOT / MODELS / f'{name}.json').is_file()
+
+
+def machine() -> Dict[str, str]:
+    """Return nproc, the CPU model and the date of this run."""
+    model = platform.processor() or 'unknown'
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                model = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        pass
+    nproc = subprocess.run(['nproc'], capture_output=True, text=True).stdout.strip()
+    return {'nproc': nproc or str(os.cpu_count()), 'cpu': model,
+            'date': datetime.datetime.now().astimezone().isoformat(timespec='seconds'),
+            'python': platform.python_version()}
+
+
+# --- evaluation -----------------------------------------------------------------------------
+
+def task_of(robot: str, kinds: Sequence[str]) -> str:
+    """Return the task string ``ROBOT:reach+KIND...``."""
+    return f'{robot}:reach' + ''.join(f'+{k}' for k in kinds)
+
+
+def instances_of(kinds: Sequence[str]) -> List[str]:
+    """Return the instance names of an attribute list, in task order."""
+    counts: Dict[str, int] = {}
+    names = []
+    for kind in kinds:
+        names.append(f'{kind}_{counts.get(kind, 0)}')
+        counts[kind] = counts.get(kind, 0) + 1
+    return names
+
+
+def module_args(robot: str, kinds: Sequence[str], base_only: bool) -> List[str]:
+    """Return the ``--modules`` entries: the base, then one attribute module per instance."""
+    args = [f'reach={MODELS}/{robot}_base']
+    if not base_only:
+        args += [f'{inst}={MODELS}/{robot}_{kind}'
+                 for inst, kind in zip(instances_of(kinds), kinds)]
+    return args
+
+
+def run_eval(robot: str, kinds: Sequence[str], base_only: bool, episodes: int,
+             skip: bool) -> Tuple[Optional[dict], str]:
+    """Evaluate one cascade with can_evaluate; return (result dict or None, command)."""
+    slug = robot + ''.join(f'_{k}' for k in kinds) + ('__base' if base_only else '__can')
+    out = EVAL_DIR / f'{slug}.json'
+    argv = ['--task', task_of(robot, kinds), '--modules', *module_args(robot, kinds, base_only),
+            '--episodes', str(episodes), '--random-level', '1.0', '--seed', '0',
+            '--json', str(out)]
+    command = 'python -m can_policy.evaluate ' + ' '.join(argv)
+    needed = [f'{robot}_base'] + ([] if base_only else [f'{robot}_{k}' for k in kinds])
+    if not all(shipped(name) for name in needed):
+        return None, command
+    if not (skip and out.is_file()):
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with contextlib.redirect_stdout(io.StringIO()):
+            code = can_evaluate.main(argv)
+        if code != 0:
+            raise RuntimeError(f'{command} exited with {code}')
+    with open(out) as stream:
+        return json.load(stream), command
+
+
+def violation_cell(result: Optional[dict], instance: str) -> str:
+    """Return 'steps / episodes' with a negative term, or '-' for a term without penalty."""
+    if result is None:
+        return 'n/a'
+    if instance.startswith('force'):
+        return '-'
+    steps = result['violation_steps'].get(instance, 0)
+    eps = result['violation_episodes'].get(instance, 0)
+    return f'{steps} / {eps}'
+
+
+def fmt(value: Optional[float], digits: int = 2) -> str:
+    """Format a number or 'n/a'."""
+    return 'n/a' if value is None else f'{value:.{digits}f}'
+
+
+# --- sparsity -------------------------------------------------------------------------------
+
+def sparsity(robot: str, kind: str, field: str, edges: Sequence[float], episodes: int):
+    """
+    Roll out base + the ``kind`` module; bin mean ||a^c|| by the value of ``field``.
+
+    Returns rows (bin label, steps, mean ||a^c||, mean ||a_0||, mean ||a^c|| / ||a_0||) over the
+    live steps of ``episodes`` deterministic episodes at random level 1.0, or None when a module
+    is not shipped. The compensation a^c is the attribute module's raw output (its weight is 1).
+    """
+    if not (shipped(f'{robot}_base') and shipped(f'{robot}_{kind}')):
+        return None
+    task = task_of(robot, [kind])
+    instance = f'{kind}_0'
+    env = can_sim.make_env(task, episodes)
+    cascade = load_cascade([('reach', f'{MODELS}/{robot}_base'),
+                            (instance, f'{MODELS}/{robot}_{kind}')], env)
+    column = env.state_fields(instance).index(field)
+    env.reset(seed=0, random_level=1.0)
+    active = np.ones(episodes, bool)
+    values, comp, base = [], [], []
+    while active.any():
+        obs = {inst: env.observe(inst) for inst in cascade.instances}
+        out = cascade.act(obs, deterministic=True)
+        values.append(obs[instance][active, column])
+        base.append(np.linalg.norm(out.stages[0].action[active], axis=1))
+        comp.append(np.linalg.norm(out.stages[1].compensation[active], axis=1))
+        result = env.step(out.action)
+        active &= ~(result.terminated | result.truncated)
+    values, comp, base = map(np.concatenate, (values, comp, base))
+    bounds = [-np.inf, *edges, np.inf]
+    rows = []
+    for low, high in zip(bounds[:-1], bounds[1:]):
+        mask = (values >= low) & (values < high)
+        if low == -np.inf:
+            label = f'< {high:g}'
+        elif high == np.inf:
+            label = f'>= {low:g}'
+        else:
+            label = f'[{low:g}, {high:g})'
+        if mask.any():
+            rows.append((label, int(mask.sum()), float(comp[mask].mean()),
+                         float(base[mask].mean()),
+                         float(comp[mask].mean() / max(base[mask].mean(), 1e-9))))
+        else:
+            rows.append((label, 0, None, None, None))
+    return rows, values, comp
+
+
+# --- training logs --------------------------------------------------------------------------
+
+def read_progress(path: Path) -> Optional[Dict[str, np.ndarray]]:
+    """Read a progress.csv into float columns, or None when missing or empty."""
+    if not path.is_file():
+        return None
+    with open(path) as stream:
+        rows = list(csv.DictReader(stream))
+    if not rows:
+        return None
+    columns = {}
+    for key in ('env_steps', 'random_level', 'episode_reward', 'success_rate', 'wall_time'):
+        columns[key] = np.array([float(r[key]) if r[key] not in ('', 'nan') else np.nan
+                                 for r in rows])
+    return columns
+
+
+def steps_to_terminal(log: Dict[str, np.ndarray], terminal: float = 1.0) -> Optional[int]:
+    """Return the env steps of the first iteration at the terminal random level."""
+    hit = np.nonzero(log['random_level'] >= terminal - 1e-9)[0]
+    return int(log['env_steps'][hit[0]]) if hit.size else None
+
+
+def plot_runs(runs: Dict[str, Dict[str, np.ndarray]], path: Path, title: str,
+              group_colors: bool = False) -> None:
+    """Plot random level and episode reward against env steps for several runs."""
+    import matplotlib
+    matplotlib.use('Agg')
+    from matplotlib import pyplot as plt
+    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    colors: Dict[str, str] = {}
+    for name, log in runs.items():
+        group = name.rsplit('_seed', 1)[0] if group_colors else name
+        label = None
+        if group not in colors:
+            colors[group] = f'C{len(colors) % 10}'
+            label = group
+        reward = log['episode_reward']
+        kernel = np.ones(10) / 10
+        smooth = np.convolve(np.nan_to_num(reward, nan=0.0), kernel, mode='same')
+        top.plot(log['env_steps'], smooth, color=colors[group], label=label, lw=1)
+        bottom.plot(log['env_steps'], log['random_level'], color=colors[group], lw=1)
+    top.set_ylabel('episode reward (10-iter mean)')
+    top.set_title(title)
+    top.legend(fontsize=7, loc='lower right')
+    bottom.set_ylabel('random level')
+    bottom.set_xlabel('env steps')
+    bottom.set_ylim(0.0, 1.05)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_sparsity(data, path: Path) -> None:
+    """Scatter ||a^c|| against the attribute's clearance for each (robot, kind)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    from matplotlib import pyplot as plt
+    keys = list(data)
+    fig, axes = plt.subplots(1, len(keys), figsize=(4 * len(keys), 3.2), squeeze=False)
+    for ax, key in zip(axes[0], keys):
+        values, comp = data[key]
+        ax.scatter(values, comp, s=2, alpha=0.3)
+        ax.set_xlabel(key[2])
+        ax.set_ylabel('||a^c||')
+        ax.set_title(f'{key[0]}_{key[1]}', fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def train_command(name: str) -> str:
+    """Return the trainer command tools/train_modules.sh runs for ``name``."""
+    out = subprocess.run(['bash', 'tools/train_modules.sh', '--print', name],
+                         capture_output=True, text=True)
+    return out.stdout.strip() or f'(tools/train_modules.sh has no spec for {name})'
+
+
+# --- the document ---------------------------------------------------------------------------
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Write docs/results.md and docs/figures/*.png; return the exit code."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    parser.add_argument('--episodes', type=int, default=100)
+    parser.add_argument('--skip-eval', action='store_true',
+                        help='reuse runs/results/eval/*.json from an earlier run')
+    args = parser.parse_args(argv)
+    os.chdir(ROOT)
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    info = machine()
+    lines = [
+        '# Results (issue #5): attribute modules, zero-shot cascades, sparsity, comparison',
+        '',
+        'Generated by `./can-env python tools/make_results.py` (do not edit by hand). It trains '
+        'nothing: the modules come from `./can-env tools/train_modules.sh attributes` (the '
+        'exact trainer command of each module is listed below) and the comparison runs from '
+        '`./can-env tools/run_comparison.sh`.',
+        '',
+        f'Machine of this run: `nproc` = {info["nproc"]}, CPU {info["cpu"]}, Python '
+        f'{info["python"]}, {info["date"]}. The training ran on the same machine, sharing its '
+        'cores with other jobs, so wall times are indicative only.',
+        '',
+        'All evaluations: 100 episodes (unless said otherwise), random level 1.0 (the terminal '
+        'level), deterministic policy (the mean), seed 0. *Violations* are steps / episodes at '
+        "which the attribute's reward term was negative (obstacle contact, door contact, speed "
+        'above the limit); the force attribute has no reward term.',
+        '',
+    ]
+
+    # 1. Training.
+    lines += ['## 1. Attribute modules (each on its frozen shipped base, reward R_0 + R_i)', '',
+              '| module | reached level 1.0 | env steps to level 1.0 | env steps total | '
+              'wall time (s) | last episode reward |',
+              '|---|---|---|---|---|---|']
+    commands = []
+    for robot in ROBOTS:
+        logs = {}
+        for kind in ('base',) + KINDS:
+            name = f'{robot}_{kind}'
+            log = read_progress(ROOT / MODELS / 'logs' / name / 'progress.csv')
+            if not shipped(name) or log is None:
+                lines.append(f'| {name} | not shipped | | | | |')
+                continue
+            logs[name] = log
+            meta = json.loads((ROOT / MODELS / f'{name}.json').read_text())['training']
+            reach = steps_to_terminal(log)
+            lines.append(
+                f'| {name} | {"yes" if meta["reached_terminal_level"] else "no"} | '
+                f'{reach if reach is not None else "-"} | {meta["env_steps"]} | '
+                f'{log["wall_time"][-1]:.0f} | {fmt(meta["final_episode_reward"])} |')
+            commands.append(f'{name}: {train_command(name)}')
+        if logs:
+            plot_runs(logs, FIGURES / f'training_{robot}.png', f'{robot}: training curves')
+    lines += ['', 'Training curves: ![point mass](figures/training_point_mass.png) '
+              '![articulated](figures/training_articulated.png)', '',
+              'Trainer commands (`tools/train_modules.sh --print NAME` prints them):', '',
+              '```', *commands, '```', '']
+
+    # 2. Evaluation.
+    lines += ['## 2. Evaluation at the terminal random level: CAN against the base alone', '',
+              '| task | CAN success | base success | CAN violations | base violations | '
+              'CAN mean return | base mean return | CAN mean length |',
+              '|---|---|---|---|---|---|---|---|']
+    eval_commands = []
+    for robot in ROBOTS:
+        for kind in KINDS:
+            can, can_cmd = run_eval(robot, [kind], False, args.episodes, args.skip_eval)
+            base, base_cmd = run_eval(robot, [kind], True, args.episodes, args.skip_eval)
+            eval_commands += [can_cmd, base_cmd]
+            inst = f'{kind}_0'
+            lines.append(
+                f'| {task_of(robot, [kind])} | '
+                f'{fmt(can and can["success_rate"])} | {fmt(base and base["success_rate"])} | '
+                f'{violation_cell(can, inst)} | {violation_cell(base, inst)} | '
+                f'{fmt(can and can["mean_return"])} | {fmt(base and base["mean_return"])} | '
+                f'{fmt(can and can["mean_length"], 1)} |')
+    lines += ['', 'Commands:', '', '```', *eval_commands, '```', '']
+
+    # 3. Zero-shot.
+    lines += ['## 3. Zero-shot cascades (no module trained on these tasks)', '',
+              'One shipped module per attribute instance (the same obstacle module serves '
+              'obstacle_0, obstacle_1, ...), cascaded in task order on the shipped base.', '',
+              '| task | CAN success | base success | CAN violations per instance | '
+              'base violations per instance |', '|---|---|---|---|---|']
+    zs_commands = []
+    for robot in ROBOTS:
+        for kinds in ZERO_SHOT:
+            can, can_cmd = run_eval(robot, kinds, False, args.episodes, args.skip_eval)
+            base, base_cmd = run_eval(robot, kinds, True, args.episodes, args.skip_eval)
+            zs_commands += [can_cmd, base_cmd]
+            names = instances_of(kinds)
+            can_v = ', '.join(f'{i}: {violation_cell(can, i)}' for i in names
+                              if not i.startswith('force'))
+            base_v = ', '.join(f'{i}: {violation_cell(base, i)}' for i in names
+                               if not i.startswith('force'))
+            lines.append(f'| {task_of(robot, kinds)} | {fmt(can and can["success_rate"])} | '
+                         f'{fmt(base and base["success_rate"])} | {can_v} | {base_v} |')
+    lines += ['', 'Commands:', '', '```', *zs_commands, '```', '']
+
+    # 4. Sparsity.
+    lines += ['## 4. Compensation sparsity', '',
+              'Rollouts of base + one attribute module on its own task (100 deterministic '
+              'episodes at level 1.0, seed 0, every live step). Mean ||a^c_i|| (the module'
+              "'s "
+              'raw output; its weight w_i is 1) binned by how far the attribute is from acting, '
+              'beside the base action ||a_0||. Code: `sparsity()` in tools/make_results.py.', '']
+    scatter = {}
+    for robot in ROBOTS:
+        for kind, field, edges in SPARSITY:
+            got = sparsity(robot, kind, field, edges, args.episodes)
+            if got is None:
+                continue
+            rows, values, comp = got
+            scatter[(robot, kind, field)] = (values, comp)
+            lines += [f'{robot}_{kind}, binned by `{field}`:', '',
+                      f'| {field} | steps | mean ‖a^c‖ | mean ‖a_0‖ | ratio |',
+                      '|---|---|---|---|---|']
+            for label, count, c_mean, b_mean, ratio in rows:
+                lines.append(f'| {label} | {count} | {fmt(c_mean, 3)} | {fmt(b_mean, 3)} | '
+                             f'{fmt(ratio, 3)} |')
+            lines.append('')
+    if scatter:
+        plot_sparsity(scatter, FIGURES / 'sparsity.png')
+        lines += ['![sparsity](figures/sparsity.png)', '']
+
+    # 5. Comparison.
+    lines += ['## 5. Comparison (paper Fig. 8): point_mass:reach+obstacle', '']
+    runs = {}
+    if COMPARISON_DIR.is_dir():
+        for run in sorted(COMPARISON_DIR.iterdir()):
+            log = read_progress(run / 'progress.csv')
+            if log is not None:
+                runs[run.name] = log
+    if runs:
+        plot_runs(runs, FIGURES / 'comparison.png', 'point_mass:reach+obstacle',
+                  group_colors=True)
+        lines += ['| run | env steps to level 1.0 | env steps total | final random level |',
+                  '|---|---|---|---|']
+        by_method: Dict[str, List[Optional[int]]] = {}
+        for name, log in runs.items():
+            reach = steps_to_terminal(log)
+            by_method.setdefault(name.rsplit('_seed', 1)[0], []).append(reach)
+            lines.append(f'| {name} | {reach if reach is not None else "not reached"} | '
+                         f'{int(log["env_steps"][-1])} | {log["random_level"][-1]:.3f} |')
+        lines += ['', '![comparison](figures/comparison.png)', '']
+        can = [s for s in by_method.get('can', []) if s is not None]
+        for method, reached in by_method.items():
+            if method == 'can' or not can:
+                continue
+            done = [s for s in reached if s is not None]
+            if done:
+                lines.append(f'- {method}: median env steps to level 1.0 '
+                             f'{int(np.median(done))} ({len(done)}/{len(reached)} seeds), '
+                             f'{np.median(done) / np.median(can):.1f}x CAN median '
+                             f'{int(np.median(can))}.')
+            else:
+                most = max(int(runs[n]['env_steps'][-1]) for n in runs
+                           if n.rsplit('_seed', 1)[0] == method)
+                lines.append(f'- {method}: no seed reached level 1.0 within {most} env steps, '
+                             f'> {most / np.median(can):.1f}x CAN median '
+                             f'{int(np.median(can))}.')
+        lines.append('')
+    lines += COMPARISON_NOTES
+    DOC.write_text('\n'.join(lines).rstrip() + '\n')
+    print(f'wrote {DOC} and {FIGURES}/', file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
