@@ -172,8 +172,8 @@ def sparsity(robot: str, kind: str, field: str, edges: Sequence[float], episodes
     """
     Roll out base + the ``kind`` module; bin mean ||a^c|| by the value of ``field``.
 
-    Returns rows (bin label, steps, mean ||a^c||, mean ||a_0||, mean ||a^c|| / ||a_0||) over the
-    live steps of ``episodes`` deterministic episodes at random level 1.0, or None when a module
+    Returns rows (bin label, steps, mean ||a^c||, mean ||a_0||, mean ||clip(a_1) - clip(a_0)||:
+    what the compensation changes in the applied action) over the live steps of ``episodes`` deterministic episodes at random level 1.0, or None when a module
     is not shipped. The compensation a^c is the attribute module's raw output (its weight is 1).
     """
     if not (shipped(f'{robot}_base') and shipped(f'{robot}_{kind}')):
@@ -186,16 +186,21 @@ def sparsity(robot: str, kind: str, field: str, edges: Sequence[float], episodes
     column = env.state_fields(instance).index(field)
     env.reset(seed=0, random_level=1.0)
     active = np.ones(episodes, bool)
-    values, comp, base = [], [], []
+    values, comp, base, applied = [], [], [], []
+    low, high = np.asarray(env.action_low), np.asarray(env.action_high)
     while active.any():
         obs = {inst: env.observe(inst) for inst in cascade.instances}
         out = cascade.act(obs, deterministic=True)
         values.append(obs[instance][active, column])
-        base.append(np.linalg.norm(out.stages[0].action[active], axis=1))
+        a_0, a_1 = out.stages[0].action[active], out.stages[1].action[active]
+        base.append(np.linalg.norm(a_0, axis=1))
         comp.append(np.linalg.norm(out.stages[1].compensation[active], axis=1))
+        # What the compensation changes in the applied (clipped) action.
+        applied.append(np.linalg.norm(np.clip(a_1, low, high) - np.clip(a_0, low, high),
+                                      axis=1))
         result = env.step(out.action)
         active &= ~(result.terminated | result.truncated)
-    values, comp, base = map(np.concatenate, (values, comp, base))
+    values, comp, base, applied = map(np.concatenate, (values, comp, base, applied))
     bounds = [-np.inf, *edges, np.inf]
     rows = []
     for low, high in zip(bounds[:-1], bounds[1:]):
@@ -208,11 +213,33 @@ def sparsity(robot: str, kind: str, field: str, edges: Sequence[float], episodes
             label = f'[{low:g}, {high:g})'
         if mask.any():
             rows.append((label, int(mask.sum()), float(comp[mask].mean()),
-                         float(base[mask].mean()),
-                         float(comp[mask].mean() / max(base[mask].mean(), 1e-9))))
+                         float(base[mask].mean()), float(applied[mask].mean())))
         else:
             rows.append((label, 0, None, None, None))
     return rows, values, comp
+
+
+def saturation(robot: str, episodes: int):
+    """
+    Return (action limits, fraction of steps with |a_0| beyond the limit, median |a_0| / limit).
+
+    Per action axis, over the live steps of the base module alone on ``ROBOT:reach`` (level
+    1.0, deterministic, seed 0), or None when the base is not shipped.
+    """
+    if not shipped(f'{robot}_base'):
+        return None
+    env = can_sim.make_env(f'{robot}:reach', episodes)
+    cascade = load_cascade([('reach', f'{MODELS}/{robot}_base')], env)
+    env.reset(seed=0, random_level=1.0)
+    active = np.ones(episodes, bool)
+    actions = []
+    while active.any():
+        out = cascade.act({'reach': env.observe('reach')}, deterministic=True)
+        actions.append(out.action[active])
+        result = env.step(out.action)
+        active &= ~(result.terminated | result.truncated)
+    ratio = np.abs(np.concatenate(actions)) / np.asarray(env.action_high)
+    return np.asarray(env.action_high), (ratio > 1.0).mean(0), np.median(ratio, 0)
 
 
 # --- training logs --------------------------------------------------------------------------
@@ -400,7 +427,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               'episodes at level 1.0, seed 0, every live step). Mean ||a^c_i|| (the module'
               "'s "
               'raw output; its weight w_i is 1) binned by how far the attribute is from acting, '
-              'beside the base action ||a_0||. Code: `sparsity()` in tools/make_results.py.', '']
+              'beside the base action ||a_0|| (raw: the base outputs beyond the actuator limits, '
+              'which the simulator clips) and the change the compensation makes to the applied '
+              '(clipped) action. Code: `sparsity()` in tools/make_results.py.', '']
     scatter = {}
     for robot in ROBOTS:
         for kind, field, edges in SPARSITY:
@@ -410,15 +439,32 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             rows, values, comp = got
             scatter[(robot, kind, field)] = (values, comp)
             lines += [f'{robot}_{kind}, binned by `{field}`:', '',
-                      f'| {field} | steps | mean ‖a^c‖ | mean ‖a_0‖ | ratio |',
+                      f'| {field} | steps | mean ‖a^c‖ | mean ‖a_0‖ (raw) | '
+                      'mean ‖clip(a_1) − clip(a_0)‖ |',
                       '|---|---|---|---|---|']
-            for label, count, c_mean, b_mean, ratio in rows:
+            for label, count, c_mean, b_mean, change in rows:
                 lines.append(f'| {label} | {count} | {fmt(c_mean, 3)} | {fmt(b_mean, 3)} | '
-                             f'{fmt(ratio, 3)} |')
+                             f'{fmt(change, 3)} |')
             lines.append('')
     if scatter:
         plot_sparsity(scatter, FIGURES / 'sparsity.png')
         lines += ['![sparsity](figures/sparsity.png)', '']
+
+    lines += ['### Base actions beyond the actuator limits', '',
+              'The cascade adds a^c_i to the *unclipped* upstream action (a_i = a_{i-1} + w_i '
+              'a^c_i; the simulator clips only the final action). Where the frozen base already '
+              'asks for more than the actuator gives, a compensation has no effect on the '
+              'applied action until it cancels the excess: a dead zone for learning and for '
+              'sparsity. The shipped bases, alone on ROBOT:reach at level 1.0 (100 episodes):',
+              '', '| robot | action limits | steps beyond the limit, per axis | '
+              'median of abs(a_0) / limit, per axis |', '|---|---|---|---|']
+    for robot in ROBOTS:
+        got = saturation(robot, args.episodes)
+        if got is not None:
+            limits, beyond, median = got
+            lines.append(f'| {robot} | {np.round(limits, 2).tolist()} | '
+                         f'{np.round(beyond, 2).tolist()} | {np.round(median, 2).tolist()} |')
+    lines.append('')
 
     # 5. Comparison.
     lines += ['## 5. Comparison (paper Fig. 8): point_mass:reach+obstacle', '']

@@ -15,25 +15,33 @@ models=can_policy/models
 # name | task | extra trainer arguments (the paper's PPO defaults otherwise: Adam, lr 1e-4,
 # minibatch 256, 20 epochs per iteration; curriculum Algorithm 1).
 # Attribute modules: task ROBOT:reach+KIND on the frozen shipped ROBOT_base, reward R_0 + R_i.
-# Curriculum threshold per attribute (on the episode reward R_0 + R_i; a success is +1), and
-# iterations at the terminal level:
-#   obstacle: threshold 0.0, 300 terminal iterations. Near random level 0 the obstacle starts
-#     beside the robot and sweeps across its path (the frozen base alone scores -1.9 at level
-#     0.05, -3.1 at 0.3, -1.4 at 1.0 on this task: 0.3 per contact step), so a contact-free
-#     episode is rare there. With the paper's 0.8 the curriculum stalled at level 0.05 (900k
-#     env steps, queue mean 0.2-0.5), with 0.5 at 0.072 (1.2M env steps); logs in
-#     runs/stalled/. 0.0 raises the level once the module has removed more than the +1 of a
-#     success's worth of contacts; the longer terminal phase trains at the evaluated level.
-#   door: 0.5. A door-contact step costs 0.01, and the base pushes on the closed panel while it
-#     waits; with 0.8 the curriculum stalled at level 0.37 (articulated, 570k env steps, queue
-#     mean 0.55-0.68; runs/stalled/).
+# Per attribute (the curriculum threshold is on the episode reward R_0 + R_i; a success is +1):
+#   obstacle: no curriculum (--curriculum none: every episode at the terminal level 1.0),
+#     1.5M env steps, and --action-scale 3 --log-std-init -1.1 (the compensation's mean may
+#     reach 3x the default, its initial std stays ~1, as the default's). Why no curriculum: the
+#     random level does not order the obstacle's difficulty. Near level 0 the obstacle starts
+#     beside the robot and sweeps across its path, so the frozen point-mass base alone scores
+#     -1.9 at level 0.05, -3.1 at 0.3, -2.6 at 0.5, -2.1 at 0.7, -1.4 at 1.0 (0.3 per contact
+#     step; can_evaluate, 50-100 episodes). Algorithm 1 therefore starts at the hardest setting,
+#     and it stalled: threshold 0.8 at level 0.05 (900k env steps), 0.5 at 0.072 (1.2M), 0.0 at
+#     0.124 (3M; that module made the contacts at level 1.0 worse than the base alone). Why the
+#     larger scale: the shipped bases ask for more than the actuators give on 50-68 % of the
+#     steps (median |a_0| 1.4-1.9x the limit), and a_i = a_{i-1} + w_i a^c_i is clipped only
+#     at the end, so a small compensation changes nothing. Point mass, 100 episodes at level
+#     1.0, contact steps / episodes: base alone 799 / 67, scale 1 (1.5M) 644 / 60, scale 1
+#     (2.7M of a 5M run) no better in training reward, scale 3 526 / 48. Logs of every
+#     abandoned run in runs/stalled/.
+#   door: threshold 0.5. A door-contact step costs 0.01 and the base pushes on the closed panel
+#     while it waits; with 0.8 the curriculum stalled at level 0.37 (articulated, 570k env
+#     steps, queue mean 0.55-0.68; runs/stalled/).
 #   speed_limit, force: the paper's 0.8 (force has no reward term: 0.8 is a success rate).
-# The terminal-level evaluation measures the contacts either way (docs/results.md).
+# The terminal-level evaluation measures the violations either way (docs/results.md).
 attribute_args() {
   case $1 in
-    obstacle) echo "--reward-threshold 0.0 --stop-after-terminal 300" ;;
-    door) echo "--reward-threshold 0.5 --stop-after-terminal 100" ;;
-    *) echo "--reward-threshold 0.8 --stop-after-terminal 100" ;;
+    *_obstacle) echo "--total-env-steps 1500000 --curriculum none --stop-after-terminal -1" \
+      "--action-scale 3 --log-std-init -1.1" ;;
+    *_door) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 100" ;;
+    *) echo "--total-env-steps 3000000 --reward-threshold 0.8 --stop-after-terminal 100" ;;
   esac
 }
 
@@ -45,8 +53,7 @@ spec() {
       local robot=articulated kind
       [[ $1 == point_mass_* ]] && robot=point_mass
       kind=${1#"${robot}"_}
-      echo "$robot:reach+$kind|--upstream reach=$models/${robot}_base --total-env-steps 3000000" \
-        "$(attribute_args "$kind")" ;;
+      echo "$robot:reach+$kind|--upstream reach=$models/${robot}_base $(attribute_args "$1")" ;;
     *) echo "unknown module $1" >&2; return 1 ;;
   esac
 }
