@@ -31,16 +31,20 @@ models=can_policy/models
 #     1.0, contact steps / episodes: base alone 799 / 67, scale 1 (1.5M) 644 / 60, scale 1
 #     (2.7M of a 5M run) no better in training reward, scale 3 526 / 48. Logs of every
 #     abandoned run in runs/stalled/.
-#   door: threshold 0.5. A door-contact step costs 0.01 and the base pushes on the closed panel
-#     while it waits; with 0.8 the curriculum stalled at level 0.37 (articulated, 570k env
-#     steps, queue mean 0.55-0.68; runs/stalled/).
+#   door: threshold 0.5, and the obstacle's --action-scale 3 --log-std-init -1.1 (same dead
+#     zone: to hold the robot before a closed panel the compensation must cancel a saturated
+#     base). A door-contact step costs 0.01 and the base pushes on the closed panel while it
+#     waits; with 0.8 the curriculum stalled at level 0.37 (articulated, 570k env steps, queue
+#     mean 0.55-0.68), with 0.5 at 0.53 (articulated, 2.3M); runs/stalled/. With 0.5 and scale
+#     1 the point mass reached level 1.0 in 590k env steps but only 78 % success there.
 #   speed_limit, force: the paper's 0.8 (force has no reward term: 0.8 is a success rate).
 # The terminal-level evaluation measures the violations either way (docs/results.md).
 attribute_args() {
   case $1 in
     *_obstacle) echo "--total-env-steps 1500000 --curriculum none --stop-after-terminal -1" \
       "--action-scale 3 --log-std-init -1.1" ;;
-    *_door) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 100" ;;
+    *_door) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 100" \
+      "--action-scale 3 --log-std-init -1.1" ;;
     *) echo "--total-env-steps 3000000 --reward-threshold 0.8 --stop-after-terminal 100" ;;
   esac
 }

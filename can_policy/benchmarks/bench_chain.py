@@ -27,13 +27,12 @@ import sys
 import tempfile
 import time
 
-import numpy as np
-
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / 'tests'))
 
 from can_msgs.msg import Action, RobotState, StepReward  # noqa: E402
 from modules_fixture import random_module  # noqa: E402
+import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 import rosproc  # noqa: E402
 from scripted import PrivateGraph, QOS  # noqa: E402
@@ -42,20 +41,21 @@ TASK = 'point_mass:reach+obstacle+door+speed_limit+force'
 KINDS = ('obstacle', 'door', 'speed_limit', 'force')
 INSTANCES = ('reach', 'obstacle_0', 'door_0', 'speed_limit_0', 'force_0')
 
-HOP_SUBSCRIBER = '''
+HOP_SUBSCRIBER = """
 import sys, time, rclpy
 from can_msgs.msg import RobotState
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 rclpy.init()
 node = rclpy.create_node('hop_sub')
 n = int(sys.argv[1]); lat = []
-node.create_subscription(RobotState, '/bench/hop', lambda m: lat.append(time.time_ns() - m.stamp_ns),
+node.create_subscription(RobotState, '/bench/hop',
+                         lambda m: lat.append(time.time_ns() - m.stamp_ns),
                          QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
 deadline = time.monotonic() + 120
 while len(lat) < n and time.monotonic() < deadline:
     rclpy.spin_once(node, timeout_sec=0.1)
 print(' '.join(str(x) for x in lat), flush=True)
-'''
+"""
 
 
 def _quantiles(ns: list) -> str:
