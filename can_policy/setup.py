@@ -27,6 +27,7 @@ setup(
         'console_scripts': [
             'attribute_node = can_policy.ros.attribute_node:main',
             'compose_up = can_policy.launch.compose_launcher:main',
+            'demo = can_policy.ros.demo:main',
             'evaluate = can_policy.evaluate:main',
             'player = can_policy.ros.player_node:main',
             'ppo_loop = can_policy.ros.ppo_loop:main',

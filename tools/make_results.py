@@ -40,6 +40,7 @@ ROBOTS = ('point_mass', 'articulated')
 KINDS = ('obstacle', 'door', 'speed_limit', 'force')
 EVAL_DIR = Path('runs/results/eval')
 COMPARISON_DIR = Path('runs/comparison')
+STALLED_DIR = Path('runs/stalled')
 DOC = Path('docs/results.md')
 FIGURES = Path('docs/figures')
 
@@ -66,16 +67,22 @@ COMPARISON_NOTES = [
     '',
     '**The two PPO-from-scratch baselines cannot run with the current trainer.** '
     '`python -m can_policy.train --task point_mass:reach+obstacle --instance reach` (no '
-    'upstream) stops with `ValueError: instances [\'obstacle_0\'] of task '
+    "upstream) stops with `ValueError: instances ['obstacle_0'] of task "
     'point_mass:reach+obstacle are served by no module; add upstream checkpoints for them` '
     '(`can_policy.trainer._build`), and a base module would see S_0 (robot + target) only, '
     'so it could not perceive the obstacle anyway. What a from-scratch baseline needs from the '
     'trainer: (1) a policy trained with no upstream whose input is the concatenation of every '
-    'instance\'s S_i in task order (the same `INSTANCE/FIELD` columns the critic already gets), '
+    "instance's S_i in task order (the same `INSTANCE/FIELD` columns the critic already gets), "
     '(2) the reward of all terms (`StepResult.reward`, not R_0 + R_i), (3) a checkpoint role '
     'for it (for example `monolithic`) that the cascade loader refuses to chain but '
     '`can_evaluate` can run alone. The reverse curriculum (`--curriculum reverse`) and the '
     'random-level curriculum already exist and need no change.',
+    '',
+    'Second obstacle to Fig. 8 here: on this simulator Algorithm 1 stalls on the obstacle task '
+    "(the random level does not order the obstacle's difficulty; section 1 and the comments "
+    'of tools/train_modules.sh), so the shipped obstacle modules train at the terminal level '
+    'without a curriculum and *env steps to the terminal level* measures nothing for them. '
+    'No comparison run was made.',
     '',
 ]
 """Text under the comparison table (what was run and what the trainer lacks)."""
@@ -376,8 +383,25 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if logs:
             plot_runs(logs, FIGURES / f'training_{robot}.png', f'{robot}: training curves')
     lines += ['', 'Training curves: ![point mass](figures/training_point_mass.png) '
-              '![articulated](figures/training_articulated.png)', '',
-              'Trainer commands (`tools/train_modules.sh --print NAME` prints them):', '',
+              '![articulated](figures/training_articulated.png)', '']
+    stalled = {}
+    if STALLED_DIR.is_dir():
+        for run in sorted(STALLED_DIR.iterdir()):
+            log = read_progress(run / 'progress.csv')
+            if log is not None:
+                stalled[run.name] = log
+    if stalled:
+        plot_runs(stalled, FIGURES / 'abandoned_runs.png', 'abandoned runs (runs/stalled/)')
+        lines += ['Abandoned runs (their settings are in the names and in the comments of '
+                  'tools/train_modules.sh; logs in runs/stalled/, not tracked):', '',
+                  '| run | env steps | last random level | mean episode reward, last 100 '
+                  'iterations |', '|---|---|---|---|']
+        for name, log in stalled.items():
+            tail = log['episode_reward'][-100:]
+            lines.append(f'| {name} | {int(log["env_steps"][-1])} | '
+                         f'{log["random_level"][-1]:.3f} | {np.nanmean(tail):.2f} |')
+        lines += ['', '![abandoned runs](figures/abandoned_runs.png)', '']
+    lines += ['Trainer commands (`tools/train_modules.sh --print NAME` prints them):', '',
               '```', *commands, '```', '']
 
     # 2. Evaluation.

@@ -10,12 +10,15 @@
 # ./can-env python tools/make_results.py plots them into docs/results.md.
 #
 # The CAN arm uses exactly the trainer arguments of point_mass_obstacle in
-# tools/train_modules.sh. The baseline arms get 10x CAN's step budget. They do not run yet: the
-# trainer only trains a base module (no upstream) on a task whose every instance it serves, and
-# the base module sees S_0 (robot + target) only, so `--task point_mass:reach+obstacle` with no
-# upstream stops with "instances ['obstacle_0'] ... are served by no module". A from-scratch
-# policy needs a trainer mode whose policy input is every instance's S_i (as the critic's is)
-# and whose reward is the sum of all terms; see docs/results.md, section 5.
+# tools/train_modules.sh. The baseline arms get 10x CAN's step budget. Status (issue #5): not run.
+# (1) The baselines cannot run: the trainer only trains a base module (no upstream) on a task
+# whose every instance it serves, and a base module sees S_0 (robot + target) only, so
+# `--task point_mass:reach+obstacle --instance reach` stops with "instances ['obstacle_0'] ...
+# are served by no module". A from-scratch policy needs a trainer mode whose policy input is
+# every instance's S_i (as the critic's is) and whose reward is the sum of all terms.
+# (2) The shipped obstacle spec trains without a curriculum (Algorithm 1 stalls on this task,
+# see tools/train_modules.sh), so "env steps to the terminal level" is not a measure for CAN
+# here; the stalled Algorithm 1 runs are plotted in docs/results.md, section 1.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"

@@ -37,13 +37,20 @@ models=can_policy/models
 #     waits; with 0.8 the curriculum stalled at level 0.37 (articulated, 570k env steps, queue
 #     mean 0.55-0.68), with 0.5 at 0.53 (articulated, 2.3M); runs/stalled/. With 0.5 and scale
 #     1 the point mass reached level 1.0 in 590k env steps but only 78 % success there.
-#   speed_limit, force: the paper's 0.8 (force has no reward term: 0.8 is a success rate).
+#   speed_limit: threshold 0.5 and the obstacle's --action-scale 3 --log-std-init -1.1 (to slow
+#     down, the compensation must cancel a saturated base). Far targets cannot be reached in
+#     the time limit under L(t) without some excess, so the queue mean stays below 0.8 at high
+#     levels: with 0.8 and scale 1 the curriculum stalled at 0.92 (point mass) and 0.77
+#     (articulated) after 3M env steps; runs/stalled/.
+#   force: the paper's 0.8 (force has no reward term: 0.8 is a success rate).
 # The terminal-level evaluation measures the violations either way (docs/results.md).
 attribute_args() {
   case $1 in
     *_obstacle) echo "--total-env-steps 1500000 --curriculum none --stop-after-terminal -1" \
       "--action-scale 3 --log-std-init -1.1" ;;
     *_door) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 100" \
+      "--action-scale 3 --log-std-init -1.1" ;;
+    *_speed_limit) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 100" \
       "--action-scale 3 --log-std-init -1.1" ;;
     *) echo "--total-env-steps 3000000 --reward-threshold 0.8 --stop-after-terminal 100" ;;
   esac

@@ -93,7 +93,7 @@ class Transitions:
         return np.add.reduceat(self.reward, np.sort(first))
 
 
-def _decoded_messages(paths: Sequence[Union[str, os.PathLike]]):
+def decoded_messages(paths: Sequence[Union[str, os.PathLike]]):
     """Yield (topic, type name, log time, decoded message) of every message of the bags."""
     factory = DecoderFactory()
     decoders = {}
@@ -140,7 +140,7 @@ def load_transitions(paths: Sequence[Union[str, os.PathLike]], task: str, instan
     upstream: Dict[Key, object] = {}
     rewards: Dict[Key, object] = {}
     depth = spec.instances.index(instance)
-    for _topic, type_name, _t, msg in _decoded_messages(paths):
+    for _topic, type_name, _t, msg in decoded_messages(paths):
         if type_name == 'can_msgs/msg/RobotState':
             robots[(msg.episode, msg.step)] = msg
         elif type_name in RECORD_OF_TYPE:

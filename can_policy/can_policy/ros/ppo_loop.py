@@ -22,8 +22,6 @@ import argparse
 import json
 import os
 from pathlib import Path
-import signal
-import subprocess
 import sys
 import time
 from typing import List, Optional, Sequence
@@ -32,8 +30,8 @@ from can_msgs.msg import StepReward
 from can_msgs.srv import Reset
 from can_policy.bag_train import train_from_bags
 from can_policy.config import TrainConfig
+from can_policy.ros.supervise import start_node, stop_node
 from can_policy.trainer import parse_upstream
-from can_sim.ros.run import find_executable
 from can_sim.task import TaskSpec
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -44,27 +42,6 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 class LoopError(RuntimeError):
     """A step of the loop failed; the text says which and why."""
-
-
-def _start(package: str, exe: str, args: List[str], log: Path) -> subprocess.Popen:
-    stream = open(log, 'w')
-    try:
-        return subprocess.Popen([find_executable(package, exe), '--ros-args', *args],
-                                stdout=stream, stderr=subprocess.STDOUT)
-    finally:
-        stream.close()
-
-
-def _stop(proc: Optional[subprocess.Popen], timeout: float = 15.0) -> int:
-    if proc is None:
-        return 0
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        return proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        return proc.wait()
 
 
 class Supervisor(Node):
@@ -149,14 +126,14 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
     try:
         for inst in order:
             if inst != instance:
-                procs[inst] = _start('can_policy', 'attribute_node',
-                                     module_args(inst, paths[inst], False, inst, 0),
-                                     workdir / 'logs' / f'{inst}.log')
+                procs[inst] = start_node('can_policy', 'attribute_node',
+                                         module_args(inst, paths[inst], False, inst, 0),
+                                         workdir / 'logs' / f'{inst}.log')
         current = str(init)
-        procs['trained'] = _start('can_policy', 'attribute_node',
-                                  module_args(instance, current, True, 'trained_0', seed),
-                                  workdir / 'logs' / 'trained_0.log')
-        procs['sim'] = _start('can_sim', 'sim_node', [
+        procs['trained'] = start_node('can_policy', 'attribute_node',
+                                      module_args(instance, current, True, 'trained_0', seed),
+                                      workdir / 'logs' / 'trained_0.log')
+        procs['sim'] = start_node('can_sim', 'sim_node', [
             '-r', f'__ns:={namespace}', '-p', f'task:={task}', '-p', 'mode:=lockstep',
             '-p', f'seed:={seed}', '-p', f'random_level:={random_level}', '-p', 'paused:=true',
             '-p', f'min_subscribers:={len(order)}', '-p', 'start_delay:=1.0'],
@@ -167,7 +144,7 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
                         *(f'{namespace}/state/{inst}' for inst in spec.instances[1:]),
                         *topics.values()]
             name = f'recorder_{k}'
-            recorder = _start('can_policy', 'recorder', [
+            recorder = start_node('can_policy', 'recorder', [
                 '-r', f'__ns:={namespace}', '-r', f'__node:={name}', '-p', f'output:={bag}',
                 '-p', f'topics:=[{", ".join(recorded)}]', '-p', 'discovery_interval:=0.1'],
                 workdir / 'logs' / f'{name}.log')
@@ -185,7 +162,7 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
                             f'{episodes} episodes')
             node.set_paused(True)
             node.spin_for(0.3)
-            if _stop(recorder) != 0:
+            if stop_node(recorder) != 0:
                 raise LoopError(f'the recorder of iteration {k} failed: '
                                 f'{workdir}/logs/recorder_{k}.log')
             ended = [r for r in node.rewards[start:] if r.terminated or r.truncated]
@@ -202,12 +179,13 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
             log(json.dumps(summary))
             # Swap: the new module up first (same remappings), then the old one stopped.
             name = f'trained_{k + 1}'
-            new = _start('can_policy', 'attribute_node',
-                         module_args(instance, str(update.checkpoint), True, name, seed + k + 1),
-                         workdir / 'logs' / f'{name}.log')
+            new = start_node(
+                'can_policy', 'attribute_node',
+                module_args(instance, str(update.checkpoint), True, name, seed + k + 1),
+                workdir / 'logs' / f'{name}.log')
             node.spin_until(lambda: node.count_publishers(topics[instance]) >= 2, 60,
                             'the new module to come up')
-            _stop(procs['trained'])
+            stop_node(procs['trained'])
             node.spin_until(lambda: node.count_publishers(topics[instance]) == 1, 30,
                             'the old module to go')
             procs['trained'] = new
@@ -215,7 +193,7 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
         return results
     finally:
         for proc in procs.values():
-            _stop(proc)
+            stop_node(proc)
         node.destroy_node()
         rclpy.try_shutdown()
 
