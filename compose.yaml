@@ -45,6 +45,7 @@ services:
       -p task:=${CAN_TASK:-point_mass:reach+obstacle}
       -p min_subscribers:=${CAN_MIN_SUBSCRIBERS:-3}
       -p max_episodes:=${CAN_MAX_EPISODES:-0}
+      -p seed:=${CAN_SEED:-0}
       -p episode_steps:=${CAN_EPISODE_STEPS:-0}
     depends_on:
       base:

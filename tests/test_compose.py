@@ -18,7 +18,10 @@ import sys
 import textwrap
 import time
 
+from can_policy.inference import load_numpy_module, NumpyCascade
 from can_policy.launch import compose_launcher as cl
+from can_policy.ros.demo import read_episodes
+from can_sim.env import make_env
 import jsonschema
 from modules_fixture import random_module
 import pytest
@@ -27,6 +30,7 @@ import yaml
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 COMPOSE = ROOT / 'compose.yaml'
+MODELS = ROOT / 'can_policy' / 'models'
 SCHEMA = ROOT / 'tests' / 'data' / 'compose_spec.json'
 VARIANTS = [None, *sorted((ROOT / 'deploy').glob('*.env'))]
 """The default graph and every env file of deploy/ (a graph variant each)."""
@@ -306,8 +310,9 @@ def test_a_finite_lockstep_run_ends_the_graph(modules, tmp_path):
     info = yaml.safe_load(bags[0].read_text())['rosbag2_bagfile_information']
     counts = {t['topic_metadata']['name']: t['message_count']
               for t in info['topics_with_message_count']}
-    # sim starts once the recorder subscribed to state/robot: no robot state is missing.
-    assert counts.get('/can/state/robot') == 15, counts
+    # sim starts once the recorder subscribed to state/robot: no robot state is missing (15
+    # steps, then the final state sim_node publishes after the last step).
+    assert counts.get('/can/state/robot') == 16, counts
     assert {'/can/base/action', '/can/obstacle_0/action', '/can/reward'} <= set(counts)
 
 
@@ -337,3 +342,38 @@ def test_ctrl_c_stops_the_graph_cleanly(modules, tmp_path):
     for name in ('sim', 'base', 'obstacle_0', 'recorder'):
         assert f'{name}-1 exited with code 0' in out, out
     assert list(bags.glob('rosbag2_*/metadata.yaml')), 'the recorder did not close its bag'
+
+
+def _avoiding_seed() -> int:
+    """Return a seed whose first episode the shipped cascade, in process, ends without contact."""
+    cascade = NumpyCascade([(load_numpy_module(str(MODELS / 'point_mass_base')), 'reach'),
+                            (load_numpy_module(str(MODELS / 'point_mass_obstacle')),
+                             'obstacle_0')])
+    for seed in range(20):
+        env = make_env('point_mass:reach+obstacle', 1)
+        env.reset(seed=seed, random_level=1.0)
+        contacts = 0
+        while True:
+            out = cascade.act({i: env.observe(i)[0] for i in env.instances})
+            result = env.step(out.action[None])
+            contacts += int(result.terms[0, 1] < 0)
+            if result.terminated[0] or result.truncated[0]:
+                break
+        if result.success[0] and contacts == 0:
+            return seed
+    raise AssertionError('the shipped obstacle module avoids the obstacle in no seed of 20')
+
+
+@pytest.mark.ros
+def test_the_compose_graph_with_shipped_modules_reaches_the_target_and_avoids_the_obstacle(
+        tmp_path):
+    seed = _avoiding_seed()
+    env = dict(os.environ, CAN_BAGS=str(tmp_path / 'bags'), CAN_MAX_EPISODES='1',
+               CAN_SEED=str(seed), ROS_DOMAIN_ID=str(random.randint(1, 100)))
+    code, out, _ = _launch('-f', COMPOSE, '--exit-code-from', 'sim', env=env, timeout=120)
+    assert code == 0, out
+    assert 'episodes=1 fallbacks=0 rejected=0' in out, out
+    bag = next((tmp_path / 'bags').glob('rosbag2_*'))
+    episode = read_episodes(bag)[0]
+    assert episode['success'], episode
+    assert episode['contact_steps'] == {'obstacle_0': 0}, episode

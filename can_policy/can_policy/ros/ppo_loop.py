@@ -151,7 +151,9 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
             node.spin_until(lambda: all(
                 any(info.node_name == name for info in node.get_subscriptions_info_by_topic(t))
                 for t in recorded), 60, 'the recorder to subscribe to every topic')
-            node.spin_for(0.5)
+            # The graph shows the recorder's subscriptions before every publisher has matched
+            # them (the new module's publisher discovers the recorder on its own): settle.
+            node.spin_for(2.0)
             start = len(node.rewards)
             answer = node.call(node.reset, Reset.Request(seed=seed * 1000 + k,
                                                          random_level=random_level), 'reset')
