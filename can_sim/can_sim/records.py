@@ -4,8 +4,8 @@ Typed records of the simulator state, one field per can_msgs message field.
 Each record is a frozen dataclass of arrays with a leading env dimension N (N = 1 for one env).
 Field names are those of the message (RobotState, ObstacleState, DoorState, SpeedLimitState,
 ForceDisturbanceState); ``stamp_ns`` and ``final`` are left out: the wall-clock stamp and the
-end-of-episode flag, which the ROS node adds when it publishes. Fields marked ``shared`` hold one value for every env (robot,
-joint names, instance).
+end-of-episode flag, which the ROS node adds when it publishes. Fields marked ``shared`` hold
+one value for every env (robot, joint names, instance).
 
 A ROS node fills a message from ``record.to_single(i)`` and rebuilds a record from a message
 with ``Record.from_single(**fields)``; float64 values survive both ways bit for bit, so
