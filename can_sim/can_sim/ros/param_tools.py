@@ -7,29 +7,26 @@ ros2cli is not installable from the PyPI wheels; this calls the node's
     ros2 run can_sim param_set --ros-args -p node:=/can/obstacle_0 -p name:=action_in \
         -p value:=/can/door_0/action
 
-The value is given as text and read as YAML (``0.5`` is a double, ``true`` a bool, ``[1, 2]``
-an integer array), as ros2cli reads it. Exit code 0 when the node accepted it, 1 when it
+The value is read as YAML, as ros2cli reads it (``0.5`` is a double, ``true`` a bool,
+``[1, 2]`` an integer array, ``/a/topic`` a string); rcl has already parsed it so when it
+arrives here. Exit code 0 when the node accepted it, 1 when it
 refused (the reason is printed), 2 for a usage error.
 """
 
 import sys
 import time
 
-from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterDescriptor
 from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-import yaml
 
 
-def parameter_from_text(name: str, text: str) -> ParameterMsg:
-    """Return the parameter message for ``name`` with ``text`` read as YAML."""
-    value = yaml.safe_load(text) if text.strip() else ''
-    if value is None:
-        value = ''
-    return Parameter(name, value=value).to_parameter_msg()
+def parameter_message(name: str, value) -> ParameterMsg:
+    """Return the parameter message that sets ``name`` to ``value`` (its type kept)."""
+    return Parameter(name, value='' if value is None else value).to_parameter_msg()
 
 
 class ParamSetter(Node):
@@ -39,7 +36,8 @@ class ParamSetter(Node):
         super().__init__('param_set')
         self.target: str = self.declare_parameter('node', '').value
         self.name: str = self.declare_parameter('name', '').value
-        self.value_text: str = str(self.declare_parameter('value', '').value)
+        self.value = self.declare_parameter(
+            'value', '', ParameterDescriptor(dynamic_typing=True)).value
         self.timeout: float = float(self.declare_parameter('timeout', 10.0).value)
         if not self.target or not self.name:
             raise ValueError("parameters 'node' and 'name' are required")
@@ -53,7 +51,7 @@ class ParamSetter(Node):
                 return False, f'node {self.target} offers no set_parameters service'
             rclpy.spin_once(self, timeout_sec=0.05)
         request = SetParameters.Request(
-            parameters=[parameter_from_text(self.name, self.value_text)])
+            parameters=[parameter_message(self.name, self.value)])
         future = self.client.call_async(request)
         while not future.done():
             if time.monotonic() > deadline:
@@ -78,7 +76,7 @@ def main(args: list[str] | None = None) -> int:
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         return 1
-    except (ValueError, yaml.YAMLError) as exc:
+    except (ValueError, TypeError) as exc:
         print(f'param_set: {exc}', file=sys.stderr)
         return 2
     finally:
