@@ -287,8 +287,11 @@ def plot_runs(runs: Dict[str, Dict[str, np.ndarray]], path: Path, title: str,
             colors[group] = f'C{len(colors) % 10}'
             label = group
         reward = log['episode_reward']
-        kernel = np.ones(10) / 10
-        smooth = np.convolve(np.nan_to_num(reward, nan=0.0), kernel, mode='same')
+        # Trailing mean over the last 10 iterations (NaN: an iteration without a finished
+        # episode).
+        smooth = np.array([np.nanmean(reward[max(0, k - 9):k + 1])
+                           if np.isfinite(reward[max(0, k - 9):k + 1]).any() else np.nan
+                           for k in range(len(reward))])
         top.plot(log['env_steps'], smooth, color=colors[group], label=label, lw=1)
         bottom.plot(log['env_steps'], log['random_level'], color=colors[group], lw=1)
     top.set_ylabel('episode reward (10-iter mean)')
@@ -354,15 +357,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         'All evaluations: 100 episodes (unless said otherwise), random level 1.0 (the terminal '
         'level), deterministic policy (the mean), seed 0. *Violations* are steps / episodes at '
         "which the attribute's reward term was negative (obstacle contact, door contact, speed "
-        'above the limit); the force attribute has no reward term.',
+        'above the limit); the force attribute has no reward term. A module trained with '
+        '`--curriculum none` is at level 1.0 from its first iteration.',
         '',
     ]
 
     # 1. Training.
     lines += ['## 1. Attribute modules (each on its frozen shipped base, reward R_0 + R_i)', '',
-              '| module | reached level 1.0 | env steps to level 1.0 | env steps total | '
-              'wall time (s) | last episode reward |',
-              '|---|---|---|---|---|---|']
+              '| module | curriculum | reached level 1.0 | env steps to level 1.0 | '
+              'env steps total | wall time (s) | last episode reward |',
+              '|---|---|---|---|---|---|---|']
     commands = []
     for robot in ROBOTS:
         logs = {}
@@ -370,13 +374,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             name = f'{robot}_{kind}'
             log = read_progress(ROOT / MODELS / 'logs' / name / 'progress.csv')
             if not shipped(name) or log is None:
-                lines.append(f'| {name} | not shipped | | | | |')
+                lines.append(f'| {name} | | not shipped | | | | |')
                 continue
             logs[name] = log
-            meta = json.loads((ROOT / MODELS / f'{name}.json').read_text())['training']
+            data = json.loads((ROOT / MODELS / f'{name}.json').read_text())
+            meta, config = data['training'], data['config']
+            curriculum = config['curriculum']
+            if curriculum == 'random_level':
+                curriculum += f' (threshold {config["reward_threshold"]})'
             reach = steps_to_terminal(log)
             lines.append(
-                f'| {name} | {"yes" if meta["reached_terminal_level"] else "no"} | '
+                f'| {name} | {curriculum} | '
+                f'{"yes" if meta["reached_terminal_level"] else "no"} | '
                 f'{reach if reach is not None else "-"} | {meta["env_steps"]} | '
                 f'{log["wall_time"][-1]:.0f} | {fmt(meta["final_episode_reward"])} |')
             commands.append(f'{name}: {train_command(name)}')
@@ -407,8 +416,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     # 2. Evaluation.
     lines += ['## 2. Evaluation at the terminal random level: CAN against the base alone', '',
               '| task | CAN success | base success | CAN violations | base violations | '
-              'CAN mean return | base mean return | CAN mean length |',
-              '|---|---|---|---|---|---|---|---|']
+              'attribute term return, CAN / base | CAN mean return | base mean return | '
+              'CAN mean length |',
+              '|---|---|---|---|---|---|---|---|---|']
     eval_commands = []
     for robot in ROBOTS:
         for kind in KINDS:
@@ -420,6 +430,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 f'| {task_of(robot, [kind])} | '
                 f'{fmt(can and can["success_rate"])} | {fmt(base and base["success_rate"])} | '
                 f'{violation_cell(can, inst)} | {violation_cell(base, inst)} | '
+                f'{fmt(can and can["term_returns"].get(inst))} / '
+                f'{fmt(base and base["term_returns"].get(inst))} | '
                 f'{fmt(can and can["mean_return"])} | {fmt(base and base["mean_return"])} | '
                 f'{fmt(can and can["mean_length"], 1)} |')
     lines += ['', 'Commands:', '', '```', *eval_commands, '```', '']

@@ -26,6 +26,7 @@ from typing import Dict, Mapping, Optional, Sequence, Tuple
 from can_policy import checkpoint as ckpt
 from can_policy.inference import (
     _check_stages, CascadeOutput, gaussian_log_prob, NumpyCascade, NumpyModule, StageOutput)
+from can_policy.shipped import resolve_module
 from can_policy.spec import LOG_2PI, ModuleSpec, NORM_EPS, ROLE_ATTRIBUTE, ROLE_BASE
 import numpy as np
 import torch
@@ -390,7 +391,7 @@ def load_critic(path) -> Optional[ValueNetwork]:
 
 def load_cascade(pairs: Sequence[Tuple[str, str]], env=None) -> Cascade:
     """
-    Build a cascade from (instance, checkpoint path) pairs, in cascade order.
+    Build a cascade from (instance, checkpoint path or shipped name) pairs, in cascade order.
 
     A path named more than once is loaded once and shared (one obstacle module serving
     obstacle_0 and obstacle_1). With a ``can_sim`` env each module is checked against the
@@ -399,6 +400,7 @@ def load_cascade(pairs: Sequence[Tuple[str, str]], env=None) -> Cascade:
     loaded = {}
     stages = []
     for instance, path in pairs:
+        path = str(resolve_module(path))  # a shipped name ('point_mass_base') or a path
         slot = ckpt.slot_from_env(env, instance) if env is not None else None
         key = str(ckpt.checkpoint_stem(path).resolve())
         if key not in loaded:
