@@ -18,7 +18,8 @@ x-can-node: &can-node
     context: .
     dockerfile: Dockerfile
   # Host networking: every node sees the others over the host's loopback, so discovery can
-  # stay LOCALHOST; ipc: host lets Fast DDS use shared memory between the containers.
+  # stay LOCALHOST; ipc: host lets Fast DDS use shared memory between the containers when
+  # FASTDDS_BUILTIN_TRANSPORTS=DEFAULT is set (the default here is UDP loopback, see env.sh).
   network_mode: host
   ipc: host
   working_dir: /ws
@@ -26,6 +27,8 @@ x-can-node: &can-node
     ROS_DOMAIN_ID: ${ROS_DOMAIN_ID:-0}
     ROS_AUTOMATIC_DISCOVERY_RANGE: ${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
     RMW_IMPLEMENTATION: ${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
+    # UDP loopback, not shared memory: a killed module must not stall the others (env.sh).
+    FASTDDS_BUILTIN_TRANSPORTS: ${FASTDDS_BUILTIN_TRANSPORTS:-UDPv4}
     MUJOCO_GL: ${MUJOCO_GL:-egl}
     PYTHONUNBUFFERED: '1'
   volumes:

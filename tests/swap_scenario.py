@@ -42,6 +42,7 @@ class SwapReport:
     replace: int = 0
     insert: int = 0
     remove: int = 0
+    kill_steps: int = 0
     kill_fallbacks: int = 0
     after_recovery: int = 0
     recovery_steps: int = 0
@@ -96,6 +97,14 @@ def run(workdir: pathlib.Path, rate_hz: float = 50.0, window: float = 1.5) -> Sw
             graph.spin_until(lambda: False, timeout=settle)
             return sum(r.fallback for r in rewards[start:])
 
+        def steps_and_fallbacks_during(action, settle):
+            start = len(rewards)
+            action()
+            graph.spin_until(lambda: False, timeout=settle)
+            # The first step may still have had its action in flight.
+            window = rewards[start + 1:]
+            return len(window), sum(r.fallback for r in window)
+
         assert graph.spin_until(lambda: len(rewards) > rate_hz, timeout=60), _logs(workdir)
         first = len(rewards)
         graph.spin_until(lambda: False, timeout=2.0)
@@ -127,7 +136,7 @@ def run(workdir: pathlib.Path, rate_hz: float = 50.0, window: float = 1.5) -> Sw
         def kill():
             procs['obstacle_b'].send_signal(signal.SIGKILL)
             procs.pop('obstacle_b').communicate()
-        report.kill_fallbacks = fallbacks_during(kill, settle=1.0)
+        report.kill_steps, report.kill_fallbacks = steps_and_fallbacks_during(kill, settle=1.0)
 
         procs['obstacle_c'] = _module(obstacle_a, 'obstacle_0', 'obstacle_c',
                                       f'{NS}/base/action', f'{NS}/action')

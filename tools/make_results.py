@@ -180,8 +180,8 @@ def sparsity(robot: str, kind: str, field: str, edges: Sequence[float], episodes
     Roll out base + the ``kind`` module; bin mean ||a^c|| by the value of ``field``.
 
     Returns rows (bin label, steps, mean ||a^c||, mean ||a_0||, mean ||clip(a_1) - clip(a_0)||:
-    what the compensation changes in the applied action) over the live steps of ``episodes`` deterministic episodes at random level 1.0, or None when a module
-    is not shipped. The compensation a^c is the attribute module's raw output (its weight is 1).
+    what the compensation changes in the applied action) over the live steps of ``episodes``
+    deterministic episodes at random level 1.0, or None when a module is not shipped.
     """
     if not (shipped(f'{robot}_base') and shipped(f'{robot}_{kind}')):
         return None

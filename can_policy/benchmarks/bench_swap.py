@@ -26,12 +26,13 @@ def main() -> int:
     parser.add_argument('--rate', type=float, default=50.0)
     args = parser.parse_args()
     print(f'rate {args.rate} Hz; fallbacks per phase (window 1.5 s, steady 2 s)')
-    print('run steady/steps replace insert remove | kill recovered/steps')
+    print('run steady/steps replace insert remove | kill/steps recovered/steps')
     for run in range(args.repeat):
         with tempfile.TemporaryDirectory() as tmp:
             r = swap_scenario.run(pathlib.Path(tmp), rate_hz=args.rate)
         print(f'{run} {r.steady}/{r.steady_steps} {r.replace} {r.insert} {r.remove} | '
-              f'{r.kill_fallbacks} {r.after_recovery}/{r.recovery_steps}', flush=True)
+              f'{r.kill_fallbacks}/{r.kill_steps} {r.after_recovery}/{r.recovery_steps}',
+              flush=True)
     return 0
 
 
