@@ -2,6 +2,7 @@
 
 import math
 import signal
+import subprocess
 
 from can_msgs.msg import Action, ObstacleState, RobotState
 from can_policy.inference import load_numpy_module
@@ -104,9 +105,15 @@ def test_malformed_upstream_is_dropped_and_action_in_can_move(tmp_path):
         graph.spin_until(lambda: False, timeout=0.5)
         assert [m.step for m in outs] == [2, 3]
     finally:
-        proc.send_signal(signal.SIGINT)
-        code, _, err = rosproc.finish(proc, timeout=20)
         graph.close()
+        proc.send_signal(signal.SIGINT)
+        # Once (of many runs, in CI) the node took over 20 s to exit here: a second Ctrl-C and
+        # a longer wait before the test calls it a hang.
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGINT)
+        code, _, err = rosproc.finish(proc, timeout=40)
     assert code == 0, err
     assert 'malformed upstream' in err and 'not finite' in err and '3 values' in err
     assert 'malformed_upstream=2' in err
