@@ -97,12 +97,14 @@ def run(workdir: pathlib.Path, rate_hz: float = 50.0, window: float = 1.5) -> Sw
             graph.spin_until(lambda: False, timeout=settle)
             return sum(r.fallback for r in rewards[start:])
 
-        def steps_and_fallbacks_during(action, settle):
+        def steps_and_fallbacks_after(action, steps):
+            # Count over the next ``steps`` steps, not seconds: after a SIGKILL, DDS can hold
+            # the graph for a moment while it gives up on the dead process.
             start = len(rewards)
             action()
-            graph.spin_until(lambda: False, timeout=settle)
+            graph.spin_until(lambda: len(rewards) >= start + steps + 1, timeout=30)
             # The first step may still have had its action in flight.
-            window = rewards[start + 1:]
+            window = rewards[start + 1:start + 1 + steps]
             return len(window), sum(r.fallback for r in window)
 
         assert graph.spin_until(lambda: len(rewards) > rate_hz, timeout=60), _logs(workdir)
@@ -136,16 +138,15 @@ def run(workdir: pathlib.Path, rate_hz: float = 50.0, window: float = 1.5) -> Sw
         def kill():
             procs['obstacle_b'].send_signal(signal.SIGKILL)
             procs.pop('obstacle_b').communicate()
-        report.kill_steps, report.kill_fallbacks = steps_and_fallbacks_during(kill, settle=1.0)
+        report.kill_steps, report.kill_fallbacks = steps_and_fallbacks_after(
+            kill, steps=int(rate_hz))
 
         procs['obstacle_c'] = _module(obstacle_a, 'obstacle_0', 'obstacle_c',
                                       f'{NS}/base/action', f'{NS}/action')
         assert graph.spin_until(lambda: any(not r.fallback for r in rewards[-3:]), timeout=30)
         graph.spin_until(lambda: False, timeout=0.5)
-        start = len(rewards)
-        graph.spin_until(lambda: False, timeout=2.0)
-        report.after_recovery = sum(r.fallback for r in rewards[start:])
-        report.recovery_steps = len(rewards) - start
+        report.recovery_steps, report.after_recovery = steps_and_fallbacks_after(
+            lambda: None, steps=int(2 * rate_hz))
         assert procs['sim'].poll() is None, 'sim_node died'
         return report
     finally:

@@ -13,9 +13,9 @@ def test_swap_insert_remove_and_recover_from_a_killed_module(tmp_path):
     # can_policy/benchmarks/bench_swap.py on a quiet machine; here only what cannot flake:
     # every phase ran, the killed module made sim_node fall back at (nearly) every step, and
     # control came back once the replacement was up.
-    # (After a SIGKILL, Fast DDS on loopback can stall the other processes' publishing for a
-    # moment while it gives up on the dead reader: count steps, not seconds.)
+    # (After a SIGKILL, DDS can hold the graph for a moment while it gives up on the dead
+    # process: the scenario counts the next steps, not seconds.)
     assert report.steady_steps > 0.8 * 2.0 * report.rate_hz
-    assert report.kill_steps >= 1 and report.kill_fallbacks == report.kill_steps, report
-    assert report.recovery_steps >= 10
-    assert report.after_recovery < 0.5 * report.recovery_steps
+    assert report.kill_steps == report.rate_hz and report.kill_fallbacks == report.kill_steps
+    assert report.recovery_steps == 2 * report.rate_hz
+    assert report.after_recovery < 0.5 * report.recovery_steps, report
