@@ -27,7 +27,7 @@ x-can-node: &can-node
     ROS_DOMAIN_ID: ${ROS_DOMAIN_ID:-0}
     ROS_AUTOMATIC_DISCOVERY_RANGE: ${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
     RMW_IMPLEMENTATION: ${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
-    # UDP loopback, not shared memory: a killed module must not stall the others (env.sh).
+    # UDP loopback, not shared memory: fewer stalls after a module is killed (see env.sh).
     FASTDDS_BUILTIN_TRANSPORTS: ${FASTDDS_BUILTIN_TRANSPORTS:-UDPv4}
     MUJOCO_GL: ${MUJOCO_GL:-egl}
     PYTHONUNBUFFERED: '1'

@@ -23,10 +23,10 @@ if [[ -f $CAN_ROOT/ros_ws/install/local_setup.bash ]]; then
   unset _can_nounset
 fi
 export RMW_IMPLEMENTATION=${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
-# Fast DDS over UDP loopback only, not its shared-memory transport: when a process that reads a
-# topic is killed (SIGKILL, a crash), the shared-memory transport stalls the other processes'
-# writers for a second or more, and sim_node must keep stepping when a module dies
-# (tests/test_swap.py). Set FASTDDS_BUILTIN_TRANSPORTS=DEFAULT to get shared memory back.
+# Fast DDS over UDP loopback only, not its shared-memory transport: after a module process was
+# killed (SIGKILL), the graph stalled for a second or more in 2 of 3 runs with shared memory and
+# in 1 of 4 over UDP (tests/swap_scenario.py); latency is the same on loopback. Set
+# FASTDDS_BUILTIN_TRANSPORTS=DEFAULT to get shared memory back.
 export FASTDDS_BUILTIN_TRANSPORTS=${FASTDDS_BUILTIN_TRANSPORTS:-UDPv4}
 export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
 export MUJOCO_GL=${MUJOCO_GL:-egl}
