@@ -44,7 +44,8 @@ def test_record_train_swap_loop_improves_the_return(tmp_path):
     # The bags hold what the module did, step by step, with sampled outputs.
     bag = results[0]['bag']
     t = load_transitions([bag], TASK, 'reach')
-    assert t.num_steps == first['steps'] and t.truncated.sum() + t.terminated.sum() == 16
+    assert t.num_steps == first['steps']
+    assert t.truncated.sum() + t.terminated.sum() == first['episodes']
     assert np.isfinite(t.log_prob).all() and (t.log_prob != 0).all()
     # A checkpoint that did not record the bag is refused: its log-probabilities differ.
     with pytest.raises(TransitionError, match='not sampled by'):
