@@ -42,6 +42,9 @@ class TopicPublisher(Node):
         self.rate: float = self.declare_parameter('rate', 10.0).value
         self.wait_subscribers: int = self.declare_parameter('wait_subscribers', 1).value
         self.wait_timeout: float = self.declare_parameter('wait_timeout', 10.0).value
+        # DDS discovery completes on the subscriber's side a little after the publisher sees
+        # the match: messages sent at once can be missed, so wait ``delay`` s first.
+        self.delay: float = float(self.declare_parameter('delay', 0.5).value)
         if not self.type_name:
             raise ValueError("parameter 'type' is required, e.g. -p type:=can_msgs/msg/Action")
         values = yaml.safe_load(values_text) or {}
@@ -98,6 +101,9 @@ def pub_main(args: list[str] | None = None) -> int:
             node.get_logger().error(
                 f'no subscriber on {node.publisher.topic_name} within {node.wait_timeout} s')
             return 1
+        end = time.monotonic() + node.delay
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
         period = 1.0 / node.rate if node.rate > 0 else 0.0
         for _ in range(node.count):
             node.publisher.publish(node.message)
