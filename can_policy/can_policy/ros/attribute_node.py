@@ -25,7 +25,6 @@ robot or the attribute) stop the node at start with a message and exit code 2.
 """
 
 import dataclasses
-import sys
 import time
 from typing import Any
 
@@ -40,14 +39,13 @@ from can_sim.records import (DoorRecord, ForceDisturbanceRecord, ObstacleRecord,
                              SpeedLimitRecord)
 from can_sim.robots import robot_geometry
 from can_sim.ros.convert import message_to_dict
+from can_sim.ros.node_main import control_qos, run_node
 from can_sim.ros.params import declare_config, ParameterError
 from can_sim.ros.switchable import SwitchableSubscription
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 KIND_MESSAGES = {
     'obstacle': (ObstacleState, ObstacleRecord),
@@ -62,11 +60,6 @@ LOG_EVERY_FIRST = 10
 
 BUFFER_STEPS = 64
 """Unpaired messages older than this many steps behind the newest are dropped."""
-
-
-def control_qos() -> QoSProfile:
-    """Return the QoS of every control-loop topic: reliable, keep last 10."""
-    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -265,23 +258,4 @@ def load_for_instance(config: AttributeNodeConfig) -> NumpyModule:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run can_policy attribute_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = AttributeNode()
-        rclpy.spin(node)
-        return 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    except ParameterError as exc:
-        print(f'attribute_node: {exc}', file=sys.stderr)
-        return 2
-    except Exception:
-        if rclpy.ok():
-            raise
-        return 0  # a callback that ran while SIGINT/SIGTERM shut the context down
-    finally:
-        if node is not None:
-            print(f'attribute_node: {node.summary()}', file=sys.stderr, flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(AttributeNode, 'attribute_node', rclpy.spin, args)

@@ -25,7 +25,6 @@ step other than the current one is rejected with a logged reason and counted.
 
 import dataclasses
 import math
-import sys
 import time
 from typing import Any
 
@@ -34,15 +33,14 @@ from can_msgs.msg import (Action, DoorState, ForceDisturbanceState, ObstacleStat
 from can_msgs.srv import Reset
 from can_sim.config import default_config
 from can_sim.env import make_env
+from can_sim.ros.node_main import control_qos, run_node
 from can_sim.ros.params import declare_config
 from can_sim.ros.switchable import SwitchableSubscription
 from can_sim.task import TaskSpec
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 STATE_MESSAGES = {
     'obstacle': ObstacleState,
@@ -54,11 +52,6 @@ STATE_MESSAGES = {
 
 MODES = ('lockstep', 'realtime')
 FALLBACKS = ('zero', 'hold')
-
-
-def control_qos() -> QoSProfile:
-    """Return the QoS of every control-loop topic: reliable, keep last 10."""
-    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -401,26 +394,11 @@ class SimNode(Node):
                 + (f' ({reasons})' if reasons else ''))
 
 
+def _spin_until_finished(node: SimNode) -> None:
+    while rclpy.ok() and not node.finished:
+        rclpy.spin_once(node, timeout_sec=0.1)
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run can_sim sim_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimNode()
-        while rclpy.ok() and not node.finished:
-            rclpy.spin_once(node, timeout_sec=0.1)
-        return 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    except ValueError as exc:
-        print(f'sim_node: {exc}', file=sys.stderr)
-        return 2
-    except Exception:
-        if rclpy.ok():
-            raise
-        return 0  # a callback that ran while SIGINT/SIGTERM shut the context down
-    finally:
-        if node is not None:
-            print(f'sim_node: {node.summary()}', file=sys.stderr, flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(SimNode, 'sim_node', _spin_until_finished, args)
