@@ -8,6 +8,7 @@ and ``rclpy.try_shutdown()``.
 """
 
 import sys
+import time
 from typing import Callable
 
 import rclpy
@@ -19,6 +20,16 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 def control_qos() -> QoSProfile:
     """Return the QoS of every control-loop topic: reliable, keep last 10."""
     return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _shutting_down(timeout: float) -> bool:
+    """Return whether the default context shuts down within ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while rclpy.ok():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 def run_node(make_node: Callable[[], Node], name: str, spin: Callable[[Node], None],
@@ -42,9 +53,12 @@ def run_node(make_node: Callable[[], Node], name: str, spin: Callable[[Node], No
         print(f'{name}: {exc}', file=sys.stderr)
         return 2
     except Exception:
-        if rclpy.ok():
-            raise
-        return 0  # a callback that ran while SIGINT/SIGTERM shut the context down
+        # A take or callback that ran while SIGINT/SIGTERM shut the context down fails with
+        # whatever rclpy raises then; rclpy.ok() turns False a moment later (seen in CI: a
+        # pybind11 RuntimeError from take_message). An error while running keeps it True.
+        if _shutting_down(timeout=1.0):
+            return 0
+        raise
     finally:
         if node is not None:
             print(f'{name}: {node.summary()}', file=sys.stderr, flush=True)
