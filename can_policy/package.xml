@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>can_policy</name>
-  <version>0.1.0</version>
+  <version>0.2.0</version>
   <description>CAN modules as ROS 2 nodes: the base and attribute modules (PyTorch), PPO with GAE
     and the curriculum, the trainer and evaluator, attribute_node, and MCAP record and replay.</description>
   <maintainer email="can-stack@example.org">CAN stack developers</maintainer>

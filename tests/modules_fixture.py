@@ -13,9 +13,13 @@ def random_module(folder: pathlib.Path, robot: str, kind: str, seed: int,
                   name: str = '') -> pathlib.Path:
     """Write a checkpoint of a module with non-trivial random weights; return its stem."""
     role = ROLE_BASE if kind == 'reach' else ROLE_ATTRIBUTE
+    geometry = robot_geometry(robot)
+    # Attribute modules clip a_(i-1) to the actuator limits, as trained ones do since 0.2.
+    limits = {} if role == ROLE_BASE else {'action_low': tuple(geometry.action_low),
+                                           'action_high': tuple(geometry.action_high)}
     spec = ModuleSpec(name=name or f'{robot}_{kind}_random', role=role, robot=robot, kind=kind,
                       state_fields=state_fields(kind, robot),
-                      action_dim=robot_geometry(robot).action_dim)
+                      action_dim=geometry.action_dim, **limits)
     torch.manual_seed(seed)
     module = module_from_spec(spec)
     with torch.no_grad():

@@ -10,15 +10,13 @@
 # ./can-env python tools/make_results.py plots them into docs/results.md.
 #
 # The CAN arm uses exactly the trainer arguments of point_mass_obstacle in
-# tools/train_modules.sh. The baseline arms get 10x CAN's step budget. Status (issue #5): not run.
-# (1) The baselines cannot run: the trainer only trains a base module (no upstream) on a task
-# whose every instance it serves, and a base module sees S_0 (robot + target) only, so
-# `--task point_mass:reach+obstacle --instance reach` stops with "instances ['obstacle_0'] ...
-# are served by no module". A from-scratch policy needs a trainer mode whose policy input is
-# every instance's S_i (as the critic's is) and whose reward is the sum of all terms.
-# (2) The shipped obstacle spec trains without a curriculum (Algorithm 1 stalls on this task,
-# see tools/train_modules.sh), so "env steps to the terminal level" is not a measure for CAN
-# here; the stalled Algorithm 1 runs are plotted in docs/results.md, section 1.
+# tools/train_modules.sh (clip_upstream, curriculum threshold 0.5) with seeds 0, 1, 2. The
+# baselines are policies trained from scratch (can_train --scratch: no upstream, input every
+# instance's S_i, reward every term) with the trainer's PPO defaults (those of the base
+# modules) and the same curriculum settings; their budget is 10x the most env steps any CAN
+# seed needed to reach the terminal level (read from runs/comparison/can_seed*/progress.csv, so
+# run the can arm first), rounded up to a million, and they stop 100 iterations after reaching
+# the terminal level.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
@@ -33,7 +31,24 @@ seeds=("$@")
 can_args=$(bash tools/train_modules.sh --print point_mass_obstacle |
   sed -e 's/.*--resume //' -e 's/--module-name [^ ]* //')
 can_steps=$(sed -n 's/.*--total-env-steps \([0-9]*\).*/\1/p' <<<"$can_args")
-base_steps=$((10 * can_steps))
+
+baseline_budget() {
+  # 10x the most env steps a CAN seed needed to reach the terminal level, in millions.
+  python - <<'PY'
+import csv, glob, math, sys
+worst = 0
+runs = sorted(glob.glob('runs/comparison/can_seed*/progress.csv'))
+for path in runs:
+    rows = list(csv.DictReader(open(path)))
+    hit = [int(r['env_steps']) for r in rows if float(r['random_level']) >= 1.0]
+    if not hit:
+        sys.exit(f'{path}: the CAN arm did not reach the terminal level; no baseline budget')
+    worst = max(worst, hit[0])
+if not runs:
+    sys.exit('run the can arm first: tools/run_comparison.sh can')
+print(int(math.ceil(10 * worst / 1e6)) * 1_000_000)
+PY
+}
 
 command_of() {
   local seed=$1
@@ -45,15 +60,17 @@ command_of() {
     scratch|reverse)
       local curriculum=random_level
       [[ $arm == reverse ]] && curriculum=reverse
-      echo "python -m can_policy.train --task point_mass:reach+obstacle --instance reach" \
+      echo "python -m can_policy.train --task point_mass:reach+obstacle --scratch" \
         "--module-name point_mass_scratch --out-dir runs/comparison --run-name ${arm}_seed$seed" \
-        "--no-progress --resume --seed $seed --curriculum $curriculum" \
+        "--no-progress --resume --seed $seed --curriculum $curriculum --reward-threshold 0.5" \
         "--total-env-steps $base_steps --stop-after-terminal 100" ;;
     *) echo "unknown arm '$arm' (can, scratch, reverse)" >&2; return 1 ;;
   esac
 }
 
 if [[ -z $arm ]]; then sed -n '2,9p' "$0"; exit 2; fi
+base_steps=0
+if [[ $arm == scratch || $arm == reverse ]]; then base_steps=$(baseline_budget); fi
 for seed in "${seeds[@]}"; do
   cmd=$(command_of "$seed")
   if ((print_only)); then echo "$cmd"; continue; fi

@@ -15,38 +15,29 @@ models=can_policy/models
 # name | task | extra trainer arguments (the paper's PPO defaults otherwise: Adam, lr 1e-4,
 # minibatch 256, 20 epochs per iteration; curriculum Algorithm 1).
 # Attribute modules: task ROBOT:reach+KIND on the frozen shipped ROBOT_base, reward R_0 + R_i.
-# Per attribute (the curriculum threshold is on the episode reward R_0 + R_i; a success is +1):
-#   obstacle: no curriculum (--curriculum none: every episode at the terminal level 1.0),
-#     1.5M env steps, and --action-scale 3 --log-std-init -1.1 (the compensation's mean may
-#     reach 3x the default, its initial std stays ~1, as the default's). Why no curriculum: the
-#     random level does not order the obstacle's difficulty. Near level 0 the obstacle starts
-#     beside the robot and sweeps across its path, so the frozen point-mass base alone scores
-#     -1.9 at level 0.05, -3.1 at 0.3, -2.6 at 0.5, -2.1 at 0.7, -1.4 at 1.0 (0.3 per contact
-#     step; can_evaluate, 50-100 episodes). Algorithm 1 therefore starts at the hardest setting,
-#     and it stalled: threshold 0.8 at level 0.05 (900k env steps), 0.5 at 0.072 (1.2M), 0.0 at
-#     0.124 (3M; that module made the contacts at level 1.0 worse than the base alone). Why the
-#     larger scale: the shipped bases ask for more than the actuators give on 50-68 % of the
-#     steps (median |a_0| 1.4-1.9x the limit), and a_i = a_{i-1} + w_i a^c_i is clipped only
-#     at the end, so a small compensation changes nothing. Point mass, 100 episodes at level
-#     1.0, contact steps / episodes: base alone 799 / 67, scale 1 (1.5M) 644 / 60, scale 1
-#     (2.7M of a 5M run) no better in training reward, scale 3 526 / 48. Logs of every
-#     abandoned run in runs/stalled/.
-#   door: threshold 0.5, and the obstacle's --action-scale 3 --log-std-init -1.1 (same dead
-#     zone: to hold the robot before a closed panel the compensation must cancel a saturated
-#     base). A door-contact step costs 0.01 and the base pushes on the closed panel while it
-#     waits; with 0.8 the curriculum stalled at level 0.37 (articulated, 570k env steps, queue
-#     mean 0.55-0.68), with 0.5 at 0.53 (articulated, 2.3M); runs/stalled/. With 0.5 and scale
-#     1 the point mass reached level 1.0 in 590k env steps but only 78 % success there.
-#   speed_limit: threshold 0.5 and the obstacle's --action-scale 3 --log-std-init -1.1 (to slow
-#     down, the compensation must cancel a saturated base). Far targets cannot be reached in
-#     the time limit under L(t) without some excess, so the queue mean stays below 0.8 at high
-#     levels: with 0.8 and scale 1 the curriculum stalled at 0.92 (point mass) and 0.77
-#     (articulated) after 3M env steps; runs/stalled/.
+# Per attribute (the curriculum threshold is on the episode reward R_0 + R_i; a success is +1).
+# Every attribute module clips a_{i-1} to the actuator limits before it reads it and adds its
+# compensation (TrainConfig.clip_upstream, since 0.2): the shipped bases ask for more than the
+# actuators give on 50-68 % of the steps (median |a_0| 1.4-1.9x the limit), and without the
+# clip a compensation smaller than the excess changed nothing (0.1's modules; docs/results.md).
+# All four use --action-scale 3 --log-std-init -1.1 but the force module (the compensation's
+# mean may reach 3x the default, its initial std stays ~1, as the default's).
+#   obstacle: threshold 0.5. can_sim's random level orders the obstacle's difficulty since 0.2
+#     (level 0: a still obstacle 0.45 m beside the path; level 1: the whole range). With 0.8
+#     the curriculum stalled at level 0.92 (point mass, 1.5M env steps; runs/trial/): at high
+#     levels a queue mean of 0.8 means under 0.7 contact steps per episode. Before 0.2 the
+#     level put the obstacle across the path at level 0 and Algorithm 1 stalled at 0.05-0.12
+#     with any threshold, so 0.1's obstacle modules trained without a curriculum.
+#   door: threshold 0.5 (a door-contact step costs 0.01 and the base pushes on the closed panel
+#     while it waits; with 0.8 the curriculum stalled at level 0.37, articulated, 0.1).
+#   speed_limit: threshold 0.5 (far targets cannot be reached in the time limit under L(t)
+#     without some excess, so the queue mean stays below 0.8 at high levels: with 0.8 the
+#     curriculum stalled at 0.92 (point mass) and 0.77 (articulated) after 3M env steps, 0.1).
 #   force: the paper's 0.8 (force has no reward term: 0.8 is a success rate).
 # The terminal-level evaluation measures the violations either way (docs/results.md).
 attribute_args() {
   case $1 in
-    *_obstacle) echo "--total-env-steps 1500000 --curriculum none --stop-after-terminal -1" \
+    *_obstacle) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 100" \
       "--action-scale 3 --log-std-init -1.1" ;;
     *_door) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 100" \
       "--action-scale 3 --log-std-init -1.1" ;;

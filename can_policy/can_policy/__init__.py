@@ -6,4 +6,4 @@ import numpy and safetensors only, so a ROS node can run a trained cascade witho
 training modules (``modules``, ``ppo``, ``trainer``) use torch.
 """
 
-__version__ = '0.1.0'
+__version__ = '0.2.0'

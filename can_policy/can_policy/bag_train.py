@@ -57,11 +57,15 @@ class BagUpdateResult(NamedTuple):
     approx_kl: float
 
 
-def _inputs(transitions: Transitions, instances: Sequence[str], instance: str):
+def _inputs(transitions: Transitions, instances: Sequence[str], instance: str, module):
     """Actor inputs (T, d_in) and critic inputs of s and s' (T, d_c) from the transitions."""
     state = transitions.obs[instance]
-    actor = state if transitions.upstream_action is None else np.concatenate(
-        [state, transitions.upstream_action], axis=1)
+    if transitions.upstream_action is None:
+        actor = state
+    else:
+        # The logged a_{i-1} as the module read it (clipped when its spec has the limits).
+        upstream = module.clip_upstream(torch.from_numpy(transitions.upstream_action)).numpy()
+        actor = np.concatenate([state, upstream], axis=1)
     critic = np.concatenate([transitions.obs[i] for i in instances], axis=1)
     next_critic = np.concatenate([transitions.next_obs[i] for i in instances], axis=1)
     return actor, critic, next_critic
@@ -81,16 +85,15 @@ def train_from_bags(bags: Sequence[str], init: str, out: str, config: TrainConfi
     env = make_env(config.task, num_envs=1)
     setup = _build(config, env)
     slot = ckpt.slot_from_env(env, setup.instance)
+    # The checkpoint's own spec (its name, scale and limits) is kept: it sampled the bags.
     module = load_module(init, slot)
     critic = load_critic(init) or setup.critic
-    setup.module.load_state_dict(module.state_dict())
-    module = setup.module
     if module.spec.is_attribute:
         module.set_weight(weight_schedule(iteration, config.weight_initial, config.weight_final,
                                           config.weight_ramp_iterations))
     transitions = load_transitions(bags, config.task, setup.instance)
     actor_raw, critic_raw, next_critic_raw = _inputs(transitions, setup.critic_instances,
-                                                     setup.instance)
+                                                     setup.instance, module)
     with torch.no_grad():
         x_norm = module.normalizer(torch.from_numpy(actor_raw).float())
         y = torch.from_numpy(transitions.output).float()

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any, Dict, Mapping, NamedTuple, Optional, Tuple, Union
 
 from can_policy import __version__
-from can_policy.spec import instance_kind, ModuleSpec
+from can_policy.spec import instance_kind, ModuleSpec, MONOLITHIC_KIND
 import numpy as np
 from safetensors import SafetensorError
 import safetensors.numpy
@@ -93,9 +93,18 @@ class TaskSlot(NamedTuple):
 
 
 def slot_from_env(env, instance: str) -> TaskSlot:
-    """Build the :class:`TaskSlot` of ``instance`` in a ``can_sim`` batched env."""
+    """
+    Build the :class:`TaskSlot` of ``instance`` in a ``can_sim`` batched env.
+
+    Instance 'task' is the slot of a monolithic policy: every instance's fields, qualified.
+    """
+    if instance == MONOLITHIC_KIND:
+        fields = tuple(f'{inst}/{field}' for inst in env.instances
+                       for field in env.state_fields(inst))
+    else:
+        fields = tuple(env.state_fields(instance))
     return TaskSlot(robot=env.spec.robot, kind=instance_kind(instance),
-                    state_fields=tuple(env.state_fields(instance)),
+                    state_fields=fields,
                     action_dim=int(env.action_dim), instance=instance, task=str(env.spec))
 
 

@@ -33,6 +33,9 @@ class TrainConfig:
     serves the next instance of the task, in task order). Checkpoint paths without suffix."""
     module_name: str = ''
     """Name of the trained module (Action.msg ``module``). Empty: ``<robot>_<kind>``."""
+    scratch: bool = False
+    """Train a monolithic policy from scratch on the whole task instead of a CAN module (the
+    paper's PPO baselines): no upstream, input every instance's S_i, reward all terms."""
 
     # --- budget and rollout -----------------------------------------------------------------
     seed: int = 0
@@ -108,6 +111,9 @@ class TrainConfig:
     """Weight w_i once the ramp is over; it stays there."""
     weight_ramp_iterations: int = 50
     """Iterations over which w_i grows linearly from ``weight_initial`` to ``weight_final``."""
+    clip_upstream: bool = True
+    """Clip a_{i-1} to the actuator limits before the module reads it and adds its
+    compensation (stored in the module's spec; --no-clip-upstream gives the 0.1 behaviour)."""
     compensation_penalty: float = 0.01
     """Coefficient of the penalty mean ||mu^c||^2 on the compensation mean, added to the loss
     (keeps a^c near 0 where the attribute is inactive). Unused for the base module."""
@@ -179,6 +185,9 @@ class TrainConfig:
             raise ValueError('level_increase_rate must be positive')
         if self.weight_ramp_iterations < 0:
             raise ValueError('weight_ramp_iterations must be >= 0')
+        if self.scratch and (self.upstream or self.instance not in ('', 'task')):
+            raise ValueError('a policy trained from scratch (scratch) takes no upstream '
+                             'modules and serves the whole task (no instance)')
 
 
 class Sizes(NamedTuple):

@@ -8,6 +8,9 @@ negative. Example::
 
     can_evaluate --task point_mass:reach+obstacle+obstacle --modules reach=runs/base/module \\
         obstacle_0=runs/obstacle/module obstacle_1=runs/obstacle/module --episodes 100
+
+A policy trained from scratch (``can_train --scratch``) is evaluated alone:
+``--modules task=runs/scratch/module``.
 """
 
 import argparse
@@ -16,6 +19,7 @@ import sys
 from typing import Callable, Dict, List, NamedTuple, Optional
 
 from can_policy.checkpoint import CheckpointError
+from can_policy.spec import MONOLITHIC_KIND
 import numpy as np
 
 
@@ -67,7 +71,7 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
         length = np.zeros(n, np.int64)
         success = np.zeros(n, bool)
         while active.any():
-            obs = {inst: env.observe(inst) for inst in cascade.instances}
+            obs = {inst: env.observe(inst) for inst in cascade.observed_instances}
             out = cascade.act(obs, deterministic=deterministic, generator=generator)
             result = env.step(out.action)
             neg = result.terms < 0.0
@@ -123,8 +127,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     from can_policy.trainer import parse_upstream
     probe = can_sim.make_env(args.task, 1)
     try:
-        pairs = parse_upstream(args.modules, tuple(probe.instances))
-        order = {inst: k for k, inst in enumerate(probe.instances)}
+        known = tuple(probe.instances) + (MONOLITHIC_KIND,)  # task=PATH: from scratch
+        pairs = parse_upstream(args.modules, known)
+        order = {inst: k for k, inst in enumerate(known)}
         pairs.sort(key=lambda pair: order[pair[0]])
         cascade = load_cascade(pairs, probe)
     except (CheckpointError, ValueError) as error:

@@ -223,6 +223,9 @@ def upstream_mean_action(stages: Sequence[Tuple[NumpyPolicy, str]],
     for policy, instance in stages:
         state = np.asarray(obs_by_instance[instance], dtype=np.float32)
         if policy.spec.is_attribute:
+            if policy.spec.clips_upstream:
+                action = np.clip(action, np.float32(policy.spec.action_low),
+                                 np.float32(policy.spec.action_high)).astype(np.float32)
             x = np.concatenate([state, action], axis=-1)
             action = action + policy.weight * policy.mean(policy.normalize(x))
         else:

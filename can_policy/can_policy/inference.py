@@ -2,7 +2,9 @@
 Numpy-only inference of a CAN cascade, in float64: the path a ROS node calls per message.
 
 :class:`NumpyModule` runs one module and :class:`NumpyCascade` chains them
-(a_i = a_{i-1} + w_i a^c_i). Both accept a single state (``(d,)``) or a batch (``(N, d)``).
+(a_i = a_{i-1} + w_i a^c_i, a_{i-1} clipped to the actuator limits first when the module's
+spec carries them; a monolithic policy reads every instance's S_i). Both accept a single
+state (``(d,)``) or a batch (``(N, d)``).
 They import neither torch nor rclpy; a module is built from a checkpoint with
 :func:`load_numpy_module` or from a torch module with ``module.to_numpy()``.
 
@@ -15,7 +17,8 @@ import math
 from typing import Mapping, NamedTuple, Optional, Sequence, Tuple
 
 from can_policy import checkpoint as ckpt
-from can_policy.spec import instance_kind, LOG_2PI, ModuleSpec, NORM_EPS, ROLE_BASE
+from can_policy.spec import (
+    instance_kind, LOG_2PI, ModuleSpec, MONOLITHIC_KIND, NORM_EPS, ROLE_BASE, ROLE_MONOLITHIC)
 import numpy as np
 
 
@@ -87,6 +90,15 @@ class NumpyModule:
         self.mean = t['normalizer.mean']
         self.std = np.sqrt(t['normalizer.var'] + NORM_EPS)
         self.weight = float(t['weight']) if spec.is_attribute else 1.0
+        self.low = np.asarray(spec.action_low, dtype=np.float64)
+        self.high = np.asarray(spec.action_high, dtype=np.float64)
+
+    def clip_upstream(self, upstream_action: np.ndarray) -> np.ndarray:
+        """Return a_{i-1} as this module reads it: clipped to the limits when it has them."""
+        upstream_action = np.asarray(upstream_action, dtype=np.float64)
+        if not self.spec.clips_upstream:
+            return upstream_action
+        return np.minimum(np.maximum(upstream_action, self.low), self.high)
 
     def distribution(self, x: np.ndarray) -> np.ndarray:
         """Return the Gaussian's mean for the raw network input x, (..., input_dim)."""
@@ -102,14 +114,16 @@ class NumpyModule:
         """
         Return (a_i, a^c_i, w_i, log_prob) for S_i ``state`` and the upstream a_{i-1}.
 
-        For the base module ``upstream_action`` is None and a^c_i is an empty array. With
-        ``deterministic=False`` the output is sampled using ``rng``.
+        For the base module ``upstream_action`` is None and a^c_i is an empty array; a module
+        whose spec has actuator limits clips ``upstream_action`` to them first, and a_i is the
+        clipped a_{i-1} plus w_i a^c_i. With ``deterministic=False`` the output is sampled
+        using ``rng``.
         """
         state = np.asarray(state, dtype=np.float64)
         if self.spec.is_attribute:
             if upstream_action is None:
                 raise ValueError(f'attribute module {self.spec.name!r} needs a_(i-1)')
-            upstream_action = np.asarray(upstream_action, dtype=np.float64)
+            upstream_action = self.clip_upstream(upstream_action)
             x = np.concatenate([state, upstream_action], axis=-1)
         else:
             x = state
@@ -145,6 +159,11 @@ class NumpyCascade:
         """Instances served, in cascade order."""
         return tuple(instance for _, instance in self.stages)
 
+    @property
+    def observed_instances(self) -> Tuple[str, ...]:
+        """Instances whose S_i :meth:`act` reads (a monolithic policy's sources)."""
+        return observed_instances([m.spec for m, _ in self.stages], self.instances)
+
     def act(self, obs_by_instance: Mapping[str, np.ndarray], deterministic: bool = True,
             rng: Optional[np.random.Generator] = None) -> CascadeOutput:
         """Run every stage on its S_i (``obs_by_instance[instance]``) and chain the actions."""
@@ -152,10 +171,28 @@ class NumpyCascade:
         action = None
         for depth, (module, instance) in enumerate(self.stages):
             action, comp, weight, log_prob = module.act(
-                obs_by_instance[instance], action, deterministic, rng)
+                stage_state(module.spec, instance, obs_by_instance), action, deterministic, rng)
             records.append(StageOutput(instance, module.spec.name, depth, action, comp, weight,
                                        log_prob, not deterministic))
         return CascadeOutput(action, tuple(records))
+
+
+def stage_state(spec: ModuleSpec, instance: str, obs_by_instance: Mapping[str, np.ndarray]):
+    """Return the S_i a stage reads: its instance's, or every source's for a monolithic one."""
+    if spec.role == ROLE_MONOLITHIC:
+        return np.concatenate([np.asarray(obs_by_instance[source], dtype=np.float64)
+                               for source in spec.source_instances], axis=-1)
+    return obs_by_instance[instance]
+
+
+def observed_instances(specs, instances) -> Tuple[str, ...]:
+    """Return the instances a cascade of ``specs`` serving ``instances`` observes."""
+    seen = []
+    for spec, instance in zip(specs, instances):
+        for source in spec.source_instances or (instance,):
+            if source not in seen:
+                seen.append(source)
+    return tuple(seen)
 
 
 def _check_stages(specs_and_instances):
@@ -163,8 +200,18 @@ def _check_stages(specs_and_instances):
     if not specs_and_instances:
         raise ValueError('a cascade needs at least the base module')
     first, _ = specs_and_instances[0]
+    if first.role == ROLE_MONOLITHIC:
+        if len(specs_and_instances) > 1:
+            raise ValueError(f'monolithic policy {first.name!r} runs alone: it cannot be '
+                             'cascaded with other modules')
+        if specs_and_instances[0][1] != MONOLITHIC_KIND:
+            raise ValueError(f'monolithic policy {first.name!r} serves instance '
+                             f'{MONOLITHIC_KIND!r}, not {specs_and_instances[0][1]!r}')
+        return
     seen = set()
     for depth, (spec, instance) in enumerate(specs_and_instances):
+        if spec.role == ROLE_MONOLITHIC:
+            raise ValueError(f'stage {depth}: monolithic policy {spec.name!r} runs alone')
         if (spec.role == ROLE_BASE) != (depth == 0):
             raise ValueError(f'stage {depth} ({spec.name!r}): the base module must come first '
                              'and only there')

@@ -25,9 +25,11 @@ from typing import Dict, Mapping, Optional, Sequence, Tuple
 
 from can_policy import checkpoint as ckpt
 from can_policy.inference import (
-    _check_stages, CascadeOutput, gaussian_log_prob, NumpyCascade, NumpyModule, StageOutput)
+    _check_stages, CascadeOutput, gaussian_log_prob, NumpyCascade, NumpyModule,
+    observed_instances, stage_state, StageOutput)
 from can_policy.shipped import resolve_module
-from can_policy.spec import LOG_2PI, ModuleSpec, NORM_EPS, ROLE_ATTRIBUTE, ROLE_BASE
+from can_policy.spec import (
+    LOG_2PI, ModuleSpec, MONOLITHIC_KIND, NORM_EPS, ROLE_ATTRIBUTE, ROLE_BASE, ROLE_MONOLITHIC)
 import numpy as np
 import torch
 from torch import nn
@@ -132,6 +134,14 @@ class GaussianModule(nn.Module):
             raise ValueError('the base module has no compensation weight')
         self.weight.fill_(float(value))
 
+    def clip_upstream(self, upstream_action: torch.Tensor) -> torch.Tensor:
+        """Return a_{i-1} as this module reads it: clipped to the limits when it has them."""
+        if not self.spec.clips_upstream:
+            return upstream_action
+        low = torch.tensor(self.spec.action_low, dtype=upstream_action.dtype)
+        high = torch.tensor(self.spec.action_high, dtype=upstream_action.dtype)
+        return torch.minimum(torch.maximum(upstream_action, low), high)
+
     def network_input(self, state, upstream_action=None):
         """Return x: S_i for the base, concat(S_i, a_{i-1}) for an attribute module."""
         if self.spec.is_attribute:
@@ -166,6 +176,8 @@ class GaussianModule(nn.Module):
 
         Mirrors :meth:`can_policy.inference.NumpyModule.act` operation for operation.
         """
+        if self.spec.is_attribute and upstream_action is not None:
+            upstream_action = self.clip_upstream(upstream_action)
         x = self.network_input(state, upstream_action)
         h = self.normalizer(x)
         linears = [m for m in self.net if isinstance(m, nn.Linear)]
@@ -216,10 +228,32 @@ class AttributeModule(GaussianModule):
 
     def __init__(self, robot: str, kind: str, state_fields: Sequence[str], action_dim: int,
                  hidden_sizes: Sequence[int] = (64, 64), action_scale: float = 1.0,
-                 log_std_init: float = 0.0, obs_clip: float = 10.0, name: str = ''):
-        """Build an attribute module of ``kind`` reading S_i columns ``state_fields``."""
+                 log_std_init: float = 0.0, obs_clip: float = 10.0, name: str = '',
+                 action_low: Sequence[float] = (), action_high: Sequence[float] = ()):
+        """
+        Build an attribute module of ``kind`` reading S_i columns ``state_fields``.
+
+        With the actuator limits ``action_low``/``action_high`` the module clips a_{i-1} to them
+        before reading it and adding its compensation.
+        """
         spec = ModuleSpec(name=name or f'{robot}_{kind}', role=ROLE_ATTRIBUTE, robot=robot,
                           kind=kind, state_fields=tuple(state_fields),
+                          action_dim=int(action_dim), hidden_sizes=tuple(hidden_sizes),
+                          action_scale=float(action_scale), obs_clip=float(obs_clip),
+                          action_low=tuple(float(v) for v in action_low),
+                          action_high=tuple(float(v) for v in action_high))
+        super().__init__(spec, log_std_init)
+
+
+class MonolithicPolicy(GaussianModule):
+    """A policy trained from scratch on a whole task: reads every instance's S_i (baseline)."""
+
+    def __init__(self, robot: str, state_fields: Sequence[str], action_dim: int,
+                 hidden_sizes: Sequence[int] = (64, 64), action_scale: float = 1.0,
+                 log_std_init: float = 0.0, obs_clip: float = 10.0, name: str = ''):
+        """Build a monolithic policy over the ``INSTANCE/FIELD`` columns ``state_fields``."""
+        spec = ModuleSpec(name=name or f'{robot}_scratch', role=ROLE_MONOLITHIC, robot=robot,
+                          kind=MONOLITHIC_KIND, state_fields=tuple(state_fields),
                           action_dim=int(action_dim), hidden_sizes=tuple(hidden_sizes),
                           action_scale=float(action_scale), obs_clip=float(obs_clip))
         super().__init__(spec, log_std_init)
@@ -227,7 +261,8 @@ class AttributeModule(GaussianModule):
 
 def module_from_spec(spec: ModuleSpec, log_std_init: float = 0.0) -> GaussianModule:
     """Build the (untrained) BaseModule or AttributeModule described by ``spec``."""
-    cls = AttributeModule if spec.is_attribute else BaseModule
+    cls = {ROLE_MONOLITHIC: MonolithicPolicy, ROLE_ATTRIBUTE: AttributeModule}.get(
+        spec.role, BaseModule)
     module = cls.__new__(cls)
     GaussianModule.__init__(module, spec, log_std_init)
     return module
@@ -287,6 +322,11 @@ class Cascade(nn.Module):
         return tuple(instance for _, instance in self._stages)
 
     @property
+    def observed_instances(self) -> Tuple[str, ...]:
+        """Instances whose S_i :meth:`act` reads (a monolithic policy's sources)."""
+        return observed_instances([m.spec for m, _ in self._stages], self.instances)
+
+    @property
     def action_dim(self) -> int:
         """Size of the action vector."""
         return self._stages[0][0].spec.action_dim
@@ -302,7 +342,8 @@ class Cascade(nn.Module):
         records = []
         action = None
         for depth, (module, instance) in enumerate(self._stages):
-            state = torch.as_tensor(np.asarray(obs_by_instance[instance], dtype=np.float64))
+            state = torch.as_tensor(np.asarray(
+                stage_state(module.spec, instance, obs_by_instance), dtype=np.float64))
             action, comp, weight, log_prob = module.act64(state, action, deterministic,
                                                           generator)
             records.append(StageOutput(instance, module.spec.name, depth, action.numpy(),
@@ -316,6 +357,8 @@ class Cascade(nn.Module):
         action = None
         for module, instance in self._stages:
             state = obs_by_instance[instance]
+            if module.spec.is_attribute:
+                action = module.clip_upstream(action)
             x = module.network_input(state, action)
             out = module.mean_from_normalized(module.normalizer(x))
             action = action + module.current_weight * out if module.spec.is_attribute else out
@@ -395,17 +438,20 @@ def load_cascade(pairs: Sequence[Tuple[str, str]], env=None) -> Cascade:
 
     A path named more than once is loaded once and shared (one obstacle module serving
     obstacle_0 and obstacle_1). With a ``can_sim`` env each module is checked against the
-    slot of its instance.
+    slot of its instance. A monolithic (from-scratch) policy serves instance 'task', whatever
+    instance it was paired with, and must be the only stage.
     """
     loaded = {}
     stages = []
     for instance, path in pairs:
         path = str(resolve_module(path))  # a shipped name ('point_mass_base') or a path
-        slot = ckpt.slot_from_env(env, instance) if env is not None else None
         key = str(ckpt.checkpoint_stem(path).resolve())
         if key not in loaded:
-            loaded[key] = load_module(path, slot)
-        elif slot is not None:
-            ckpt.check_fits(loaded[key].spec, slot, path)
-        stages.append((loaded[key], instance))
+            loaded[key] = load_module(path)
+        module = loaded[key]
+        if module.spec.role == ROLE_MONOLITHIC:
+            instance = MONOLITHIC_KIND  # a from-scratch policy serves the whole task
+        if env is not None:
+            ckpt.check_fits(module.spec, ckpt.slot_from_env(env, instance), path)
+        stages.append((module, instance))
     return Cascade(stages)

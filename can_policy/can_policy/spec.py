@@ -5,7 +5,15 @@ A module's network reads an input vector x and outputs a Gaussian over y:
 
 - base module (role 'base', kind 'reach'): x = s_0, y = a_0;
 - attribute module (role 'attribute', kind e.g. 'obstacle'): x = concat(s_i, a_{i-1}),
-  y = a^c_i, and the cascade forms a_i = a_{i-1} + w_i a^c_i.
+  y = a^c_i, and the cascade forms a_i = a_{i-1} + w_i a^c_i. When the spec carries the
+  robot's actuator limits (``action_low``/``action_high``, every module trained since 0.2),
+  a_{i-1} is first clipped to them: the module reads, and adds its compensation to, the action
+  the robot would apply (a base that asks for more than the actuator gives would otherwise
+  swallow any compensation smaller than the excess);
+- monolithic policy (role 'monolithic', kind 'task', instance 'task'): a policy trained from
+  scratch on a whole task (the paper's PPO baselines): x = every instance's S_i concatenated in
+  task order (``state_fields`` are ``INSTANCE/FIELD`` names), y = the action. It runs alone,
+  never in a cascade with other modules.
 
 The network is three linear layers (two tanh hidden layers) on the normalized input
 ``clip((x - mean) / sqrt(var + NORM_EPS), -obs_clip, obs_clip)``; the Gaussian has mean
@@ -18,8 +26,11 @@ from typing import Any, Dict, Mapping, Tuple
 
 ROLE_BASE = 'base'
 ROLE_ATTRIBUTE = 'attribute'
+ROLE_MONOLITHIC = 'monolithic'
 BASE_KIND = 'reach'
 """The base attribute's kind and instance name (docs/core_api.md)."""
+MONOLITHIC_KIND = 'task'
+"""Kind and instance name of a monolithic (from-scratch) policy: it serves the whole task."""
 
 NORM_EPS = 1e-8
 """Added to the running variance before the square root in observation normalization."""
@@ -28,8 +39,8 @@ LOG_2PI = math.log(2.0 * math.pi)
 
 def instance_kind(instance: str) -> str:
     """Return the attribute kind of an instance name: 'obstacle_1' -> 'obstacle'."""
-    if instance == BASE_KIND:
-        return BASE_KIND
+    if instance in (BASE_KIND, MONOLITHIC_KIND):
+        return instance
     kind, sep, index = instance.rpartition('_')
     if not sep or not kind or not index.isdigit():
         raise ValueError(f'not an attribute instance name: {instance!r} (want KIND_K)')
@@ -43,7 +54,7 @@ class ModuleSpec:
     name: str
     """Module name (Action.msg ``module``), e.g. 'point_mass_obstacle'."""
     role: str
-    """'base' or 'attribute'."""
+    """'base', 'attribute' or 'monolithic'."""
     robot: str
     """Robot the module was trained on: 'point_mass' or 'articulated'."""
     kind: str
@@ -58,15 +69,49 @@ class ModuleSpec:
     """Output scale of the Gaussian's mean and std."""
     obs_clip: float = 10.0
     """Clip of the normalized input."""
+    action_low: Tuple[float, ...] = ()
+    """Lower actuator limits of the robot; with ``action_high``, an attribute module clips its
+    upstream action to them (empty: no clip, as the modules trained before 0.2)."""
+    action_high: Tuple[float, ...] = ()
+    """Upper actuator limits of the robot (see ``action_low``)."""
 
     def __post_init__(self):
-        """Validate role/kind consistency."""
-        if self.role not in (ROLE_BASE, ROLE_ATTRIBUTE):
-            raise ValueError(f'role must be {ROLE_BASE!r} or {ROLE_ATTRIBUTE!r}: {self.role!r}')
-        if (self.role == ROLE_BASE) != (self.kind == BASE_KIND):
-            raise ValueError(f'a {self.role} module cannot serve kind {self.kind!r}')
+        """Validate role/kind consistency and the limits."""
+        roles = (ROLE_BASE, ROLE_ATTRIBUTE, ROLE_MONOLITHIC)
+        if self.role not in roles:
+            raise ValueError(f'role must be one of {roles}: {self.role!r}')
+        special = {ROLE_BASE: BASE_KIND, ROLE_MONOLITHIC: MONOLITHIC_KIND}
+        for role, kind in special.items():
+            if (self.role == role) != (self.kind == kind):
+                raise ValueError(f'a {self.role} module cannot serve kind {self.kind!r}')
         if self.action_dim <= 0 or not self.state_fields:
             raise ValueError('action_dim and state_fields must be non-empty')
+        if len(self.action_low) != len(self.action_high) or (
+                self.action_low and len(self.action_low) != self.action_dim):
+            raise ValueError(f'action_low and action_high need {self.action_dim} values each '
+                             f'or none, got {len(self.action_low)} and {len(self.action_high)}')
+        if any(lo > hi for lo, hi in zip(self.action_low, self.action_high)):
+            raise ValueError(f'action_low {self.action_low} exceeds action_high '
+                             f'{self.action_high}')
+        if self.role == ROLE_MONOLITHIC and not all('/' in f for f in self.state_fields):
+            raise ValueError('a monolithic policy reads INSTANCE/FIELD state fields')
+
+    @property
+    def clips_upstream(self) -> bool:
+        """Whether this attribute module clips a_{i-1} to the actuator limits."""
+        return self.is_attribute and bool(self.action_low)
+
+    @property
+    def source_instances(self) -> Tuple[str, ...]:
+        """Instances whose S_i the network reads (every one, in task order, if monolithic)."""
+        if self.role != ROLE_MONOLITHIC:
+            return ()
+        seen = []
+        for field in self.state_fields:
+            instance = field.split('/', 1)[0]
+            if instance not in seen:
+                seen.append(instance)
+        return tuple(seen)
 
     @property
     def is_attribute(self) -> bool:
@@ -99,6 +144,8 @@ class ModuleSpec:
         data = dataclasses.asdict(self)
         data['state_fields'] = list(self.state_fields)
         data['hidden_sizes'] = list(self.hidden_sizes)
+        data['action_low'] = list(self.action_low)
+        data['action_high'] = list(self.action_high)
         return data
 
     @classmethod
@@ -108,4 +155,6 @@ class ModuleSpec:
         kwargs = {key: value for key, value in data.items() if key in names}
         kwargs['state_fields'] = tuple(kwargs['state_fields'])
         kwargs['hidden_sizes'] = tuple(kwargs.get('hidden_sizes', (64, 64)))
+        for name in ('action_low', 'action_high'):
+            kwargs[name] = tuple(float(v) for v in kwargs.get(name, ()))
         return cls(**kwargs)

@@ -4,7 +4,11 @@ Training of one CAN module with PPO on a batched ``can_sim`` environment.
 The order follows the paper: the base module pi_0 is trained on R_0 alone; attribute module i
 is trained on R_0 + R_i on top of frozen upstream modules (which act with their mean), its
 compensation weighted by w_i (:func:`~can_policy.modules.weight_schedule`) and penalized by
-||mu^c||^2. Initial states follow the curriculum (:mod:`can_policy.curriculum`).
+||mu^c||^2; it reads, and adds its compensation to, a_{i-1} clipped to the actuator limits
+(``clip_upstream``). Initial states follow the curriculum (:mod:`can_policy.curriculum`).
+With ``scratch`` the trainer trains the paper's baseline instead: one monolithic policy, no
+upstream, whose input is every instance's S_i (the critic's input) and whose reward is the sum
+of all terms.
 
 One iteration:
 
@@ -40,10 +44,10 @@ from can_policy.fast_update import (
     gaussian_log_prob, limit_blas_threads, make_fast_update, numpy_ppo_update, NumpyPolicy,
     NumpyValue, upstream_mean_action)
 from can_policy.modules import (
-    AttributeModule, BaseModule, Cascade, GaussianModule, load_module, save_module,
-    ValueNetwork, weight_schedule)
+    AttributeModule, BaseModule, Cascade, GaussianModule, load_module, MonolithicPolicy,
+    save_module, ValueNetwork, weight_schedule)
 from can_policy.ppo import compute_gae, ppo_update, RolloutBatch, UpdateStats
-from can_policy.spec import BASE_KIND, instance_kind
+from can_policy.spec import BASE_KIND, instance_kind, MONOLITHIC_KIND
 import numpy as np
 import torch
 
@@ -134,7 +138,23 @@ def parse_upstream(entries, instances) -> List[Tuple[str, str]]:
     return pairs
 
 
+def _build_scratch(config: TrainConfig, env) -> _Setup:
+    """Build a monolithic policy over every instance's S_i, rewarded with all terms."""
+    instances = tuple(env.instances)
+    fields = tuple(f'{inst}/{field}' for inst in instances for field in env.state_fields(inst))
+    module = MonolithicPolicy(
+        robot=env.spec.robot, state_fields=fields, action_dim=int(env.action_dim),
+        hidden_sizes=config.hidden_sizes, action_scale=config.action_scale,
+        log_std_init=config.log_std_init, obs_clip=config.obs_clip,
+        name=config.module_name)
+    critic = ValueNetwork(fields, config.hidden_sizes, config.obs_clip)
+    return _Setup(None, MONOLITHIC_KIND, module, critic, instances,
+                  tuple(range(len(env.term_names))))
+
+
 def _build(config: TrainConfig, env) -> _Setup:
+    if config.scratch:
+        return _build_scratch(config, env)
     instances = tuple(env.instances)
     pairs = parse_upstream(config.upstream, instances)
     served = [inst for inst, _ in pairs]
@@ -174,7 +194,11 @@ def _build(config: TrainConfig, env) -> _Setup:
     if instance == BASE_KIND:
         module = BaseModule(**common)
     else:
-        module = AttributeModule(kind=kind, **common)
+        limits = {}
+        if config.clip_upstream:
+            limits = {'action_low': tuple(float(v) for v in env.action_low),
+                      'action_high': tuple(float(v) for v in env.action_high)}
+        module = AttributeModule(kind=kind, **common, **limits)
     # The critic sees the whole state (every instance's S_i): it only serves training.
     fields = tuple(f'{inst}/{field}' for inst in instances for field in env.state_fields(inst))
     critic = ValueNetwork(fields, config.hidden_sizes, config.obs_clip)
@@ -265,7 +289,8 @@ def run_dir_for(config: TrainConfig) -> Path:
     """Return the run directory of ``config``."""
     name = config.run_name
     if not name:
-        instance = config.instance or ('reach' if not config.upstream else 'attr')
+        instance = config.instance or ('scratch' if config.scratch else
+                                       'reach' if not config.upstream else 'attr')
         name = f'{config.task.replace(":", "_").replace("+", "-")}_{instance}_s{config.seed}'
     return Path(config.out_dir) / name
 
@@ -445,6 +470,10 @@ def train(config: TrainConfig, resume: bool = False,
     ep_return = np.zeros(n)
     reward_terms = list(setup.reward_terms)
     is_attr = module.spec.is_attribute
+    scratch = config.scratch
+    clip = module.spec.clips_upstream
+    low = np.asarray(module.spec.action_low, np.float32)
+    high = np.asarray(module.spec.action_high, np.float32)
     terminal_iterations = 0
     bar = None
     if config.progress:
@@ -471,9 +500,12 @@ def train(config: TrainConfig, resume: bool = False,
         # 1. Rollout.
         for t in range(t_len):
             critic_raw[t] = _concat_obs(obs, needed)
-            state = obs[setup.instance]
+            # A monolithic policy reads the whole state, which is the critic's input.
+            state = critic_raw[t] if scratch else obs[setup.instance]
             if is_attr:
                 a_prev = policy.upstream_action(obs)
+                if clip:
+                    a_prev = np.minimum(np.maximum(a_prev, low), high)
                 actor_raw[t, :, :state.shape[1]] = state
                 actor_raw[t, :, state.shape[1]:] = a_prev
             else:

@@ -59,6 +59,8 @@ class FakeEnv:
     """Batched point-mass reach (+ obstacle) env with the contract's interface."""
 
     action_dim = 2
+    action_low = np.array([-1.0, -1.0])
+    action_high = np.array([1.0, 1.0])
     episode_steps = 40
     dt = 0.1
 
@@ -124,7 +126,7 @@ class FakeEnv:
         bad = ~np.isfinite(action).all(1)
         if bad.any():
             raise ValueError(f'non-finite action in env {int(np.flatnonzero(bad)[0])}')
-        applied = np.clip(action, -1.0, 1.0)
+        applied = np.clip(action, self.action_low, self.action_high)
         self.vel = 0.8 * self.vel + self.dt * 4.0 * applied
         self.pos = np.clip(self.pos + self.dt * self.vel, -1.0, 1.0)
         self.step_count += 1

@@ -1,7 +1,9 @@
 """CAN modules and cascades: composition, sampling, and numpy/torch agreement."""
 
+from can_policy.fast_update import NumpyPolicy, upstream_mean_action
 from can_policy.modules import (
-    AttributeModule, BaseModule, Cascade, RunningNormalizer, weight_schedule)
+    AttributeModule, BaseModule, Cascade, MonolithicPolicy, RunningNormalizer, weight_schedule)
+from can_policy.spec import ModuleSpec
 import numpy as np
 import pytest
 import torch
@@ -116,3 +118,83 @@ def test_cascade_rejects_bad_order_and_wrong_kind():
     other_robot = AttributeModule('articulated', 'obstacle', OBST_FIELDS, 5)
     with pytest.raises(ValueError, match='robot'):
         Cascade([(base, 'reach'), (other_robot, 'obstacle_0')])
+
+
+def _clipping_cascade(limits=True):
+    torch.manual_seed(2)
+    base = BaseModule('point_mass', BASE_FIELDS, 2, action_scale=4.0)
+    bounds = {'action_low': (-1.0, -0.5), 'action_high': (1.0, 0.5)} if limits else {}
+    obstacle = AttributeModule('point_mass', 'obstacle', OBST_FIELDS, 2, **bounds)
+    with torch.no_grad():
+        for module in (base, obstacle):
+            for p in module.parameters():
+                p.add_(0.5 * torch.randn_like(p))
+    obstacle.set_weight(0.7)
+    return Cascade([(base, 'reach'), (obstacle, 'obstacle_0')])
+
+
+def test_attribute_module_reads_and_adds_to_the_clipped_upstream_action():
+    cascade = _clipping_cascade()
+    obs = _obs(64, seed=3)
+    out = cascade.act(obs)
+    base, comp = out.stages
+    low, high = np.array([-1.0, -0.5]), np.array([1.0, 0.5])
+    assert (np.abs(base.action) > high).any(), 'the test needs a base beyond the limits'
+    clipped = np.clip(base.action, low, high)
+    np.testing.assert_allclose(comp.action, clipped + 0.7 * comp.compensation, atol=1e-12)
+    # The compensation is computed from the clipped a_0: a module without limits fed the
+    # clipped a_0 gives the same a^c.
+    module = cascade.stages[1][0]
+    x = torch.from_numpy(np.concatenate([obs['obstacle_0'], clipped], axis=1))
+    h = module.normalizer(x)
+    linears = [m for m in module.net if isinstance(m, torch.nn.Linear)]
+    for k, layer in enumerate(linears):
+        h = h @ layer.weight.double().T + layer.bias.double()
+        h = torch.tanh(h) if k < len(linears) - 1 else h
+    np.testing.assert_allclose(comp.compensation, h.detach().numpy(), atol=1e-12)
+    # The numpy twin (the ROS path), the float32 training path and the rollout's numpy
+    # upstream all clip the same way.
+    np.testing.assert_allclose(cascade.to_numpy().act(obs).action, out.action, atol=1e-12)
+    obs32 = {k: torch.from_numpy(v).float() for k, v in obs.items()}
+    np.testing.assert_allclose(cascade.mean_action(obs32).numpy(), out.action, atol=1e-5)
+    policies = [(NumpyPolicy(m), inst) for m, inst in cascade.stages]
+    np.testing.assert_allclose(upstream_mean_action(policies, obs), out.action, atol=1e-5)
+    unclipped = _clipping_cascade(limits=False).act(obs)
+    assert np.abs(unclipped.action - out.action).max() > 0.1
+
+
+def test_spec_limits_round_trip_and_old_specs_do_not_clip():
+    spec = _clipping_cascade().stages[1][0].spec
+    assert spec.clips_upstream
+    assert ModuleSpec.from_json(spec.to_json()) == spec
+    old = {k: v for k, v in spec.to_json().items() if k not in ('action_low', 'action_high')}
+    assert not ModuleSpec.from_json(old).clips_upstream
+    with pytest.raises(ValueError, match='action_low and action_high need 2'):
+        ModuleSpec(**{**spec.to_json(), 'state_fields': spec.state_fields,
+                      'hidden_sizes': spec.hidden_sizes, 'action_low': (-1.0,),
+                      'action_high': (1.0,)})
+
+
+def test_monolithic_policy_reads_every_instance_and_runs_alone():
+    fields = [f'reach/{f}' for f in BASE_FIELDS] + [f'obstacle_0/{f}' for f in OBST_FIELDS]
+    torch.manual_seed(0)
+    policy = MonolithicPolicy('point_mass', fields, 2)
+    with torch.no_grad():
+        for p in policy.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    assert policy.spec.source_instances == ('reach', 'obstacle_0')
+    cascade = Cascade([(policy, 'task')])
+    assert cascade.observed_instances == ('reach', 'obstacle_0')
+    obs = _obs(8)
+    out = cascade.act(obs)
+    whole = torch.from_numpy(np.concatenate([obs['reach'], obs['obstacle_0']], axis=1))
+    expected, _, _, _ = policy.act64(whole, None, True)
+    np.testing.assert_allclose(out.action, expected.numpy(), atol=1e-12)
+    np.testing.assert_allclose(cascade.to_numpy().act(obs).action, out.action, atol=1e-12)
+    obstacle = AttributeModule('point_mass', 'obstacle', OBST_FIELDS, 2)
+    with pytest.raises(ValueError, match='runs alone'):
+        Cascade([(policy, 'task'), (obstacle, 'obstacle_0')])
+    with pytest.raises(ValueError, match='serves instance'):
+        Cascade([(policy, 'reach')])
+    with pytest.raises(ValueError, match='INSTANCE/FIELD'):
+        MonolithicPolicy('point_mass', BASE_FIELDS, 2)

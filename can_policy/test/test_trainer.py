@@ -3,9 +3,11 @@
 import csv
 
 from can_policy.config import TrainConfig
-from can_policy.modules import load_critic, load_module
+from can_policy.evaluate import evaluate
+from can_policy.modules import load_cascade, load_critic, load_module
 from can_policy.train import main as train_main
 from can_policy.trainer import train
+import numpy as np
 import pytest
 import torch
 
@@ -76,6 +78,52 @@ def test_attribute_training_needs_every_instance_served(tmp_path, fake_env_facto
     cfg = TrainConfig(task='point_mass:reach+obstacle', out_dir=str(tmp_path), **TINY)
     with pytest.raises(ValueError, match='served by no module'):
         train(cfg, env_factory=fake_env_factory)
+
+
+def test_attribute_module_reads_the_clipped_upstream_action(tmp_path, fake_env_factory):
+    base_cfg = TrainConfig(out_dir=str(tmp_path), run_name='base', **TINY)
+    base = train(base_cfg, env_factory=fake_env_factory)
+    # A base that asks for far more than the actuators (limits +-1) give.
+    loud = load_module(base.module_path)
+    with torch.no_grad():
+        loud.net[-1].weight.mul_(2000.0)
+        loud.net[-1].bias.fill_(5.0)
+    from can_policy.modules import save_module
+    loud_path = save_module(loud, tmp_path / 'loud')
+    means = {}
+    for clip in (True, False):
+        cfg = TrainConfig(task='point_mass:reach+obstacle', upstream=(str(loud_path),),
+                          out_dir=str(tmp_path), run_name=f'clip{clip}', clip_upstream=clip,
+                          **TINY)
+        module = load_module(train(cfg, env_factory=fake_env_factory).module_path)
+        assert module.spec.clips_upstream == clip
+        # The normalizer saw the actor inputs of the rollouts: the a_(i-1) columns.
+        means[clip] = module.normalizer.mean.numpy()[-2:]
+    assert np.all(np.abs(means[True]) <= 1.0 + 1e-9), means
+    assert np.abs(means[False]).max() > 2.0, means
+
+
+def test_scratch_policy_reads_the_whole_task_and_earns_every_term(tmp_path, fake_env_factory):
+    cfg = TrainConfig(task='point_mass:reach+obstacle', scratch=True, out_dir=str(tmp_path),
+                      run_name='scratch', curriculum='none', **TINY)
+    result = train(cfg, env_factory=fake_env_factory)
+    module = load_module(result.module_path)
+    assert module.spec.role == 'monolithic' and module.spec.kind == 'task'
+    assert module.spec.source_instances == ('reach', 'obstacle_0')
+    env = fake_env_factory('point_mass:reach+obstacle', 1)
+    assert module.spec.state_fields == tuple(
+        f'{inst}/{f}' for inst in env.instances for f in env.state_fields(inst))
+    # Trained on the sum of all terms: the training reward is the env's total reward.
+    rows = [h for h in result.history if h.episodes]
+    assert rows and all(h.episode_reward == pytest.approx(h.episode_return) for h in rows)
+    # Evaluated alone, whatever instance it is paired with.
+    cascade = load_cascade([('reach', str(result.module_path))], env)
+    assert cascade.instances == ('task',)
+    stats = evaluate(cascade, fake_env_factory, 'point_mass:reach+obstacle', episodes=4)
+    assert stats.episodes == 4 and 0.0 <= stats.success_rate <= 1.0
+    with pytest.raises(ValueError, match='from scratch'):
+        TrainConfig(task='point_mass:reach+obstacle', scratch=True,
+                    upstream=(str(result.module_path),))
 
 
 def test_console_rejects_bad_config(capsys):

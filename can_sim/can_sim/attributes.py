@@ -127,8 +127,10 @@ class Obstacle(Attribute):
     """
     Moving circular obstacle, centre(t) = c0 + A sin(2 pi t / T + phi) n (ObstacleConfig).
 
-    Initial state: c0 at fraction s of the start-to-target segment (so that the obstacle
-    crosses the straight path), A, T, phi and the radius, all drawn at the random level.
+    Initial state: c0 beside the point at fraction s of the start-to-target segment, offset
+    along its normal by d = offset_nominal * (1 - level) (so that at level 1 the obstacle
+    crosses the straight path, and at level 0 it stands still beside it), A, T, phi and the
+    radius, all drawn at the random level.
     """
 
     kind = 'obstacle'
@@ -164,8 +166,11 @@ class Obstacle(Attribute):
         unit = np.where(length[:, None] > 1e-9, path / np.maximum(length, 1e-9)[:, None],
                         [1.0, 0.0])
         i = ctx.idx
-        self.c0[i] = ctx.ee + s[:, None] * path
-        self.normal[i] = np.stack([-unit[:, 1], unit[:, 0]], axis=1)
+        normal = np.stack([-unit[:, 1], unit[:, 0]], axis=1)
+        side = 1.0 if self.ordinal % 2 == 0 else -1.0
+        offset = side * cfg.offset_nominal * (1.0 - lv)
+        self.c0[i] = ctx.ee + s[:, None] * path + offset[:, None] * normal
+        self.normal[i] = normal
         self.amplitude[i] = amp
         self.omega[i] = 2.0 * math.pi / period
         self.phase[i] = phase

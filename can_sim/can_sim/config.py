@@ -29,11 +29,15 @@ class ObstacleConfig:
     """
     Moving circular obstacle: centre(t) = c0 + A sin(2 pi t / T + phi) n.
 
-    c0 lies on the segment from the robot's initial end effector to the target, at a fraction
-    ``s`` of its length; n is the unit normal of that segment, so the obstacle sweeps across the
-    straight path. Instance k of n has nominal s = (k + 1) / (n + 1) and phase
-    pi / 2 + k * pi / n (at level 0 the first one starts beside the path and crosses it at
-    t = T / 4).
+    c0 = p + d n, p the point at a fraction ``s`` of the segment from the robot's initial end
+    effector to the target, n the unit normal of that segment; the obstacle sweeps along n,
+    across the straight path. The lateral offset d is ``offset_nominal`` (alternating sides
+    for instance k = 0, 1, ...) at level 0 and shrinks linearly to 0 at level 1, and the
+    amplitude is 0 at level 0: the random level orders the obstacle's difficulty, from a still
+    obstacle beside the path (inactive: the base module alone succeeds) to the whole sampling
+    range (it sweeps across the path), which is what the curriculum (the paper's Algorithm 1)
+    needs. At level 1 the distribution does not depend on the nominal values. Instance k of n
+    has nominal s = (k + 1) / (n + 1) and phase pi / 2 + k * pi / n.
     """
 
     penalty: float = 0.3
@@ -44,7 +48,9 @@ class ObstacleConfig:
     """Radius sampling range, m."""
     path_fraction_range: Pair = (0.25, 0.75)
     """Range of s, the position of c0 along the start-to-target segment."""
-    amplitude_nominal: float = 0.15
+    offset_nominal: float = 0.45
+    """Lateral offset d of c0 from the path at level 0 (d = offset_nominal * (1 - level)), m."""
+    amplitude_nominal: float = 0.0
     """Oscillation amplitude A at level 0, m."""
     amplitude_range: Pair = (0.0, 0.35)
     """Range of A, m."""

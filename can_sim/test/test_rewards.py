@@ -17,7 +17,7 @@ def static_obstacle_config(base=PM):
     # Nominal start (-0.2, 0) and target (0.2, 0); the obstacle rests on the path at (0, 0).
     return dataclasses.replace(
         base, qpos_nominal=(-0.2, 0.0), target_nominal=(0.2, 0.0),
-        obstacle=dataclasses.replace(base.obstacle, amplitude_nominal=0.0))
+        obstacle=dataclasses.replace(base.obstacle, amplitude_nominal=0.0, offset_nominal=0.0))
 
 
 def test_obstacle_costs_0_3_per_touching_step_and_does_not_block():
@@ -41,8 +41,37 @@ def test_obstacle_costs_0_3_per_touching_step_and_does_not_block():
     assert touching >= 5
 
 
+def test_obstacle_at_level_0_stands_still_beside_the_path():
+    env = can_sim.make_env('point_mass:reach+obstacle+obstacle', 1)
+    env.reset(seed=0, random_level=0.0)
+    # Nominal start (-0.1, 0), target (0.1, 0): path along x, normal (0, 1); the two
+    # obstacles sit at 1/3 and 2/3 of the path, offset_nominal (0.45 m) on either side.
+    for _ in range(60):
+        first = env.attribute_record('obstacle_0')
+        second = env.attribute_record('obstacle_1')
+        np.testing.assert_allclose(first.center[0], [-0.1 + 0.2 / 3, 0.45], atol=1e-12)
+        np.testing.assert_allclose(second.center[0], [-0.1 + 0.4 / 3, -0.45], atol=1e-12)
+        r = env.step(np.array([[0.6, 0.0]]))
+        assert not r.terms[0, 1:].any()
+        if r.terminated[0]:
+            break
+    assert r.success[0]
+
+
+def test_obstacle_distribution_at_level_1_ignores_the_nominal_values():
+    other = dataclasses.replace(PM, obstacle=dataclasses.replace(
+        PM.obstacle, offset_nominal=0.0, amplitude_nominal=0.3))
+    one = can_sim.make_env('point_mass:reach+obstacle', 32)
+    two = can_sim.make_env('point_mass:reach+obstacle', 32, other)
+    one.reset(seed=3, random_level=1.0)
+    two.reset(seed=3, random_level=1.0)
+    np.testing.assert_allclose(one.observe('obstacle_0'), two.observe('obstacle_0'))
+
+
 def test_obstacle_moves_on_its_documented_path():
-    env = can_sim.make_env('point_mass:reach+obstacle', 1)
+    moving = dataclasses.replace(PM, obstacle=dataclasses.replace(
+        PM.obstacle, offset_nominal=0.0, amplitude_nominal=0.15))
+    env = can_sim.make_env('point_mass:reach+obstacle', 1, moving)
     env.reset(seed=0, random_level=0.0)
     for k in range(1, 40):
         env.step(np.zeros((1, 2)))

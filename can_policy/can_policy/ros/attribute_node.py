@@ -33,7 +33,7 @@ from can_msgs.msg import (Action, DoorState, ForceDisturbanceState, ObstacleStat
 from can_policy import checkpoint as ckpt
 from can_policy.inference import load_numpy_module, NumpyModule
 from can_policy.shipped import resolve_module
-from can_policy.spec import instance_kind
+from can_policy.spec import instance_kind, ROLE_MONOLITHIC
 from can_sim.observations import observation_from_records, state_fields
 from can_sim.records import (DoorRecord, ForceDisturbanceRecord, ObstacleRecord, RobotRecord,
                              SpeedLimitRecord)
@@ -241,6 +241,10 @@ def load_for_instance(config: AttributeNodeConfig) -> NumpyModule:
     except ckpt.CheckpointError as exc:
         raise ParameterError(f"parameter 'module': {exc}") from None
     spec = module.spec
+    if spec.role == ROLE_MONOLITHIC:
+        raise ParameterError(
+            f"parameter 'module': {path} is a monolithic policy (trained from scratch on a "
+            'whole task, a baseline); attribute_node runs base and attribute modules')
     robot = config.robot or spec.robot
     try:
         robot_geometry(robot)
