@@ -3,7 +3,7 @@
 import pathlib
 
 from can_policy.modules import module_from_spec, save_module
-from can_policy.spec import ModuleSpec, ROLE_ATTRIBUTE, ROLE_BASE
+from can_policy.spec import ModuleSpec, ROLE_ATTRIBUTE, ROLE_BASE, ROLE_MONOLITHIC
 from can_sim.observations import state_fields
 from can_sim.robots import robot_geometry
 import torch
@@ -12,14 +12,19 @@ import torch
 def random_module(folder: pathlib.Path, robot: str, kind: str, seed: int,
                   name: str = '') -> pathlib.Path:
     """Write a checkpoint of a module with non-trivial random weights; return its stem."""
-    role = ROLE_BASE if kind == 'reach' else ROLE_ATTRIBUTE
+    role = {'reach': ROLE_BASE, 'task': ROLE_MONOLITHIC}.get(kind, ROLE_ATTRIBUTE)
     geometry = robot_geometry(robot)
     # Attribute modules clip a_(i-1) to the actuator limits, as trained ones do since 0.2.
-    limits = {} if role == ROLE_BASE else {'action_low': tuple(geometry.action_low),
-                                           'action_high': tuple(geometry.action_high)}
+    limits = {} if role != ROLE_ATTRIBUTE else {'action_low': tuple(geometry.action_low),
+                                                'action_high': tuple(geometry.action_high)}
+    if role == ROLE_MONOLITHIC:  # kind 'task': a from-scratch policy on ROBOT:reach+obstacle
+        fields = tuple(f'{inst}/{f}' for inst, k in (('reach', 'reach'),
+                                                      ('obstacle_0', 'obstacle'))
+                       for f in state_fields(k, robot))
+    else:
+        fields = state_fields(kind, robot)
     spec = ModuleSpec(name=name or f'{robot}_{kind}_random', role=role, robot=robot, kind=kind,
-                      state_fields=state_fields(kind, robot),
-                      action_dim=geometry.action_dim, **limits)
+                      state_fields=fields, action_dim=geometry.action_dim, **limits)
     torch.manual_seed(seed)
     module = module_from_spec(spec)
     with torch.no_grad():

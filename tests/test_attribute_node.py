@@ -30,10 +30,12 @@ def _start(*args):
     (['module:={obstacle}', 'instance:=door_0'], 'kind'),
     (['module:={obstacle}', 'instance:=obstacle'], 'instance'),
     (['module:={obstacle}', 'instance:=obstacle_0', 'explore:=maybe'], 'explore'),
+    (['module:={scratch}', 'instance:=reach'], 'monolithic policy'),
 ])
 def test_wrong_parameters_stop_the_node(tmp_path, params, needle):
     paths = {'articulated': random_module(tmp_path, 'articulated', 'reach', 1),
-             'obstacle': random_module(tmp_path, 'point_mass', 'obstacle', 2)}
+             'obstacle': random_module(tmp_path, 'point_mass', 'obstacle', 2),
+             'scratch': random_module(tmp_path, 'point_mass', 'task', 3)}
     args = [x for p in params for x in ('-p', p.format(**paths))]
     code, _, err = rosproc.finish(_start(*args), timeout=60)
     assert code == 2, err

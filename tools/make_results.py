@@ -61,28 +61,17 @@ SPARSITY = (
 """(kind, state field, bin edges): a^c_i against how far attribute i is from acting."""
 
 COMPARISON_NOTES = [
-    'Runs: `./can-env tools/run_comparison.sh can|scratch|reverse [SEED...]` (`--print` shows '
-    'the exact trainer commands; the CAN arm repeats the point_mass_obstacle spec of '
-    'tools/train_modules.sh with seeds 0, 1, 2, the baselines get 10x its step budget).',
-    '',
-    '**The two PPO-from-scratch baselines cannot run with the current trainer.** '
-    '`python -m can_policy.train --task point_mass:reach+obstacle --instance reach` (no '
-    "upstream) stops with `ValueError: instances ['obstacle_0'] of task "
-    'point_mass:reach+obstacle are served by no module; add upstream checkpoints for them` '
-    '(`can_policy.trainer._build`), and a base module would see S_0 (robot + target) only, '
-    'so it could not perceive the obstacle anyway. What a from-scratch baseline needs from the '
-    'trainer: (1) a policy trained with no upstream whose input is the concatenation of every '
-    "instance's S_i in task order (the same `INSTANCE/FIELD` columns the critic already gets), "
-    '(2) the reward of all terms (`StepResult.reward`, not R_0 + R_i), (3) a checkpoint role '
-    'for it (for example `monolithic`) that the cascade loader refuses to chain but '
-    '`can_evaluate` can run alone. The reverse curriculum (`--curriculum reverse`) and the '
-    'random-level curriculum already exist and need no change.',
-    '',
-    'Second obstacle to Fig. 8 here: on this simulator Algorithm 1 stalls on the obstacle task '
-    "(the random level does not order the obstacle's difficulty; section 1 and the comments "
-    'of tools/train_modules.sh), so the shipped obstacle modules train at the terminal level '
-    'without a curriculum and *env steps to the terminal level* measures nothing for them. '
-    'No comparison run was made.',
+    'Three arms, three seeds each (`./can-env tools/run_comparison.sh can|scratch|reverse`): '
+    '**can**, the obstacle module trained on the frozen shipped point_mass_base with the '
+    'settings of the shipped point_mass_obstacle (Algorithm 1, threshold 0.5 on R_0 + R_1, '
+    'initial level 0.05, rate 0.2, queue 64); **scratch**, one policy trained from scratch on '
+    "the whole task (`can_train --scratch`: input every instance's S_i, reward every term) "
+    'with the same Algorithm 1 settings and the PPO defaults the base modules were trained '
+    'with; **reverse**, the same policy with the reverse curriculum (`--curriculum reverse`; '
+    "its level is the frontier of good starts). The baselines' budget is 10x the most env "
+    'steps a CAN seed needed, and they stop 100 iterations after reaching level 1.0. The '
+    'random level scales every initial quantity (robot, target, obstacle: at level 0 a still '
+    'obstacle beside the path, at 1.0 the whole range, can_sim.config.ObstacleConfig).',
     '',
 ]
 """Text under the comparison table (what was run and what the trainer lacks)."""
@@ -153,6 +142,67 @@ def run_eval(robot: str, kinds: Sequence[str], base_only: bool, episodes: int,
             code = can_evaluate.main(argv)
         if code != 0:
             raise RuntimeError(f'{command} exited with {code}')
+    with open(out) as stream:
+        return json.load(stream), command
+
+
+OLD_COMMIT = 'dfcbfb4'
+"""The last commit of 0.1, whose attribute modules added a^c to the unclipped a_{i-1}."""
+OLD_MODELS = Path('runs/models_0.1')
+
+
+def old_module(robot: str, kind: str) -> Optional[str]:
+    """Extract the 0.1 module ``ROBOT_KIND`` from git (once) and return its stem, or None."""
+    stem = OLD_MODELS / f'{robot}_{kind}'
+    for suffix in ('.json', '.safetensors'):
+        path = stem.with_suffix(suffix)
+        if path.is_file():
+            continue
+        blob = subprocess.run(['git', 'show', f'{OLD_COMMIT}:{MODELS}/{robot}_{kind}{suffix}'],
+                              capture_output=True)
+        if blob.returncode != 0:
+            return None
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(blob.stdout)
+    return str(stem)
+
+
+def run_eval_old(robot: str, kind: str, episodes: int, skip: bool) -> Optional[dict]:
+    """Evaluate the 0.1 attribute module of ``kind`` on its task, as :func:`run_eval`."""
+    stem = old_module(robot, kind)
+    if stem is None or not shipped(f'{robot}_base'):
+        return None
+    out = EVAL_DIR / f'{robot}_{kind}__can0.1.json'
+    argv = ['--task', task_of(robot, [kind]), '--modules', f'reach={MODELS}/{robot}_base',
+            f'{kind}_0={stem}', '--episodes', str(episodes), '--random-level', '1.0',
+            '--seed', '0', '--json', str(out)]
+    if not (skip and out.is_file()):
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with contextlib.redirect_stdout(io.StringIO()):
+            if can_evaluate.main(argv) != 0:
+                raise RuntimeError(f'can_evaluate {argv} failed')
+    with open(out) as stream:
+        return json.load(stream)
+
+
+def run_eval_scratch(run: Path, episodes: int, skip: bool) -> Tuple[Optional[dict], str]:
+    """Evaluate a comparison run's final policy (CAN cascade or scratch) at level 1.0."""
+    task = 'point_mass:reach+obstacle'
+    if run.name.startswith('can_'):
+        modules = [f'reach={MODELS}/point_mass_base', f'obstacle_0={run}/module']
+    else:
+        modules = [f'task={run}/module']
+    out = EVAL_DIR / f'comparison__{run.name}.json'
+    argv = ['--task', task, '--modules', *modules, '--episodes', str(episodes),
+            '--random-level', '1.0', '--seed', '0', '--json', str(out)]
+    command = 'python -m can_policy.evaluate ' + ' '.join(argv)
+    if not (run / 'module.json').is_file():
+        return None, command
+    if not (skip and out.is_file()):
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with contextlib.redirect_stdout(io.StringIO()):
+            if can_evaluate.main(argv) != 0:
+                raise RuntimeError(f'{command} failed')
     with open(out) as stream:
         return json.load(stream), command
 
@@ -415,15 +465,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     # 2. Evaluation.
     lines += ['## 2. Evaluation at the terminal random level: CAN against the base alone', '',
+              'The 0.1 columns are the modules shipped before the upstream clip (commit '
+              f'{OLD_COMMIT}: a^c_i added to the unclipped a_(i-1); obstacle modules trained '
+              'without a curriculum), on the same episodes.', '',
               '| task | CAN success | base success | CAN violations | base violations | '
               'attribute term return, CAN / base | CAN mean return | base mean return | '
-              'CAN mean length |',
-              '|---|---|---|---|---|---|---|---|---|']
+              'CAN mean length | 0.1 success | 0.1 violations |',
+              '|---|---|---|---|---|---|---|---|---|---|---|']
     eval_commands = []
     for robot in ROBOTS:
         for kind in KINDS:
             can, can_cmd = run_eval(robot, [kind], False, args.episodes, args.skip_eval)
             base, base_cmd = run_eval(robot, [kind], True, args.episodes, args.skip_eval)
+            old = run_eval_old(robot, kind, args.episodes, args.skip_eval)
             eval_commands += [can_cmd, base_cmd]
             inst = f'{kind}_0'
             lines.append(
@@ -433,8 +487,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 f'{fmt(can and can["term_returns"].get(inst))} / '
                 f'{fmt(base and base["term_returns"].get(inst))} | '
                 f'{fmt(can and can["mean_return"])} | {fmt(base and base["mean_return"])} | '
-                f'{fmt(can and can["mean_length"], 1)} |')
-    lines += ['', 'Commands:', '', '```', *eval_commands, '```', '']
+                f'{fmt(can and can["mean_length"], 1)} | {fmt(old and old["success_rate"])} | '
+                f'{violation_cell(old, inst)} |')
+    lines += ['', 'Commands (the 0.1 columns: the same with `runs/models_0.1/ROBOT_KIND`, '
+              'extracted from git by `old_module()`):', '', '```', *eval_commands, '```', '']
 
     # 3. Zero-shot.
     lines += ['## 3. Zero-shot cascades (no module trained on these tasks)', '',
@@ -487,11 +543,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         lines += ['![sparsity](figures/sparsity.png)', '']
 
     lines += ['### Base actions beyond the actuator limits', '',
-              'The cascade adds a^c_i to the *unclipped* upstream action (a_i = a_{i-1} + w_i '
-              'a^c_i; the simulator clips only the final action). Where the frozen base already '
-              'asks for more than the actuator gives, a compensation has no effect on the '
-              'applied action until it cancels the excess: a dead zone for learning and for '
-              'sparsity. The shipped bases, alone on ROBOT:reach at level 1.0 (100 episodes):',
+              'Why attribute modules clip a_(i-1) since 0.2: the 0.1 cascade added a^c_i to the '
+              '*unclipped* upstream action (the simulator clipped only the final action), and '
+              'where the frozen base already asks for more than the actuator gives, a '
+              'compensation had no effect on the applied action until it cancelled the excess: '
+              'a dead zone for learning and for sparsity. Now a_i = clip(a_(i-1)) + w_i a^c_i. '
+              'The shipped bases, alone on ROBOT:reach at level 1.0 (100 episodes):',
               '', '| robot | action limits | steps beyond the limit, per axis | '
               'median of abs(a_0) / limit, per axis |', '|---|---|---|---|']
     for robot in ROBOTS:
@@ -504,6 +561,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     # 5. Comparison.
     lines += ['## 5. Comparison (paper Fig. 8): point_mass:reach+obstacle', '']
+    lines += COMPARISON_NOTES
     runs = {}
     if COMPARISON_DIR.is_dir():
         for run in sorted(COMPARISON_DIR.iterdir()):
@@ -513,33 +571,61 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if runs:
         plot_runs(runs, FIGURES / 'comparison.png', 'point_mass:reach+obstacle',
                   group_colors=True)
-        lines += ['| run | env steps to level 1.0 | env steps total | final random level |',
-                  '|---|---|---|---|']
+        lines += ['| run | env steps to level 1.0 | env steps total | final random level | '
+                  'wall time (s) | final policy at level 1.0: success | contact steps / '
+                  'episodes |', '|---|---|---|---|---|---|---|']
         by_method: Dict[str, List[Optional[int]]] = {}
+        cmp_commands = []
         for name, log in runs.items():
             reach = steps_to_terminal(log)
             by_method.setdefault(name.rsplit('_seed', 1)[0], []).append(reach)
+            result, command = run_eval_scratch(COMPARISON_DIR / name, args.episodes,
+                                               args.skip_eval)
+            cmp_commands.append(command)
             lines.append(f'| {name} | {reach if reach is not None else "not reached"} | '
-                         f'{int(log["env_steps"][-1])} | {log["random_level"][-1]:.3f} |')
+                         f'{int(log["env_steps"][-1])} | {log["random_level"][-1]:.3f} | '
+                         f'{log["wall_time"][-1]:.0f} | '
+                         f'{fmt(result and result["success_rate"])} | '
+                         f'{violation_cell(result, "obstacle_0")} |')
         lines += ['', '![comparison](figures/comparison.png)', '']
         can = [s for s in by_method.get('can', []) if s is not None]
+        base_log = read_progress(ROOT / MODELS / 'logs' / 'point_mass_base' / 'progress.csv')
+        base_steps = int(base_log['env_steps'][-1]) if base_log is not None else 0
+        if can:
+            lines.append(f'- can: env steps to level 1.0 per seed {sorted(can)}, median '
+                         f'{int(np.median(can))} (the obstacle module only; with the whole '
+                         f'{base_steps}-step run that trained the shipped base, '
+                         f'{int(np.median(can)) + base_steps}).')
         for method, reached in by_method.items():
             if method == 'can' or not can:
                 continue
             done = [s for s in reached if s is not None]
-            if done:
-                lines.append(f'- {method}: median env steps to level 1.0 '
-                             f'{int(np.median(done))} ({len(done)}/{len(reached)} seeds), '
-                             f'{np.median(done) / np.median(can):.1f}x CAN median '
-                             f'{int(np.median(can))}.')
+            most = max(int(runs[n]['env_steps'][-1]) for n in runs
+                       if n.rsplit('_seed', 1)[0] == method)
+            median_can = np.median(can)
+            if len(done) == len(reached):
+                lines.append(
+                    f'- {method}: every seed reached level 1.0, median '
+                    f'{int(np.median(done))} env steps: {np.median(done) / median_can:.1f}x CAN '
+                    f'({np.median(done) / (median_can + base_steps):.1f}x counting the base).')
             else:
-                most = max(int(runs[n]['env_steps'][-1]) for n in runs
-                           if n.rsplit('_seed', 1)[0] == method)
-                lines.append(f'- {method}: no seed reached level 1.0 within {most} env steps, '
-                             f'> {most / np.median(can):.1f}x CAN median '
-                             f'{int(np.median(can))}.')
-        lines.append('')
-    lines += COMPARISON_NOTES
+                # Seeds that never reached it count as at least their whole budget.
+                bound = np.median([s if s is not None else most for s in reached])
+                lines.append(
+                    f'- {method}: {len(done)} of {len(reached)} seeds reached level 1.0 within '
+                    f'{most} env steps (those: {sorted(done)}); median at least {int(bound)}: '
+                    f'> {bound / median_can:.1f}x CAN (> {bound / (median_can + base_steps):.1f}x '
+                    'counting the base).')
+        lines += ['', 'Evaluation commands of the final policies:', '', '```', *cmp_commands,
+                  '```', '', 'Trainer commands (`tools/run_comparison.sh --print ARM 0 1 2`):',
+                  '', '```']
+        for arm in ('can', 'scratch', 'reverse'):
+            out = subprocess.run(['bash', 'tools/run_comparison.sh', '--print', arm, '0', '1',
+                                  '2'], capture_output=True, text=True)
+            lines += (out.stdout.strip() or out.stderr.strip()).splitlines()
+        lines += ['```', '']
+    else:
+        lines += ['No comparison run yet.', '']
     DOC.write_text('\n'.join(lines).rstrip() + '\n')
     print(f'wrote {DOC} and {FIGURES}/', file=sys.stderr)
     return 0

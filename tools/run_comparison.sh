@@ -10,7 +10,8 @@
 # ./can-env python tools/make_results.py plots them into docs/results.md.
 #
 # The CAN arm uses exactly the trainer arguments of point_mass_obstacle in
-# tools/train_modules.sh (clip_upstream, curriculum threshold 0.5) with seeds 0, 1, 2. The
+# tools/train_modules.sh (clip_upstream, curriculum threshold 0.5) with seeds 0, 1, 2, but it
+# stops 100 iterations after reaching the terminal level (the shipped module trains on). The
 # baselines are policies trained from scratch (can_train --scratch: no upstream, input every
 # instance's S_i, reward every term) with the trainer's PPO defaults (those of the base
 # modules) and the same curriculum settings; their budget is 10x the most env steps any CAN
@@ -29,7 +30,8 @@ seeds=("$@")
 ((${#seeds[@]})) || seeds=(0 1 2)
 
 can_args=$(bash tools/train_modules.sh --print point_mass_obstacle |
-  sed -e 's/.*--resume //' -e 's/--module-name [^ ]* //')
+  sed -e 's/.*--resume //' -e 's/--module-name [^ ]* //' \
+    -e 's/--stop-after-terminal [0-9-]*/--stop-after-terminal 100/')
 can_steps=$(sed -n 's/.*--total-env-steps \([0-9]*\).*/\1/p' <<<"$can_args")
 
 baseline_budget() {

@@ -34,14 +34,19 @@ models=can_policy/models
 #     without some excess, so the queue mean stays below 0.8 at high levels: with 0.8 the
 #     curriculum stalled at 0.92 (point mass) and 0.77 (articulated) after 3M env steps, 0.1).
 #   force: the paper's 0.8 (force has no reward term: 0.8 is a success rate).
+# Obstacle, door and speed limit train on for 500 iterations (1M env steps) at the terminal
+# level: 100 left the point-mass modules trading success for fewer violations (obstacle 89 %
+# success with 118 / 12 contact steps / episodes, speed limit 91 %, door 74 %; 100 episodes).
+# (The shipped point-mass runs reached 100 first and were resumed with 500: --resume restarts
+# that count, so they trained min(500 more, the budget) iterations at level 1.0.)
 # The terminal-level evaluation measures the violations either way (docs/results.md).
 attribute_args() {
   case $1 in
-    *_obstacle) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 100" \
+    *_obstacle) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 500" \
       "--action-scale 3 --log-std-init -1.1" ;;
-    *_door) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 100" \
+    *_door) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 500" \
       "--action-scale 3 --log-std-init -1.1" ;;
-    *_speed_limit) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 100" \
+    *_speed_limit) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 500" \
       "--action-scale 3 --log-std-init -1.1" ;;
     *) echo "--total-env-steps 3000000 --reward-threshold 0.8 --stop-after-terminal 100" ;;
   esac
