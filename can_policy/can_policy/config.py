@@ -93,6 +93,10 @@ class TrainConfig:
     log_std_init: float = 0.0
     """Initial log standard deviation of the Gaussian, in units of ``action_scale`` (0: std =
     the point mass's actuator limit; the sparse reach reward needs that much exploration)."""
+    log_std_per_limit: bool = False
+    """Start each action dimension's log-std at log_std_init + log(limit_j / largest limit),
+    so that the exploration noise is the same fraction of every actuator's range (the
+    articulated robot's limits span 0.15 to 1.5)."""
     action_scale: float = 1.0
     """Scale of the policy output: mean = action_scale * net(x), std = action_scale *
     exp(log_std). Set it to the order of magnitude of the actuator limits."""

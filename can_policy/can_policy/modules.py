@@ -119,7 +119,10 @@ class GaussianModule(nn.Module):
         self.spec = spec
         self.normalizer = RunningNormalizer(spec.input_dim, spec.obs_clip)
         self.net = mlp((spec.input_dim,) + tuple(spec.hidden_sizes) + (spec.action_dim,), 0.01)
-        self.log_std = nn.Parameter(torch.full((spec.action_dim,), float(log_std_init)))
+        # A float, or one value per action dimension (TrainConfig.log_std_per_limit).
+        init = torch.as_tensor(np.broadcast_to(np.asarray(log_std_init, dtype=np.float32),
+                                               (spec.action_dim,)).copy())
+        self.log_std = nn.Parameter(init)
         if spec.is_attribute:
             self.register_buffer('weight', torch.tensor(1.0, dtype=torch.float64))
 

@@ -138,6 +138,14 @@ def parse_upstream(entries, instances) -> List[Tuple[str, str]]:
     return pairs
 
 
+def _log_std_init(config: TrainConfig, env):
+    """Return the initial log-std: a float, or per dimension with ``log_std_per_limit``."""
+    if not config.log_std_per_limit:
+        return config.log_std_init
+    high = np.abs(np.asarray(env.action_high, dtype=np.float64))
+    return config.log_std_init + np.log(high / high.max())
+
+
 def _build_scratch(config: TrainConfig, env) -> _Setup:
     """Build a monolithic policy over every instance's S_i, rewarded with all terms."""
     instances = tuple(env.instances)
@@ -145,7 +153,7 @@ def _build_scratch(config: TrainConfig, env) -> _Setup:
     module = MonolithicPolicy(
         robot=env.spec.robot, state_fields=fields, action_dim=int(env.action_dim),
         hidden_sizes=config.hidden_sizes, action_scale=config.action_scale,
-        log_std_init=config.log_std_init, obs_clip=config.obs_clip,
+        log_std_init=_log_std_init(config, env), obs_clip=config.obs_clip,
         name=config.module_name)
     critic = ValueNetwork(fields, config.hidden_sizes, config.obs_clip)
     return _Setup(None, MONOLITHIC_KIND, module, critic, instances,
@@ -189,7 +197,7 @@ def _build(config: TrainConfig, env) -> _Setup:
     kind = instance_kind(instance)
     common = {'robot': robot, 'state_fields': tuple(env.state_fields(instance)),
               'action_dim': int(env.action_dim), 'hidden_sizes': config.hidden_sizes,
-              'action_scale': config.action_scale, 'log_std_init': config.log_std_init,
+              'action_scale': config.action_scale, 'log_std_init': _log_std_init(config, env),
               'obs_clip': config.obs_clip, 'name': config.module_name}
     if instance == BASE_KIND:
         module = BaseModule(**common)

@@ -103,6 +103,24 @@ def test_attribute_module_reads_the_clipped_upstream_action(tmp_path, fake_env_f
     assert np.abs(means[False]).max() > 2.0, means
 
 
+def test_log_std_per_limit_scales_the_initial_noise_by_actuator_range(tmp_path,
+                                                                       fake_env_factory):
+    def narrow(task='point_mass:reach', num_envs=1):
+        env = fake_env_factory(task, num_envs)
+        env.action_low, env.action_high = np.array([-1.0, -0.25]), np.array([1.0, 0.25])
+        return env
+    stds = {}
+    for per_limit in (True, False):
+        cfg = TrainConfig(out_dir=str(tmp_path), run_name=f'p{per_limit}', log_std_init=-0.5,
+                          log_std_per_limit=per_limit, learning_rate=1e-12,
+                          **{**TINY, 'total_env_steps': 128})
+        stds[per_limit] = load_module(train(cfg, env_factory=narrow).module_path).std()
+    np.testing.assert_allclose(stds[True].detach().numpy(), np.exp(-0.5) * np.array([1, 0.25]),
+                               rtol=1e-4)
+    np.testing.assert_allclose(stds[False].detach().numpy(), np.exp(-0.5) * np.ones(2),
+                               rtol=1e-4)
+
+
 def test_scratch_policy_reads_the_whole_task_and_earns_every_term(tmp_path, fake_env_factory):
     cfg = TrainConfig(task='point_mass:reach+obstacle', scratch=True, out_dir=str(tmp_path),
                       run_name='scratch', curriculum='none', **TINY)
