@@ -207,6 +207,25 @@ def run_eval_scratch(run: Path, episodes: int, skip: bool) -> Tuple[Optional[dic
         return json.load(stream), command
 
 
+def speed_limit_infeasible(episodes: int) -> Tuple[int, int]:
+    """
+    Count point-mass episodes that cannot end at the target without exceeding L(t).
+
+    The limit bounds every joint speed, so each axis travels at most the integral of L(t) over
+    the episode; with the target zone's radius r an episode needs max(|dx|, |dy|) - r of travel
+    on one axis. Same episodes as the evaluation (level 1.0, seed 0); returns (count, episodes).
+    """
+    env = can_sim.make_env('point_mass:reach+speed_limit', episodes)
+    env.reset(seed=int(np.random.SeedSequence([0, 0]).generate_state(1)[0]), random_level=1.0)
+    robot = env.robot_record()
+    gap = np.abs(robot.target - robot.end_effector).max(axis=1) - robot.target_radius
+    travel = np.zeros(episodes)
+    for _ in range(env.config.episode_steps):
+        travel += env.attribute_record('speed_limit_0').limit * env.config.control_dt
+        env.step(np.zeros((episodes, env.action_dim)))
+    return int((gap > travel).sum()), episodes
+
+
 def violation_cell(result: Optional[dict], instance: str) -> str:
     """Return 'steps / episodes' with a negative term, or '-' for a term without penalty."""
     if result is None:
@@ -489,6 +508,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 f'{fmt(can and can["mean_return"])} | {fmt(base and base["mean_return"])} | '
                 f'{fmt(can and can["mean_length"], 1)} | {fmt(old and old["success_rate"])} | '
                 f'{violation_cell(old, inst)} |')
+    blocked, total = speed_limit_infeasible(args.episodes)
+    lines += ['', f'Speed limit, point mass: in {blocked} of these {total} episodes the target is '
+              'farther than L(t) lets the robot travel in the episode (max(|dx|, |dy|) - r > '
+              'the integral of L(t) over the 150 steps; `speed_limit_infeasible()`): ' + (
+                  'there success needs some excess.' if blocked else
+                  'by this bound none needs an excess, so the failures of the speed-limit '
+                  'module are its own (it trades the +1 of success against 0.3 per unit of '
+                  'excess and step, and ends some episodes short of the target).')]
     lines += ['', 'Commands (the 0.1 columns: the same with `runs/models_0.1/ROBOT_KIND`, '
               'extracted from git by `old_module()`):', '', '```', *eval_commands, '```', '']
 
