@@ -115,25 +115,34 @@ def instances_of(kinds: Sequence[str]) -> List[str]:
     return names
 
 
-def module_args(robot: str, kinds: Sequence[str], base_only: bool) -> List[str]:
+def module_name(robot: str, kind: str, variant: str = '') -> str:
+    """Return the shipped module of ``kind``: ROBOT_KIND, or ROBOT_KIND_VARIANT."""
+    return f'{robot}_{kind}' + (f'_{variant}' if variant else '')
+
+
+def module_args(robot: str, kinds: Sequence[str], base_only: bool,
+                variant: str = '') -> List[str]:
     """Return the ``--modules`` entries: the base, then one attribute module per instance."""
     args = [f'reach={MODELS}/{robot}_base']
     if not base_only:
-        args += [f'{inst}={MODELS}/{robot}_{kind}'
+        args += [f'{inst}={MODELS}/{module_name(robot, kind, variant)}'
                  for inst, kind in zip(instances_of(kinds), kinds)]
     return args
 
 
 def run_eval(robot: str, kinds: Sequence[str], base_only: bool, episodes: int,
-             skip: bool) -> Tuple[Optional[dict], str]:
+             skip: bool, variant: str = '') -> Tuple[Optional[dict], str]:
     """Evaluate one cascade with can_evaluate; return (result dict or None, command)."""
     slug = robot + ''.join(f'_{k}' for k in kinds) + ('__base' if base_only else '__can')
+    slug += f'_{variant}' if variant else ''
     out = EVAL_DIR / f'{slug}.json'
-    argv = ['--task', task_of(robot, kinds), '--modules', *module_args(robot, kinds, base_only),
+    argv = ['--task', task_of(robot, kinds), '--modules',
+            *module_args(robot, kinds, base_only, variant),
             '--episodes', str(episodes), '--random-level', '1.0', '--seed', '0',
             '--json', str(out)]
     command = 'python -m can_policy.evaluate ' + ' '.join(argv)
-    needed = [f'{robot}_base'] + ([] if base_only else [f'{robot}_{k}' for k in kinds])
+    attributes = [] if base_only else [module_name(robot, k, variant) for k in kinds]
+    needed = [f'{robot}_base'] + attributes
     if not all(shipped(name) for name in needed):
         return None, command
     if not (skip and out.is_file()):
@@ -244,7 +253,8 @@ def fmt(value: Optional[float], digits: int = 2) -> str:
 
 # --- sparsity -------------------------------------------------------------------------------
 
-def sparsity(robot: str, kind: str, field: str, edges: Sequence[float], episodes: int):
+def sparsity(robot: str, kind: str, field: str, edges: Sequence[float], episodes: int,
+             variant: str = ''):
     """
     Roll out base + the ``kind`` module; bin mean ||a^c|| by the value of ``field``.
 
@@ -252,13 +262,14 @@ def sparsity(robot: str, kind: str, field: str, edges: Sequence[float], episodes
     what the compensation changes in the applied action) over the live steps of ``episodes``
     deterministic episodes at random level 1.0, or None when a module is not shipped.
     """
-    if not (shipped(f'{robot}_base') and shipped(f'{robot}_{kind}')):
+    name = module_name(robot, kind, variant)
+    if not (shipped(f'{robot}_base') and shipped(name)):
         return None
     task = task_of(robot, [kind])
     instance = f'{kind}_0'
     env = can_sim.make_env(task, episodes)
     cascade = load_cascade([('reach', f'{MODELS}/{robot}_base'),
-                            (instance, f'{MODELS}/{robot}_{kind}')], env)
+                            (instance, f'{MODELS}/{name}')], env)
     column = env.state_fields(instance).index(field)
     env.reset(seed=0, random_level=1.0)
     active = np.ones(episodes, bool)
@@ -568,6 +579,40 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if scatter:
         plot_sparsity(scatter, FIGURES / 'sparsity.png')
         lines += ['![sparsity](figures/sparsity.png)', '']
+
+    # 4b. The sparse variant of the point-mass obstacle module.
+    variant = 'sparse'
+    if shipped(module_name('point_mass', 'obstacle', variant)):
+        lines += ['### A sparser obstacle module: point_mass_obstacle_sparse', '',
+                  'The same training as point_mass_obstacle with a 10x penalty on '
+                  '||mu^c||^2 (`--compensation-penalty 0.1`; `tools/train_modules.sh '
+                  'point_mass_obstacle_sparse`), on the same episodes:', '',
+                  '| task | module | success | contact steps / episodes per instance | mean '
+                  'return |', '|---|---|---|---|---|']
+        var_commands = []
+        for kinds in (('obstacle',), ('obstacle', 'obstacle'),
+                      ('obstacle', 'obstacle', 'obstacle')):
+            for label, which in (('point_mass_obstacle', ''),
+                                 ('point_mass_obstacle_sparse', variant)):
+                result, command = run_eval('point_mass', kinds, False, args.episodes,
+                                           args.skip_eval, which)
+                if which:
+                    var_commands.append(command)
+                cells = ', '.join(violation_cell(result, i) for i in instances_of(kinds))
+                lines.append(f'| {task_of("point_mass", kinds)} | {label} | '
+                             f'{fmt(result and result["success_rate"])} | {cells} | '
+                             f'{fmt(result and result["mean_return"])} |')
+        lines += ['', '```', *var_commands, '```', '']
+        got = sparsity('point_mass', 'obstacle', 'obstacle_clearance',
+                       (0.0, 0.05, 0.1, 0.2, 0.4), args.episodes, variant)
+        if got is not None:
+            lines += ['point_mass_obstacle_sparse, binned by `obstacle_clearance`:', '',
+                      '| obstacle_clearance | steps | mean ‖a^c‖ | mean ‖a_0‖ (raw) | '
+                      'mean ‖clip(a_1) − clip(a_0)‖ |', '|---|---|---|---|---|']
+            for label, count, c_mean, b_mean, change in got[0]:
+                lines.append(f'| {label} | {count} | {fmt(c_mean, 3)} | {fmt(b_mean, 3)} | '
+                             f'{fmt(change, 3)} |')
+            lines.append('')
 
     lines += ['### Base actions beyond the actuator limits', '',
               'Why attribute modules clip a_(i-1) since 0.2: the 0.1 cascade added a^c_i to the '
