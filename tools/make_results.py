@@ -418,8 +418,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--episodes', type=int, default=100)
     parser.add_argument('--skip-eval', action='store_true',
                         help='reuse runs/results/eval/*.json from an earlier run')
+    parser.add_argument('--out', default='',
+                        help='write results.md, figures/ and eval/ under this directory '
+                             'instead of docs/ and runs/results/ (a trial run)')
     args = parser.parse_args(argv)
     os.chdir(ROOT)
+    global DOC, FIGURES, EVAL_DIR
+    if args.out:
+        out = Path(args.out).resolve()
+        DOC, FIGURES, EVAL_DIR = out / 'results.md', out / 'figures', out / 'eval'
     FIGURES.mkdir(parents=True, exist_ok=True)
     info = machine()
     lines = [
@@ -434,7 +441,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         f'{info["python"]}, {info["date"]}. The training ran on the same machine, sharing its '
         'cores with other jobs, so wall times are indicative only.',
         '',
-        'All evaluations: 100 episodes (unless said otherwise), random level 1.0 (the terminal '
+        f'All evaluations: {args.episodes} episodes (unless said otherwise), random level 1.0 '
+        '(the terminal '
         'level), deterministic policy (the mean), seed 0. *Violations* are steps / episodes at '
         "which the attribute's reward term was negative (obstacle contact, door contact, speed "
         'above the limit); the force attribute has no reward term. A module trained with '
@@ -553,10 +561,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     # 4. Sparsity.
     lines += ['## 4. Compensation sparsity', '',
-              'Rollouts of base + one attribute module on its own task (100 deterministic '
-              'episodes at level 1.0, seed 0, every live step). Mean ||a^c_i|| (the module'
-              "'s "
-              'raw output; its weight w_i is 1) binned by how far the attribute is from acting, '
+              f'Rollouts of base + one attribute module on its own task ({args.episodes} '
+              'deterministic episodes at level 1.0, seed 0, every live step). Mean ||a^c_i|| '
+              "(the module's raw output; its weight w_i is 1) binned by how far the attribute is from acting, '
               'beside the base action ||a_0|| (raw: the base outputs beyond the actuator limits, '
               'which the simulator clips) and the change the compensation makes to the applied '
               '(clipped) action. Code: `sparsity()` in tools/make_results.py.', '']
@@ -620,7 +627,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               'where the frozen base already asks for more than the actuator gives, a '
               'compensation had no effect on the applied action until it cancelled the excess: '
               'a dead zone for learning and for sparsity. Now a_i = clip(a_(i-1)) + w_i a^c_i. '
-              'The shipped bases, alone on ROBOT:reach at level 1.0 (100 episodes):',
+              f'The shipped bases, alone on ROBOT:reach at level 1.0 ({args.episodes} '
+              'episodes):',
               '', '| robot | action limits | steps beyond the limit, per axis | '
               'median of abs(a_0) / limit, per axis |', '|---|---|---|---|']
     for robot in ROBOTS:

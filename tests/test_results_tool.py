@@ -1,0 +1,32 @@
+"""tools/make_results.py, the one command behind docs/results.md, on a few episodes."""
+
+import pathlib
+import re
+import subprocess
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def test_results_tool_writes_every_section_with_measured_numbers(tmp_path):
+    out = tmp_path / 'results'
+    proc = subprocess.run([sys.executable, str(ROOT / 'tools' / 'make_results.py'),
+                           '--episodes', '3', '--out', str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    text = (out / 'results.md').read_text()
+    for heading in ('## 1. Attribute modules', '## 2. Evaluation at the terminal random level',
+                    '## 3. Zero-shot cascades', '## 4. Compensation sparsity',
+                    '## 5. Comparison (paper Fig. 8)'):
+        assert heading in text
+    # Every shipped robot x attribute pair has an evaluated row (a rate, not n/a).
+    for robot in ('point_mass', 'articulated'):
+        for kind in ('obstacle', 'door', 'speed_limit', 'force'):
+            row = re.search(rf'^\| {robot}:reach\+{kind} \| ([0-9.]+) \| ([0-9.]+) \|', text,
+                            re.MULTILINE)
+            assert row, f'no evaluated row for {robot}:reach+{kind}'
+            assert 0.0 <= float(row.group(1)) <= 1.0
+    assert 'All evaluations: 3 episodes' in text
+    assert (out / 'figures' / 'training_point_mass.png').stat().st_size > 0
+    assert (out / 'figures' / 'sparsity.png').stat().st_size > 0
+    assert len(list((out / 'eval').glob('*.json'))) >= 16
