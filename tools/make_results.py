@@ -563,7 +563,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     lines += ['## 4. Compensation sparsity', '',
               f'Rollouts of base + one attribute module on its own task ({args.episodes} '
               'deterministic episodes at level 1.0, seed 0, every live step). Mean ||a^c_i|| '
-              "(the module's raw output; its weight w_i is 1) binned by how far the attribute is from acting, '
+              "(the module's raw output; its weight w_i is 1) binned by how far the attribute "
+              'is from acting, '
               'beside the base action ||a_0|| (raw: the base outputs beyond the actuator limits, '
               'which the simulator clips) and the change the compensation makes to the applied '
               '(clipped) action. Code: `sparsity()` in tools/make_results.py.', '']
