@@ -68,13 +68,16 @@ COMPARISON_NOTES = [
     "the whole task (`can_train --scratch`: input every instance's S_i, reward every term) "
     'with the same Algorithm 1 settings and the PPO defaults the base modules were trained '
     'with; **reverse**, the same policy with the reverse curriculum (`--curriculum reverse`; '
-    "its level is the frontier of good starts). The baselines' budget is 10x the most env "
-    'steps a CAN seed needed, and they stop 100 iterations after reaching level 1.0. The '
+    'its level is the frontier of good starts, the highest start level whose success rate '
+    'lies in [0.1, 0.9], and it counts as terminal once that reaches the last of its 20 level '
+    "bins, 0.95 to 1.0). The baselines' budget is 10x the most env "
+    'steps a CAN seed needed, and every run stops 100 iterations after its curriculum reaches '
+    'the terminal level. The '
     'random level scales every initial quantity (robot, target, obstacle: at level 0 a still '
     'obstacle beside the path, at 1.0 the whole range, can_sim.config.ObstacleConfig).',
     '',
 ]
-"""Text under the comparison table (what was run and what the trainer lacks)."""
+"""Text above the comparison table: what each arm is."""
 
 
 def shipped(name: str) -> bool:
@@ -350,6 +353,23 @@ def steps_to_terminal(log: Dict[str, np.ndarray], terminal: float = 1.0) -> Opti
     """Return the env steps of the first iteration at the terminal random level."""
     hit = np.nonzero(log['random_level'] >= terminal - 1e-9)[0]
     return int(log['env_steps'][hit[0]]) if hit.size else None
+
+
+def terminal_of(run: Path) -> float:
+    """
+    Return the level at which a run's curriculum counts as terminal.
+
+    1.0 for Algorithm 1; for the reverse curriculum, whose level is the frontier of good starts
+    (bin centres), the lower edge of its last bin, as ReverseCurriculum.step counts it.
+    """
+    for name in ('module.json', 'state.json'):
+        path = run / name
+        if path.is_file():
+            config = json.loads(path.read_text()).get('config') or {}
+            if config.get('curriculum') == 'reverse':
+                return 1.0 - 1.0 / float(config.get('reverse_bins', 20))
+            return 1.0
+    return 1.0
 
 
 def plot_runs(runs: Dict[str, Dict[str, np.ndarray]], path: Path, title: str,
@@ -658,7 +678,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         by_method: Dict[str, List[Optional[int]]] = {}
         cmp_commands = []
         for name, log in runs.items():
-            reach = steps_to_terminal(log)
+            reach = steps_to_terminal(log, terminal_of(COMPARISON_DIR / name))
             by_method.setdefault(name.rsplit('_seed', 1)[0], []).append(reach)
             result, command = run_eval_scratch(COMPARISON_DIR / name, args.episodes,
                                                args.skip_eval)
