@@ -18,9 +18,8 @@ def random_module(folder: pathlib.Path, robot: str, kind: str, seed: int,
     limits = {} if role != ROLE_ATTRIBUTE else {'action_low': tuple(geometry.action_low),
                                                 'action_high': tuple(geometry.action_high)}
     if role == ROLE_MONOLITHIC:  # kind 'task': a from-scratch policy on ROBOT:reach+obstacle
-        fields = tuple(f'{inst}/{f}' for inst, k in (('reach', 'reach'),
-                                                      ('obstacle_0', 'obstacle'))
-                       for f in state_fields(k, robot))
+        sources = (('reach', 'reach'), ('obstacle_0', 'obstacle'))
+        fields = tuple(f'{inst}/{f}' for inst, k in sources for f in state_fields(k, robot))
     else:
         fields = state_fields(kind, robot)
     spec = ModuleSpec(name=name or f'{robot}_{kind}_random', role=role, robot=robot, kind=kind,

@@ -9,6 +9,8 @@ or cascade. A module that is not shipped is skipped. The full 100-episode figure
 docs/results.md (tools/make_results.py).
 """
 
+import json
+
 from can_policy.evaluate import evaluate
 from can_policy.modules import load_cascade
 from can_policy.shipped import resolve_module, shipped_names
@@ -32,7 +34,7 @@ floor only catches a regression.
 DEFAULT_MIN_SUCCESSES = 15
 
 EXPECTED = tuple(f'{robot}_base' for robot in ROBOTS) + tuple(
-    f'{robot}_{kind}' for robot in ROBOTS for kind in KINDS)
+    f'{robot}_{kind}' for robot in ROBOTS for kind in KINDS) + ('point_mass_obstacle_sparse',)
 
 
 @pytest.fixture(autouse=True)
@@ -46,7 +48,8 @@ def one_torch_thread():
 
 def _task_and_modules(name):
     robot = next(r for r in ROBOTS if name.startswith(r + '_'))
-    kind = name[len(robot) + 1:]
+    kind = json.loads(resolve_module(name).with_suffix('.json').read_text())['kind']
+    kind = 'base' if kind == 'reach' else kind
     base = str(resolve_module(f'{robot}_base'))
     if kind == 'base':
         return f'{robot}:reach', [('reach', base)]

@@ -103,8 +103,7 @@ def test_attribute_module_reads_the_clipped_upstream_action(tmp_path, fake_env_f
     assert np.abs(means[False]).max() > 2.0, means
 
 
-def test_log_std_per_limit_scales_the_initial_noise_by_actuator_range(tmp_path,
-                                                                       fake_env_factory):
+def test_log_std_per_limit_scales_the_initial_noise(tmp_path, fake_env_factory):
     def narrow(task='point_mass:reach', num_envs=1):
         env = fake_env_factory(task, num_envs)
         env.action_low, env.action_high = np.array([-1.0, -0.25]), np.array([1.0, 0.25])
