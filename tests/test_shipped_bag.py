@@ -7,6 +7,7 @@ from rosbags.rosbag2 import Reader
 
 BAG = pathlib.Path(__file__).resolve().parents[1] / 'bags' / 'point_mass_obstacle_demo' / \
     'obstacle'
+ZERO_SHOT = BAG.parent / 'zero_shot_two_obstacles'
 
 
 def test_shipped_bag_holds_one_successful_episode_without_contact():
@@ -15,6 +16,14 @@ def test_shipped_bag_holds_one_successful_episode_without_contact():
     episode = next(iter(episodes.values()))
     assert episode['success'] and episode['fallbacks'] == 0
     assert episode['contact_steps'] == {'obstacle_0': 0}
+
+
+def test_shipped_zero_shot_bag_passes_two_obstacles_without_contact():
+    episodes = read_episodes(ZERO_SHOT)
+    assert len(episodes) == 1
+    episode = next(iter(episodes.values()))
+    assert episode['success'] and episode['fallbacks'] == 0
+    assert episode['contact_steps'] == {'obstacle_0': 0, 'obstacle_1': 0}
 
 
 def test_shipped_bag_opens_with_rosbags():
