@@ -38,18 +38,17 @@ models=can_policy/models
 # point_mass_obstacle_sparse (not in 'attributes'): the obstacle settings (3M budget, 500
 #   iterations at the terminal level) with a 10x penalty on ||mu^c||^2 (0.1): a sparser
 #   compensation and more successes, for more contacts.
-# Obstacle, door and speed limit train on at the terminal level: 500 iterations (1M env steps)
-# for the articulated robot; for the point mass up to a 5M budget (1500 iterations). 100 left
-# the point-mass modules trading success for fewer violations (obstacle 89 % success with
-# 118 / 12 contact steps / episodes, speed limit 91 %, door 74 %; 100 episodes), 500 gave 93 %,
-# 88 %, 88 %. (The shipped point-mass runs were resumed after each of those: --resume restarts
-# the count after the terminal level, so each resume trained on to the new stopping point.)
+# Obstacle, door and speed limit train on for 500 iterations (1M env steps) at the terminal
+# level: 100 left the point-mass modules trading success for fewer violations (obstacle 89 %
+# success with 118 / 12 contact steps / episodes, speed limit 91 %, door 74 %; 100 episodes),
+# 500 gave 93 %, 88 %, 88 %. (The shipped point-mass runs reached 100 first and were resumed
+# with 500: --resume restarts that count, so they trained 500 more iterations at level 1.0.)
+# Training on to 5M env steps made the point-mass obstacle module worse (86 % success, 158 / 11
+# contact steps / episodes; runs/stalled/0.2_point_mass_obstacle_5M_budget_stopped), so every
+# attribute module keeps the same rule rather than a stopping point picked per module.
 # The terminal-level evaluation measures the violations either way (docs/results.md).
 attribute_args() {
   case $1 in
-    point_mass_obstacle|point_mass_door|point_mass_speed_limit)
-      echo "$(attribute_args "articulated_${1#point_mass_}" | sed -e 's/--total-env-steps [0-9]*/--total-env-steps 5000000/' \
-        -e 's/--stop-after-terminal [0-9]*/--stop-after-terminal 1500/')" ;;
     *_obstacle) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 500" \
       "--action-scale 3 --log-std-init -1.1" ;;
     *_door) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 500" \
@@ -65,7 +64,7 @@ spec() {
     point_mass_base) echo "point_mass:reach|--total-env-steps 2000000 --stop-after-terminal 150" ;;
     articulated_base) echo "articulated:reach|--total-env-steps 12000000 --stop-after-terminal 300" ;;
     point_mass_obstacle_sparse) echo "point_mass:reach+obstacle|--upstream reach=$models/point_mass_base" \
-      "$(attribute_args articulated_obstacle) --compensation-penalty 0.1" ;;
+      "$(attribute_args point_mass_obstacle) --compensation-penalty 0.1" ;;
     point_mass_*|articulated_*)
       local robot=articulated kind
       [[ $1 == point_mass_* ]] && robot=point_mass
