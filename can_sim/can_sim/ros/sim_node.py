@@ -40,6 +40,7 @@ from can_sim.task import TaskSpec
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 STATE_MESSAGES = {
@@ -397,6 +398,14 @@ class SimNode(Node):
 def _spin_until_finished(node: SimNode) -> None:
     while rclpy.ok() and not node.finished:
         rclpy.spin_once(node, timeout_sec=0.1)
+    # The last episode's final state and reward were just published: let every reliable
+    # subscriber (a recorder) acknowledge them before the node goes away (else a loaded
+    # machine loses them at exit).
+    deadline = time.monotonic() + 2.0
+    for publisher in [node.robot_pub, node.reward_pub, *node.attr_pubs.values()]:
+        left = deadline - time.monotonic()
+        if not rclpy.ok() or left <= 0 or not publisher.wait_for_all_acked(Duration(seconds=left)):
+            break
 
 
 def main(args: list[str] | None = None) -> int:
