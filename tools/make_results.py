@@ -373,7 +373,7 @@ def terminal_of(run: Path) -> float:
 
 
 def plot_runs(runs: Dict[str, Dict[str, np.ndarray]], path: Path, title: str,
-              group_colors: bool = False) -> None:
+              group_colors: bool = False, log_steps: bool = False) -> None:
     """Plot random level and episode reward against env steps for several runs."""
     import matplotlib
     matplotlib.use('Agg')
@@ -398,7 +398,9 @@ def plot_runs(runs: Dict[str, Dict[str, np.ndarray]], path: Path, title: str,
     top.set_title(title)
     top.legend(fontsize=7, loc='lower right')
     bottom.set_ylabel('random level')
-    bottom.set_xlabel('env steps')
+    bottom.set_xlabel('env steps' + (' (log scale)' if log_steps else ''))
+    if log_steps:
+        bottom.set_xscale('log')
     bottom.set_ylim(0.0, 1.05)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
@@ -465,8 +467,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         '(the terminal '
         'level), deterministic policy (the mean), seed 0. *Violations* are steps / episodes at '
         "which the attribute's reward term was negative (obstacle contact, door contact, speed "
-        'above the limit); the force attribute has no reward term. A module trained with '
-        '`--curriculum none` is at level 1.0 from its first iteration.',
+        'above the limit); the force attribute has no reward term.',
         '',
     ]
 
@@ -671,11 +672,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 runs[run.name] = log
     if runs:
         plot_runs(runs, FIGURES / 'comparison.png', 'point_mass:reach+obstacle',
-                  group_colors=True)
-        lines += ['| run | env steps to level 1.0 | env steps total | final random level | '
+                  group_colors=True, log_steps=True)
+        lines += ['| run | env steps to the terminal level | env steps total | final random '
+                  'level | '
                   'wall time (s) | final policy at level 1.0: success | contact steps / '
                   'episodes |', '|---|---|---|---|---|---|---|']
         by_method: Dict[str, List[Optional[int]]] = {}
+        final_success: Dict[str, List[float]] = {}
         cmp_commands = []
         for name, log in runs.items():
             reach = steps_to_terminal(log, terminal_of(COMPARISON_DIR / name))
@@ -683,6 +686,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             result, command = run_eval_scratch(COMPARISON_DIR / name, args.episodes,
                                                args.skip_eval)
             cmp_commands.append(command)
+            if result is not None:
+                final_success.setdefault(name.rsplit('_seed', 1)[0], []).append(
+                    result['success_rate'])
             lines.append(f'| {name} | {reach if reach is not None else "not reached"} | '
                          f'{int(log["env_steps"][-1])} | {log["random_level"][-1]:.3f} | '
                          f'{log["wall_time"][-1]:.0f} | '
@@ -706,17 +712,25 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             median_can = np.median(can)
             if len(done) == len(reached):
                 lines.append(
-                    f'- {method}: every seed reached level 1.0, median '
+                    f'- {method}: every seed reached the terminal level, median '
                     f'{int(np.median(done))} env steps: {np.median(done) / median_can:.1f}x CAN '
                     f'({np.median(done) / (median_can + base_steps):.1f}x counting the base).')
             else:
                 # Seeds that never reached it count as at least their whole budget.
                 bound = np.median([s if s is not None else most for s in reached])
                 lines.append(
-                    f'- {method}: {len(done)} of {len(reached)} seeds reached level 1.0 within '
+                    f'- {method}: {len(done)} of {len(reached)} seeds reached the terminal level '
+                    'within '
                     f'{most} env steps (those: {sorted(done)}); median at least {int(bound)}: '
                     f'> {bound / median_can:.1f}x CAN (> {bound / (median_can + base_steps):.1f}x '
                     'counting the base).')
+        if final_success:
+            lines.append('- final policies at level 1.0 (100 episodes each), median success: ' +
+                         ', '.join(f'{m} {np.median(v):.2f}' for m, v in final_success.items()) +
+                         ". The reverse curriculum's terminal criterion (some success from "
+                         "the last level bin) is weaker than Algorithm 1's (a mean reward above "
+                         'the threshold at the level before 1.0): the final policies compare '
+                         'the arms on the same footing.')
         lines += ['', 'Evaluation commands of the final policies:', '', '```', *cmp_commands,
                   '```', '', 'Trainer commands (`tools/run_comparison.sh --print ARM 0 1 2`):',
                   '', '```']
