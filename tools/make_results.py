@@ -133,6 +133,19 @@ def module_args(robot: str, kinds: Sequence[str], base_only: bool,
     return args
 
 
+def evaluate_cached(argv: List[str], out: Path, skip: bool) -> dict:
+    """Run can_evaluate with ``argv`` (which writes ``out``) unless ``skip`` and out exists."""
+    if not (skip and out.is_file()):
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with contextlib.redirect_stdout(io.StringIO()):
+            code = can_evaluate.main(argv)
+        if code != 0:
+            raise RuntimeError(f'python -m can_policy.evaluate {" ".join(argv)} exited with '
+                               f'{code}')
+    with open(out) as stream:
+        return json.load(stream)
+
+
 def run_eval(robot: str, kinds: Sequence[str], base_only: bool, episodes: int,
              skip: bool, variant: str = '') -> Tuple[Optional[dict], str]:
     """Evaluate one cascade with can_evaluate; return (result dict or None, command)."""
@@ -148,14 +161,7 @@ def run_eval(robot: str, kinds: Sequence[str], base_only: bool, episodes: int,
     needed = [f'{robot}_base'] + attributes
     if not all(shipped(name) for name in needed):
         return None, command
-    if not (skip and out.is_file()):
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with contextlib.redirect_stdout(io.StringIO()):
-            code = can_evaluate.main(argv)
-        if code != 0:
-            raise RuntimeError(f'{command} exited with {code}')
-    with open(out) as stream:
-        return json.load(stream), command
+    return evaluate_cached(argv, out, skip), command
 
 
 OLD_COMMIT = 'dfcbfb4'
@@ -188,13 +194,7 @@ def run_eval_old(robot: str, kind: str, episodes: int, skip: bool) -> Optional[d
     argv = ['--task', task_of(robot, [kind]), '--modules', f'reach={MODELS}/{robot}_base',
             f'{kind}_0={stem}', '--episodes', str(episodes), '--random-level', '1.0',
             '--seed', '0', '--json', str(out)]
-    if not (skip and out.is_file()):
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with contextlib.redirect_stdout(io.StringIO()):
-            if can_evaluate.main(argv) != 0:
-                raise RuntimeError(f'can_evaluate {argv} failed')
-    with open(out) as stream:
-        return json.load(stream)
+    return evaluate_cached(argv, out, skip)
 
 
 def run_eval_scratch(run: Path, episodes: int, skip: bool) -> Tuple[Optional[dict], str]:
@@ -210,13 +210,7 @@ def run_eval_scratch(run: Path, episodes: int, skip: bool) -> Tuple[Optional[dic
     command = 'python -m can_policy.evaluate ' + ' '.join(argv)
     if not (run / 'module.json').is_file():
         return None, command
-    if not (skip and out.is_file()):
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with contextlib.redirect_stdout(io.StringIO()):
-            if can_evaluate.main(argv) != 0:
-                raise RuntimeError(f'{command} failed')
-    with open(out) as stream:
-        return json.load(stream), command
+    return evaluate_cached(argv, out, skip), command
 
 
 def speed_limit_infeasible(episodes: int) -> Tuple[int, int]:
