@@ -194,6 +194,10 @@ def run_eval_old(robot: str, kind: str, episodes: int, skip: bool) -> Optional[d
     argv = ['--task', task_of(robot, [kind]), '--modules', f'reach={MODELS}/{robot}_base',
             f'{kind}_0={stem}', '--episodes', str(episodes), '--random-level', '1.0',
             '--seed', '0', '--json', str(out)]
+    spec = json.loads(Path(f'{stem}.json').read_text())
+    env = can_sim.make_env(task_of(robot, [kind]), 1)
+    if tuple(spec['state_fields']) != tuple(env.state_fields(f'{kind}_0')):
+        return None  # S_i changed since 0.1 (the articulated per-capsule clearances)
     return evaluate_cached(argv, out, skip)
 
 
@@ -520,7 +524,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     lines += ['## 2. Evaluation at the terminal random level: CAN against the base alone', '',
               'The 0.1 columns are the modules shipped before the upstream clip (commit '
               f'{OLD_COMMIT}: a^c_i added to the unclipped a_(i-1); obstacle modules trained '
-              'without a curriculum), on the same episodes.', '',
+              'without a curriculum), on the same episodes; n/a where S_i changed since (the '
+              "articulated obstacle and door modules read each capsule's clearance since 0.2).",
+              '',
               '| task | CAN success | base success | CAN violations | base violations | '
               'attribute term return, CAN / base | CAN mean return | base mean return | '
               'CAN mean length | 0.1 success | 0.1 violations |',

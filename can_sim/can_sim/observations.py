@@ -15,6 +15,8 @@ obstacle       obstacle_dx, obstacle_dy (centre - end effector), obstacle_vx, ob
 door           door_dx (wall_x - ee_x), door_low_dy, door_high_dy (opening edges - ee_y),
                door_thickness, door_open (0/1), door_time_to_change,
                door_clearance (least robot-to-blocking-box gap)
+(art.)         obstacle and door add <kind>_clearance_<capsule> for every capsule (base,
+               link_1..link_4): which part of the robot is close, not only how close
 speed_limit    limit, v_max, limit_margin (limit - v_max)
 force          force_joint_<joint> one-hot over the action vector, force
 =============  ==============================================================================
@@ -57,6 +59,9 @@ def state_fields(kind: str, robot: str) -> Tuple[str, ...]:
         extra += ('force',)
     elif kind in _KIND_FIELDS:
         extra = _KIND_FIELDS[kind]
+        names = robot_geometry(robot).capsule_names
+        if kind in ('obstacle', 'door') and len(names) > 1:
+            extra += tuple(f'{kind}_clearance_{name}' for name in names)
     else:
         raise ValueError(f'unknown attribute kind {kind!r}')
     return robot_fields(robot) + extra
@@ -92,16 +97,22 @@ def observation_from_records(kind: str, robot_rec, attr_rec: Optional[object] = 
     if kind == 'obstacle':
         c = attr_rec.center
         d = geometry.point_segment_distance(c[:, None, :], a, b) - radii
-        clearance = d.min(axis=1) - attr_rec.radius
+        per_capsule = d - attr_rec.radius[:, None]
+        clearance = per_capsule.min(axis=1)
         extra = [c - ee, attr_rec.velocity, attr_rec.radius[:, None], clearance[:, None]]
+        if len(radii) > 1:
+            extra.append(per_capsule)
     elif kind == 'door':
         d = geometry.door_distance(a, b, attr_rec.wall_x, attr_rec.thickness,
                                    attr_rec.opening_low, attr_rec.opening_high, attr_rec.open)
-        clearance = (d - radii).min(axis=1)
+        per_capsule = d - radii
+        clearance = per_capsule.min(axis=1)
         cols = [attr_rec.wall_x - ee[:, 0], attr_rec.opening_low - ee[:, 1],
                 attr_rec.opening_high - ee[:, 1], attr_rec.thickness,
                 attr_rec.open.astype(np.float64), attr_rec.time_to_change, clearance]
         extra = [np.stack(cols, axis=1)]
+        if len(radii) > 1:
+            extra.append(per_capsule)
     elif kind == 'speed_limit':
         cols = [attr_rec.limit, attr_rec.v_max, attr_rec.limit - attr_rec.v_max]
         extra = [np.stack(cols, axis=1)]

@@ -112,6 +112,36 @@ def test_articulated_obstacle_contact_is_any_capsule_meeting_the_circle():
     assert contacts > 10
 
 
+def test_articulated_obstacle_state_has_each_capsules_clearance():
+    env = can_sim.make_env('articulated:reach+obstacle', 16)
+    env.reset(seed=2, random_level=1.0)
+    data = mujoco.MjData(env.model)
+    fields = env.state_fields('obstacle_0')
+    names = env.geometry.capsule_names
+    columns = [fields.index(f'obstacle_clearance_{name}') for name in names]
+    for _ in range(20):
+        env.step(np.random.default_rng(1).uniform(env.action_low, env.action_high, (16, 5)))
+        obs = env.observe('obstacle_0')
+        rec = env.attribute_record('obstacle_0')
+        for i in range(16):
+            qpos, _, _ = env.mujoco_state(i)
+            data.qpos[:] = qpos
+            mujoco.mj_kinematics(env.model, data)
+            for name, column in zip(names, columns):
+                g = data.geom(name)
+                radius, half = env.model.geom(name).size[:2]
+                axis = g.xmat.reshape(3, 3)[:2, 2] * half
+                d = geometry.point_segment_distance(rec.center[i], g.xpos[:2] - axis,
+                                                    g.xpos[:2] + axis)
+                assert obs[i, column] == pytest.approx(d - radius - rec.radius[i], abs=1e-9)
+        np.testing.assert_allclose(obs[:, fields.index('obstacle_clearance')],
+                                   obs[:, columns].min(axis=1))
+    # The point mass has one capsule: its S_i keeps the single clearance.
+    assert not any(f.startswith('obstacle_clearance_')
+                   for f in can_sim.make_env('point_mass:reach+obstacle', 1)
+                   .state_fields('obstacle_0'))
+
+
 def test_door_costs_0_01_while_touched_blocks_when_closed_and_opens():
     # Level 0: start (-0.1, 0), target (0.1, 0), wall at x = 0.045, doorway y in
     # [-0.15, 0.15], open while t mod 2 < 1.
