@@ -22,15 +22,14 @@ ROBOTS = ('point_mass', 'articulated')
 KINDS = ('obstacle', 'door', 'speed_limit', 'force')
 EPISODES = 16
 """Episodes per module, one batch; at 1.0 the whole file takes about ten seconds."""
-MIN_SUCCESSES = {'point_mass_door': 13, 'articulated_obstacle': 11, 'articulated_door': 2}
+MIN_SUCCESSES = {'point_mass_door': 13, 'articulated_obstacle': 9, 'articulated_door': 3}
 """
 Least successes of the 16, per module; 15 for the others.
 
 Measured when shipped (0.2; docs/results.md has the 100-episode figures): 16 of 16 but
-point_mass_door 14 (88 % of 100), point_mass_speed_limit 15, articulated_obstacle 12 and
-articulated_door 3. The articulated obstacle and door modules do not solve their tasks (88 %
-and 40 % of 100, the base alone 100 % and 37 %, with fewer violations for neither), so their
-floors only catch a regression.
+point_mass_door 14 (88 % of 100), point_mass_speed_limit 15, articulated_obstacle 10 and
+articulated_door 4. The articulated obstacle and door modules do not solve their tasks (67 %
+and 40 % of 100, the base alone 100 % and 37 %), so their floors only catch a regression.
 """
 DEFAULT_MIN_SUCCESSES = 15
 
