@@ -29,6 +29,10 @@ models=can_policy/models
 #     levels a queue mean of 0.8 means under 0.7 contact steps per episode. Before 0.2 the
 #     level put the obstacle across the path at level 0 and Algorithm 1 stalled at 0.05-0.12
 #     with any threshold, so 0.1's obstacle modules trained without a curriculum.
+#     Articulated: the curriculum stalls at level 0.45 (the base alone scores -0.9 there); with
+#     threshold -1.0 / -2.0 it reaches 0.77 in 3M, and the module then succeeds in 93 / 94 % at
+#     level 1.0 with 2097 / 2219 contact steps (base alone 100 %, 1827): still no better than
+#     the base, so the shipped one keeps the common rule (runs/stalled/0.2_articulated_*).
 #   door: threshold 0.5 (a door-contact step costs 0.01 and the base pushes on the closed panel
 #     while it waits; with 0.8 the curriculum stalled at level 0.37, articulated, 0.1).
 #   speed_limit: threshold 0.5 (far targets cannot be reached in the time limit under L(t)
