@@ -152,8 +152,10 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
                 any(info.node_name == name for info in node.get_subscriptions_info_by_topic(t))
                 for t in recorded), 60, 'the recorder to subscribe to every topic')
             # The graph shows the recorder's subscriptions before every publisher has matched
-            # them (the new module's publisher discovers the recorder on its own): settle.
-            node.spin_for(2.0)
+            # them (the new module's publisher discovers the recorder on its own): settle for
+            # longer than Fast DDS's 3 s heartbeat period, which bounds the resend of a lost
+            # discovery message (2 s lost 7 of 16 short episodes once on a loaded machine).
+            node.spin_for(3.5)
             start = len(node.rewards)
             answer = node.call(node.reset, Reset.Request(seed=seed * 1000 + k,
                                                          random_level=random_level), 'reset')
