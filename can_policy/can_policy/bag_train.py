@@ -26,6 +26,7 @@ from typing import NamedTuple, Optional, Sequence
 from can_policy import checkpoint as ckpt
 from can_policy.bag_transitions import load_transitions, TransitionError, Transitions
 from can_policy.config import Sizes, TrainConfig
+from can_policy.inference import clip_to_limits
 from can_policy.modules import load_critic, load_module, save_module, weight_schedule
 from can_policy.ppo import compute_gae, ppo_update, RolloutBatch
 from can_policy.trainer import _build, _make_optimizer
@@ -64,7 +65,7 @@ def _inputs(transitions: Transitions, instances: Sequence[str], instance: str, m
         actor = state
     else:
         # The logged a_{i-1} as the module read it (clipped when its spec has the limits).
-        upstream = module.clip_upstream(torch.from_numpy(transitions.upstream_action)).numpy()
+        upstream = clip_to_limits(module.spec, transitions.upstream_action)
         actor = np.concatenate([state, upstream], axis=1)
     critic = np.concatenate([transitions.obs[i] for i in instances], axis=1)
     next_critic = np.concatenate([transitions.next_obs[i] for i in instances], axis=1)

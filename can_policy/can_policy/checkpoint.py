@@ -92,6 +92,12 @@ class TaskSlot(NamedTuple):
     """Task string, for messages."""
 
 
+def whole_state_fields(env) -> Tuple[str, ...]:
+    """Return every instance's S_i columns as ``INSTANCE/FIELD``, in task order."""
+    return tuple(f'{inst}/{field}' for inst in env.instances
+                 for field in env.state_fields(inst))
+
+
 def slot_from_env(env, instance: str) -> TaskSlot:
     """
     Build the :class:`TaskSlot` of ``instance`` in a ``can_sim`` batched env.
@@ -99,8 +105,7 @@ def slot_from_env(env, instance: str) -> TaskSlot:
     Instance 'task' is the slot of a monolithic policy: every instance's fields, qualified.
     """
     if instance == MONOLITHIC_KIND:
-        fields = tuple(f'{inst}/{field}' for inst in env.instances
-                       for field in env.state_fields(inst))
+        fields = whole_state_fields(env)
     else:
         fields = tuple(env.state_fields(instance))
     return TaskSlot(robot=env.spec.robot, kind=instance_kind(instance),

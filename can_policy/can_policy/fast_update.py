@@ -36,6 +36,7 @@ import math
 from typing import Dict, List, NamedTuple, Sequence, Tuple
 
 from can_policy.config import Sizes, TrainConfig
+from can_policy.inference import clip_to_limits
 from can_policy.ppo import RolloutBatch, UpdateStats
 from can_policy.spec import LOG_2PI, NORM_EPS
 import numpy as np
@@ -223,9 +224,7 @@ def upstream_mean_action(stages: Sequence[Tuple[NumpyPolicy, str]],
     for policy, instance in stages:
         state = np.asarray(obs_by_instance[instance], dtype=np.float32)
         if policy.spec.is_attribute:
-            if policy.spec.clips_upstream:
-                action = np.clip(action, np.float32(policy.spec.action_low),
-                                 np.float32(policy.spec.action_high)).astype(np.float32)
+            action = clip_to_limits(policy.spec, action)
             x = np.concatenate([state, action], axis=-1)
             action = action + policy.weight * policy.mean(policy.normalize(x))
         else:

@@ -66,6 +66,20 @@ def _exp(x):
     return x.exp() if hasattr(x, 'exp') else np.exp(x)
 
 
+def clip_to_limits(spec: ModuleSpec, action) -> np.ndarray:
+    """
+    Return a_{i-1} as the module of ``spec`` reads it: clipped to its actuator limits.
+
+    Unchanged when the spec has no limits; the result keeps the dtype of ``action``.
+    """
+    action = np.asarray(action)
+    if not spec.clips_upstream:
+        return action
+    low = np.asarray(spec.action_low, dtype=action.dtype)
+    high = np.asarray(spec.action_high, dtype=action.dtype)
+    return np.minimum(np.maximum(action, low), high)
+
+
 class NumpyModule:
     """One CAN module evaluated in float64 numpy."""
 
@@ -90,15 +104,6 @@ class NumpyModule:
         self.mean = t['normalizer.mean']
         self.std = np.sqrt(t['normalizer.var'] + NORM_EPS)
         self.weight = float(t['weight']) if spec.is_attribute else 1.0
-        self.low = np.asarray(spec.action_low, dtype=np.float64)
-        self.high = np.asarray(spec.action_high, dtype=np.float64)
-
-    def clip_upstream(self, upstream_action: np.ndarray) -> np.ndarray:
-        """Return a_{i-1} as this module reads it: clipped to the limits when it has them."""
-        upstream_action = np.asarray(upstream_action, dtype=np.float64)
-        if not self.spec.clips_upstream:
-            return upstream_action
-        return np.minimum(np.maximum(upstream_action, self.low), self.high)
 
     def distribution(self, x: np.ndarray) -> np.ndarray:
         """Return the Gaussian's mean for the raw network input x, (..., input_dim)."""
@@ -123,7 +128,8 @@ class NumpyModule:
         if self.spec.is_attribute:
             if upstream_action is None:
                 raise ValueError(f'attribute module {self.spec.name!r} needs a_(i-1)')
-            upstream_action = self.clip_upstream(upstream_action)
+            upstream_action = clip_to_limits(self.spec,
+                                             np.asarray(upstream_action, dtype=np.float64))
             x = np.concatenate([state, upstream_action], axis=-1)
         else:
             x = state

@@ -43,6 +43,7 @@ from can_policy.curriculum import make_curriculum
 from can_policy.fast_update import (
     gaussian_log_prob, limit_blas_threads, make_fast_update, numpy_ppo_update, NumpyPolicy,
     NumpyValue, upstream_mean_action)
+from can_policy.inference import clip_to_limits
 from can_policy.modules import (
     AttributeModule, BaseModule, Cascade, GaussianModule, load_module, MonolithicPolicy,
     save_module, ValueNetwork, weight_schedule)
@@ -149,7 +150,7 @@ def _log_std_init(config: TrainConfig, env):
 def _build_scratch(config: TrainConfig, env) -> _Setup:
     """Build a monolithic policy over every instance's S_i, rewarded with all terms."""
     instances = tuple(env.instances)
-    fields = tuple(f'{inst}/{field}' for inst in instances for field in env.state_fields(inst))
+    fields = ckpt.whole_state_fields(env)
     module = MonolithicPolicy(
         robot=env.spec.robot, state_fields=fields, action_dim=int(env.action_dim),
         hidden_sizes=config.hidden_sizes, action_scale=config.action_scale,
@@ -208,8 +209,7 @@ def _build(config: TrainConfig, env) -> _Setup:
                       'action_high': tuple(float(v) for v in env.action_high)}
         module = AttributeModule(kind=kind, **common, **limits)
     # The critic sees the whole state (every instance's S_i): it only serves training.
-    fields = tuple(f'{inst}/{field}' for inst in instances for field in env.state_fields(inst))
-    critic = ValueNetwork(fields, config.hidden_sizes, config.obs_clip)
+    critic = ValueNetwork(ckpt.whole_state_fields(env), config.hidden_sizes, config.obs_clip)
     terms = list(env.term_names)
     reward_terms = (terms.index(BASE_KIND),) + (
         (terms.index(instance),) if instance != BASE_KIND else ())
@@ -479,9 +479,6 @@ def train(config: TrainConfig, resume: bool = False,
     reward_terms = list(setup.reward_terms)
     is_attr = module.spec.is_attribute
     scratch = config.scratch
-    clip = module.spec.clips_upstream
-    low = np.asarray(module.spec.action_low, np.float32)
-    high = np.asarray(module.spec.action_high, np.float32)
     terminal_iterations = 0
     bar = None
     if config.progress:
@@ -511,9 +508,7 @@ def train(config: TrainConfig, resume: bool = False,
             # A monolithic policy reads the whole state, which is the critic's input.
             state = critic_raw[t] if scratch else obs[setup.instance]
             if is_attr:
-                a_prev = policy.upstream_action(obs)
-                if clip:
-                    a_prev = np.minimum(np.maximum(a_prev, low), high)
+                a_prev = clip_to_limits(module.spec, policy.upstream_action(obs))
                 actor_raw[t, :, :state.shape[1]] = state
                 actor_raw[t, :, state.shape[1]:] = a_prev
             else:
