@@ -307,6 +307,17 @@ def sparsity(robot: str, kind: str, field: str, edges: Sequence[float], episodes
     return rows, values, comp
 
 
+def sparsity_table(name: str, field: str, rows) -> List[str]:
+    """Return the markdown lines of one module's :func:`sparsity` rows."""
+    lines = [f'{name}, binned by `{field}`:', '',
+             f'| {field} | steps | mean ‖a^c‖ | mean ‖a_0‖ (raw) | '
+             'mean ‖clip(a_1) − clip(a_0)‖ |', '|---|---|---|---|---|']
+    for label, count, c_mean, b_mean, change in rows:
+        lines.append(f'| {label} | {count} | {fmt(c_mean, 3)} | {fmt(b_mean, 3)} | '
+                     f'{fmt(change, 3)} |')
+    return lines + ['']
+
+
 def saturation(robot: str, episodes: int):
     """
     Return (action limits, fraction of steps with |a_0| beyond the limit, median |a_0| / limit).
@@ -345,6 +356,17 @@ def read_progress(path: Path) -> Optional[Dict[str, np.ndarray]]:
         columns[key] = np.array([float(r[key]) if r[key] not in ('', 'nan') else np.nan
                                  for r in rows])
     return columns
+
+
+def read_runs(folder: Path) -> Dict[str, Dict[str, np.ndarray]]:
+    """Read the progress.csv of every run directory under ``folder``, by run name."""
+    runs = {}
+    if folder.is_dir():
+        for run in sorted(folder.iterdir()):
+            log = read_progress(run / 'progress.csv')
+            if log is not None:
+                runs[run.name] = log
+    return runs
 
 
 def steps_to_terminal(log: Dict[str, np.ndarray], terminal: float = 1.0) -> Optional[int]:
@@ -500,12 +522,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             plot_runs(logs, FIGURES / f'training_{robot}.png', f'{robot}: training curves')
     lines += ['', 'Training curves: ![point mass](figures/training_point_mass.png) '
               '![articulated](figures/training_articulated.png)', '']
-    stalled = {}
-    if STALLED_DIR.is_dir():
-        for run in sorted(STALLED_DIR.iterdir()):
-            log = read_progress(run / 'progress.csv')
-            if log is not None:
-                stalled[run.name] = log
+    stalled = read_runs(STALLED_DIR)
     if stalled:
         plot_runs(stalled, FIGURES / 'abandoned_runs.png', 'abandoned runs (runs/stalled/)')
         lines += ['Abandoned runs (their settings are in the names and in the comments of '
@@ -597,14 +614,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 continue
             rows, values, comp = got
             scatter[(robot, kind, field)] = (values, comp)
-            lines += [f'{robot}_{kind}, binned by `{field}`:', '',
-                      f'| {field} | steps | mean ‖a^c‖ | mean ‖a_0‖ (raw) | '
-                      'mean ‖clip(a_1) − clip(a_0)‖ |',
-                      '|---|---|---|---|---|']
-            for label, count, c_mean, b_mean, change in rows:
-                lines.append(f'| {label} | {count} | {fmt(c_mean, 3)} | {fmt(b_mean, 3)} | '
-                             f'{fmt(change, 3)} |')
-            lines.append('')
+            lines += sparsity_table(f'{robot}_{kind}', field, rows)
     if scatter:
         plot_sparsity(scatter, FIGURES / 'sparsity.png')
         lines += ['![sparsity](figures/sparsity.png)', '']
@@ -635,13 +645,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         got = sparsity('point_mass', 'obstacle', 'obstacle_clearance',
                        (0.0, 0.05, 0.1, 0.2, 0.4), args.episodes, variant)
         if got is not None:
-            lines += ['point_mass_obstacle_sparse, binned by `obstacle_clearance`:', '',
-                      '| obstacle_clearance | steps | mean ‖a^c‖ | mean ‖a_0‖ (raw) | '
-                      'mean ‖clip(a_1) − clip(a_0)‖ |', '|---|---|---|---|---|']
-            for label, count, c_mean, b_mean, change in got[0]:
-                lines.append(f'| {label} | {count} | {fmt(c_mean, 3)} | {fmt(b_mean, 3)} | '
-                             f'{fmt(change, 3)} |')
-            lines.append('')
+            lines += sparsity_table('point_mass_obstacle_sparse', 'obstacle_clearance', got[0])
 
     lines += ['### Base actions beyond the actuator limits', '',
               'Why attribute modules clip a_(i-1) since 0.2: the 0.1 cascade added a^c_i to the '
@@ -664,12 +668,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     # 5. Comparison.
     lines += ['## 5. Comparison (paper Fig. 8): point_mass:reach+obstacle', '']
     lines += COMPARISON_NOTES
-    runs = {}
-    if COMPARISON_DIR.is_dir():
-        for run in sorted(COMPARISON_DIR.iterdir()):
-            log = read_progress(run / 'progress.csv')
-            if log is not None:
-                runs[run.name] = log
+    runs = read_runs(COMPARISON_DIR)
     if runs:
         plot_runs(runs, FIGURES / 'comparison.png', 'point_mass:reach+obstacle',
                   group_colors=True, log_steps=True)
