@@ -21,7 +21,8 @@ Touching: for the point mass, the sphere meets the shape; for the articulated ro
 blocking box, since MuJoCo's soft contacts let a pressing robot rest a hair inside or outside it.
 Obstacles move on their own; the door's schedule is evaluated at the start of each control step
 and held during it. Each class documents how its initial state is drawn (see
-:mod:`can_sim.config` for the random level).
+:mod:`can_sim.config` for the random level) and which episodes it refuses as infeasible
+(:meth:`Attribute.feasible`: the env redraws those, so no task asks for the impossible).
 """
 
 import math
@@ -72,9 +73,9 @@ class Kinematics:
 class ResetContext:
     """What an attribute may read when it draws its initial state (envs ``idx`` only)."""
 
-    __slots__ = ('idx', 'level', 'ee', 'target', 'x_extent')
+    __slots__ = ('idx', 'level', 'ee', 'target', 'x_extent', 'cap_a', 'cap_b', 'speeds')
 
-    def __init__(self, idx, level, ee, target, x_extent):
+    def __init__(self, idx, level, ee, target, x_extent, cap_a=None, cap_b=None, speeds=None):
         self.idx = idx
         """(k,) indices of the envs being reset."""
         self.level = level
@@ -85,6 +86,12 @@ class ResetContext:
         """(k, 2) target."""
         self.x_extent = x_extent
         """(k, 2) least and largest x covered by the robot's geoms at the start."""
+        self.cap_a = cap_a
+        """(k, S, 2) initial capsule start points (the point mass: its centre, S = 1)."""
+        self.cap_b = cap_b
+        """(k, S, 2) initial capsule end points."""
+        self.speeds = speeds
+        """(k, J [+ 1]) initial joint velocities, base slide included."""
 
 
 class Attribute:
@@ -107,6 +114,15 @@ class Attribute:
 
     def reset(self, ctx: ResetContext, u: np.ndarray) -> None:
         """Draw the initial state of envs ``ctx.idx`` from uniforms ``u`` (k, num_uniforms)."""
+
+    def feasible(self, ctx: ResetContext) -> np.ndarray:
+        """
+        Return (k,) bool: whether envs ``ctx.idx``, just reset, can satisfy this attribute.
+
+        A necessary condition per kind (documented in each class); the env redraws the
+        episodes where it fails. The default accepts every episode.
+        """
+        return np.ones(len(ctx.idx), bool)
 
     def update(self, t: np.ndarray, kin: Kinematics) -> None:
         """Recompute the attribute's state for every env at times ``t`` (N,)."""
@@ -131,6 +147,11 @@ class Obstacle(Attribute):
     along its normal by d = offset_nominal * (1 - level) (so that at level 1 the obstacle
     crosses the straight path, and at level 0 it stands still beside it), A, T, phi and the
     radius, all drawn at the random level.
+
+    Feasible (ObstacleConfig): the obstacle does not touch a robot that stands still during
+    the first ``start_window`` s (gap >= ``start_margin``: the robot has time to react), and at
+    some time of the episode a point of the target zone is free of it (the end effector can
+    enter the zone without touching it).
     """
 
     kind = 'obstacle'
@@ -176,6 +197,31 @@ class Obstacle(Attribute):
         self.phase[i] = phase
         self.radius[i] = radius
 
+    def centers(self, idx: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Return the centres (k, M, 2) of envs ``idx`` at times ``t`` (M,)."""
+        arg = self.omega[idx, None] * t[None, :] + self.phase[idx, None]
+        return self.c0[idx, None, :] + (self.amplitude[idx, None] * np.sin(arg))[
+            ..., None] * self.normal[idx, None, :]
+
+    def feasible(self, ctx):
+        """Return whether the start is clear and the target zone is free at some time."""
+        cfg = self.config.obstacle
+        dt = self.config.control_dt
+        times = np.arange(self.config.episode_steps + 1) * dt
+        centers = self.centers(ctx.idx, times)
+        radius = self.radius[ctx.idx]
+        early = times <= cfg.start_window + 1e-9
+        # Start: least gap between the still robot's capsules and the circle over the window.
+        c = centers[:, early, None, :]
+        gap = geometry.point_segment_distance(c, ctx.cap_a[:, None], ctx.cap_b[:, None])
+        gap = (gap - self._robot_radius).min(axis=(1, 2)) - radius
+        start_ok = gap >= cfg.start_margin
+        # Target: some time at which the zone keeps a point farther than r + r_tip from c(t).
+        d = np.hypot(*(centers - ctx.target[:, None, :]).transpose(2, 0, 1))
+        need = radius + self._robot_radius[-1] - self.config.target_radius + cfg.target_margin
+        target_ok = (d >= need[:, None]).any(axis=1)
+        return start_ok & target_ok
+
     def update(self, t, kin):
         arg = self.omega * t + self.phase
         self.center = self.c0 + (self.amplitude * np.sin(arg))[:, None] * self.normal
@@ -205,9 +251,16 @@ class Door(Attribute):
 
     Initial state: the wall is put between the robot's initial footprint and the target, at a
     fraction of the free gap; the doorway is centred on the straight start-to-target line plus
-    an offset; the period and the phase (as a fraction of the period) are drawn at the random
-    level (nominal phase 0: the door opens at t = 0). When the target is not beyond the robot's
-    footprint the wall is put just past the footprint, toward the target.
+    an offset; the period and the first opening (a fraction of the closed duration) are drawn
+    at the random level: the door is closed at t = 0 and opens in time slots, as in the paper.
+    When the target is not beyond the robot's footprint the wall is put just past the footprint,
+    toward the target.
+
+    Feasible: some open slot can be used at the speed bound ``DoorConfig.reach_speed``: the end
+    effector reaches the doorway before the slot ends and, leaving no earlier than the slot
+    starts, the target zone before the episode ends (straight lines at that speed: a necessary
+    condition). For the articulated robot the arm, whose base cannot pass the wall, must also
+    be long enough to reach the target zone through the doorway.
     """
 
     kind = 'door'
@@ -253,7 +306,45 @@ class Door(Attribute):
         self.opening_high[i] = center + 0.5 * cfg.opening_width
         self.period[i] = period
         self.open_duration[i] = cfg.open_fraction * period
-        self.phase[i] = lerp_level(0.0, 0.0, 1.0, u[:, 3], lv) * period
+        first = lerp_level(cfg.first_open_nominal, *cfg.first_open_range, u[:, 3], lv)
+        self.phase[i] = first * (1.0 - cfg.open_fraction) * period
+
+    def _doorway_points(self, idx: np.ndarray, radius: float, count: int = 9) -> np.ndarray:
+        """Return (k, count, 2) points of the doorway a robot of ``radius`` can pass through."""
+        low = self.opening_low[idx] + radius
+        high = np.maximum(self.opening_high[idx] - radius, low)
+        y = low[:, None] + np.linspace(0.0, 1.0, count)[None, :] * (high - low)[:, None]
+        x = np.broadcast_to(self.wall_x[idx, None], y.shape)
+        return np.stack([x, y], axis=-1)
+
+    def feasible(self, ctx):
+        """Return whether an open slot can be used (and, articulated, reached through)."""
+        cfg = self.config.door
+        idx = ctx.idx
+        t_end = self.config.episode_steps * self.config.control_dt
+        points = self._doorway_points(idx, float(self._robot_radius.max()))
+        d_in = np.hypot(*(points - ctx.ee[:, None, :]).transpose(2, 0, 1))
+        d_out = np.maximum(np.hypot(*(ctx.target[:, None, :] - points).transpose(2, 0, 1))
+                           - self.config.target_radius, 0.0)
+        t_in = d_in / cfg.reach_speed
+        t_out = d_out / cfg.reach_speed
+        ok = np.zeros(len(idx), bool)
+        period = self.period[idx, None]
+        for k in range(int(np.ceil(t_end / period.min())) + 1):
+            start = self.phase[idx, None] + k * period
+            end = start + self.open_duration[idx, None]
+            ok |= ((t_in <= end) & (np.maximum(start, t_in) + t_out <= t_end)).any(axis=1)
+        if len(self.robot.link_lengths):
+            # The chain from a base on the near side through the doorway to the target zone.
+            side = np.where(ctx.target[:, 0] >= ctx.ee[:, 0], -1.0, 1.0)
+            keep = (self.robot.base_half_length + self._robot_radius[0]
+                    + 0.5 * cfg.thickness)
+            base = np.stack([self.wall_x[idx] + side * keep, np.zeros(len(idx))], axis=1)
+            chain = (np.hypot(*(points - base[:, None, :]).transpose(2, 0, 1))
+                     + np.hypot(*(ctx.target[:, None, :] - points).transpose(2, 0, 1)))
+            reach = sum(self.robot.link_lengths) + self.config.target_radius
+            ok &= (chain <= reach).any(axis=1)
+        return ok
 
     def update(self, t, kin):
         cfg = self.config.door
@@ -302,6 +393,7 @@ class SpeedLimit(Attribute):
 
     v_max is the largest |joint velocity| (the articulated robot's base slide included).
     Initial state: T and phi drawn at the random level (nominal phi = 0).
+    Feasible: the robot starts below the limit, v_max(0) <= start_fraction * L(0).
     """
 
     kind = 'speed_limit'
@@ -320,6 +412,12 @@ class SpeedLimit(Attribute):
         period = lerp_level(cfg.period_nominal, *cfg.period_range, u[:, 0], ctx.level)
         self.omega[ctx.idx] = 2.0 * math.pi / period
         self.phase[ctx.idx] = lerp_level(0.0, 0.0, 2.0 * math.pi, u[:, 1], ctx.level)
+
+    def feasible(self, ctx):
+        """Return whether the robot starts below the limit."""
+        cfg = self.config.speed_limit
+        limit0 = cfg.mid + cfg.amplitude * np.sin(self.phase[ctx.idx])
+        return np.abs(ctx.speeds).max(axis=1) <= cfg.start_fraction * limit0
 
     def update(self, t, kin):
         cfg = self.config.speed_limit

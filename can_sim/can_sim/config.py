@@ -58,6 +58,12 @@ class ObstacleConfig:
     """Oscillation period T at level 0, s."""
     period_range: Pair = (1.5, 3.0)
     """Range of T, s."""
+    start_window: float = 0.2
+    """Feasibility: a robot that stands still is not touched during the first start_window s."""
+    start_margin: float = 0.02
+    """Feasibility: least robot-to-obstacle gap during that window, m."""
+    target_margin: float = 0.02
+    """Feasibility: at some time the obstacle leaves a point of the target zone free by this, m."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,9 +72,13 @@ class DoorConfig:
     Wall along x = wall_x with a doorway [opening_low, opening_high] and a timed panel.
 
     The panel closes the doorway except while ``(t - phase) mod period < open_duration``.
-    The wall is put between the robot's initial footprint and the target (a fraction of the free
-    gap, at least ``clearance`` from the robot), and the doorway is centred where the straight
-    start-to-target line crosses the wall, plus a random offset.
+    As in the paper the door is closed at first and opens in time slots: ``phase`` is the time
+    of the first opening, a fraction (``first_open_*``) of the closed duration
+    ``(1 - open_fraction) * period``, so the panel is closed on [0, phase) and open on
+    [phase + k period, phase + k period + open_duration). The wall is put between the robot's
+    initial footprint and the target (a fraction of the free gap, at least ``clearance`` from
+    the robot), and the doorway is centred where the straight start-to-target line crosses the
+    wall, plus a random offset.
     """
 
     penalty: float = 0.01
@@ -91,6 +101,12 @@ class DoorConfig:
     """Range of the period, s."""
     open_fraction: float = 0.5
     """open_duration = open_fraction * period."""
+    first_open_nominal: float = 0.5
+    """First opening at level 0, as a fraction of the closed duration."""
+    first_open_range: Pair = (0.2, 1.0)
+    """Range of the first opening, as a fraction of the closed duration (> 0: closed at t=0)."""
+    reach_speed: float = 2.0
+    """Feasibility bound: the end effector never moves faster than this, m/s."""
     contact_tolerance: float = 0.002
     """The robot touches the door when its distance to a blocking box is at most this, m."""
 
@@ -113,6 +129,8 @@ class SpeedLimitConfig:
     """Period T at level 0, s."""
     period_range: Pair = (2.0, 4.0)
     """Range of T, s (phi is drawn from [0, 2 pi), nominal 0)."""
+    start_fraction: float = 0.9
+    """Feasibility: the initial v_max is at most start_fraction * L(0)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,7 +210,8 @@ ARTICULATED_CONFIG = EnvConfig(
     target_nominal=(-0.55, 0.55),
     target_low=(-1.1, 0.25),
     target_high=(1.1, 0.9),
-    door=DoorConfig(thickness=0.04, opening_width=0.3, center_bounds=(0.3, 0.85)),
+    door=DoorConfig(thickness=0.04, opening_width=0.3, center_bounds=(0.3, 0.85),
+                    reach_speed=3.0),
     speed_limit=SpeedLimitConfig(mid=1.2, amplitude=0.5),
     force=ForceConfig(force_max=(0.3, 0.2, 0.1, 0.05, 0.4)),
 )

@@ -298,6 +298,55 @@ class BatchedEnv:
         return qpos, qvel, target
 
     def _reset_idx(self, idx: np.ndarray, level: np.ndarray) -> None:
+        """
+        Draw new episodes for envs ``idx``: robot start, target, then every attribute.
+
+        An episode that some attribute finds infeasible (:meth:`Attribute.feasible`) is drawn
+        again, robot and attributes, from the env's own generator (at most ``MAX_RESAMPLES``
+        times; the nominal episode of level 0 is feasible by construction), so the level-1
+        distribution is the old one conditioned on feasibility.
+        """
+        pending = np.arange(len(idx))
+        qpos = qvel = target = None
+        for _ in range(MAX_RESAMPLES):
+            sub = idx[pending]
+            q, v, tgt = self._draw_start(sub, level[pending])
+            if qpos is None:
+                qpos, qvel, target = q, v, tgt
+            else:
+                qpos[pending], qvel[pending], target[pending] = q, v, tgt
+            ctx = self._reset_context(sub, level[pending], q, v, tgt)
+            u_attr = self._draw(sub, self._num_attr_uniforms)
+            col = 0
+            ok = np.ones(len(sub), bool)
+            for attribute in self.attributes:
+                attribute.reset(ctx, u_attr[:, col:col + attribute.num_uniforms])
+                col += attribute.num_uniforms
+                ok &= attribute.feasible(ctx)
+            pending = pending[~ok & (level[pending] > 0.0)]
+            if not pending.size:
+                break
+
+        s = self._state
+        s[idx] = 0.0
+        nq = self.model.nq
+        s[idx[:, None], 1 + self._qadr[None, :]] = qpos
+        s[idx[:, None], 1 + nq + self._vadr[None, :]] = qvel
+        self._target[idx] = target
+        self._mocap[idx, self._target_mocap, :2] = target
+        self._mocap[idx, self._target_mocap, 2] = -0.05
+        self._qfrc[idx] = 0.0
+        for force in self._forces:
+            force.add_force(idx, self._qfrc, self._dof_of_action)
+        self.step_count[idx] = 0
+        self.episode[idx] += 1
+        self.random_level[idx] = level
+        self._refresh()
+        for door in self._doors:
+            door.write_mocap(self._mocap)
+
+    def _draw_start(self, idx: np.ndarray, level: np.ndarray):
+        """Draw (qpos, qvel, target) for envs ``idx``, the target not too close to the start."""
         geom = self.geometry
         nj = len(geom.joint_names)
         u = self._draw(idx, self._num_robot_uniforms)
@@ -310,38 +359,22 @@ class BatchedEnv:
                 break
             u[redo] = self._draw(idx[redo], self._num_robot_uniforms)
             qpos[redo], qvel[redo], target[redo] = self._sample_start(u[redo], level[redo])
-        ee = end_effector(geom, qpos[:, :nj], qpos[:, nj] if geom.has_base else None)
-        u_attr = self._draw(idx, self._num_attr_uniforms)
+        return qpos, qvel, target
 
-        s = self._state
-        s[idx] = 0.0
-        nq = self.model.nq
-        s[idx[:, None], 1 + self._qadr[None, :]] = qpos
-        s[idx[:, None], 1 + nq + self._vadr[None, :]] = qvel
-        self._target[idx] = target
-        self._mocap[idx, self._target_mocap, :2] = target
-        self._mocap[idx, self._target_mocap, 2] = -0.05
-
+    def _reset_context(self, idx, level, qpos, qvel, target) -> attrs.ResetContext:
+        """Return what the attributes read when they draw (and check) the episodes of ``idx``."""
+        geom = self.geometry
+        nj = len(geom.joint_names)
         base = qpos[:, nj] if geom.has_base else np.zeros(len(idx))
+        ee = end_effector(geom, qpos[:, :nj], qpos[:, nj] if geom.has_base else None)
         cap_a, cap_b = capsules(geom, qpos[:, :nj], base)
         radii = np.asarray(geom.capsule_radii)
         x_extent = np.stack([np.minimum(cap_a[..., 0], cap_b[..., 0]) - radii,
                              np.maximum(cap_a[..., 0], cap_b[..., 0]) + radii], axis=-1)
-        ctx = attrs.ResetContext(idx, level, ee, target,
-                                 np.stack([x_extent[..., 0].min(1), x_extent[..., 1].max(1)], 1))
-        col = 0
-        for attribute in self.attributes:
-            attribute.reset(ctx, u_attr[:, col:col + attribute.num_uniforms])
-            col += attribute.num_uniforms
-        self._qfrc[idx] = 0.0
-        for force in self._forces:
-            force.add_force(idx, self._qfrc, self._dof_of_action)
-        self.step_count[idx] = 0
-        self.episode[idx] += 1
-        self.random_level[idx] = level
-        self._refresh()
-        for door in self._doors:
-            door.write_mocap(self._mocap)
+        return attrs.ResetContext(
+            idx, level, ee, target,
+            np.stack([x_extent[..., 0].min(1), x_extent[..., 1].max(1)], 1),
+            cap_a=cap_a, cap_b=cap_b, speeds=qvel)
 
 
 def make_env(task: Union[str, TaskSpec], num_envs: int = 1,

@@ -144,20 +144,17 @@ def test_articulated_obstacle_state_has_each_capsules_clearance():
 
 def test_door_costs_0_01_while_touched_blocks_when_closed_and_opens():
     # Level 0: start (-0.1, 0), target (0.1, 0), wall at x = 0.045, doorway y in
-    # [-0.15, 0.15], open while t mod 2 < 1.
+    # [-0.15, 0.15]; period 2 s, closed at first (the paper's door), first opening at 0.5 s
+    # (half the closed second), then open on [0.5, 1.5) s, closed on [1.5, 2.5) s, ...
     env = can_sim.make_env('point_mass:reach+door', 1)
     env.reset(seed=0, random_level=0.0)
     door = env.attribute_record('door_0')
     assert door.wall_x[0] == pytest.approx(0.045)
     assert (door.opening_low[0], door.opening_high[0]) == pytest.approx((-0.15, 0.15))
-    assert door.open[0] and door.time_to_change[0] == pytest.approx(1.0)
+    assert not door.open[0] and door.time_to_change[0] == pytest.approx(0.5)
     blocked_x = door.wall_x[0] - 0.5 * door.thickness[0] - 0.05
-    for _ in range(50):  # wait for the door to close at t = 1 s
-        r = env.step(np.zeros((1, 2)))
-        assert r.terms[0, 1] == 0.0
-    assert not env.attribute_record('door_0').open[0]
     touched = 0
-    while env.step_count[0] < 99:  # push against the closed panel until t = 1.98 s
+    while env.step_count[0] < 24:  # push against the closed panel until t = 0.48 s
         r = env.step(np.array([[1.0, 0.0]]))
         door = env.attribute_record('door_0')
         x = env.robot_record().end_effector[0, 0]
@@ -167,12 +164,16 @@ def test_door_costs_0_01_while_touched_blocks_when_closed_and_opens():
         assert door.in_contact[0] == (x >= blocked_x - 0.002)
         touched += door.in_contact[0]
     assert touched >= 5
-    for _ in range(50):  # the door is open again: go through to the target
+    for _ in range(50):  # the door opens at t = 0.5 s: go through to the target
         r = env.step(point_mass_reach(env.robot_record()))
         if r.terminated[0]:
             break
     assert env.attribute_record('door_0').open[0]
     assert r.success[0] and env.robot_record().end_effector[0, 0] > blocked_x + 0.02
+    # Closed again from t = 1.5 s for a second.
+    rec = env.attribute_record('door_0')
+    tau = np.mod(np.array([1.49, 1.5, 2.49, 2.5]) - rec.phase[0], rec.period[0])
+    assert list(tau < rec.open_duration[0]) == [True, False, False, True]
 
 
 def test_door_time_to_change_follows_the_schedule():
