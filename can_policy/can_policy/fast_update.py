@@ -36,6 +36,7 @@ import math
 from typing import Dict, List, NamedTuple, Sequence, Tuple
 
 from can_policy.config import Sizes, TrainConfig
+from can_policy.gate import gate_values
 from can_policy.inference import clip_to_limits
 from can_policy.ppo import RolloutBatch, UpdateStats
 from can_policy.spec import LOG_2PI, NORM_EPS
@@ -226,7 +227,8 @@ def upstream_mean_action(stages: Sequence[Tuple[NumpyPolicy, str]],
         if policy.spec.is_attribute:
             action = clip_to_limits(policy.spec, action)
             x = np.concatenate([state, action], axis=-1)
-            action = action + policy.weight * policy.mean(policy.normalize(x))
+            gate = gate_values(policy.spec, state)[..., None]
+            action = action + policy.weight * gate * policy.mean(policy.normalize(x))
         else:
             action = policy.mean(policy.normalize(state))
     return action

@@ -17,6 +17,7 @@ import math
 from typing import Mapping, NamedTuple, Optional, Sequence, Tuple
 
 from can_policy import checkpoint as ckpt
+from can_policy.gate import gate_values
 from can_policy.spec import (
     instance_kind, LOG_2PI, ModuleSpec, MONOLITHIC_KIND, NORM_EPS, ROLE_BASE, ROLE_MONOLITHIC)
 import numpy as np
@@ -121,8 +122,8 @@ class NumpyModule:
 
         For the base module ``upstream_action`` is None and a^c_i is an empty array; a module
         whose spec has actuator limits clips ``upstream_action`` to them first, and a_i is the
-        clipped a_{i-1} plus w_i a^c_i. With ``deterministic=False`` the output is sampled
-        using ``rng``.
+        clipped a_{i-1} plus w_i g_i(s_i) a^c_i (:mod:`can_policy.gate`). With
+        ``deterministic=False`` the output is sampled using ``rng``.
         """
         state = np.asarray(state, dtype=np.float64)
         if self.spec.is_attribute:
@@ -148,7 +149,8 @@ class NumpyModule:
             out = mean + self.spec.action_scale * np.exp(self.log_std) * noise
             log_prob = gaussian_log_prob(out, mean, self.log_std, self.spec.action_scale)
         if self.spec.is_attribute:
-            return upstream_action + self.weight * out, out, self.weight, log_prob
+            gate = gate_values(self.spec, state)[..., None]
+            return upstream_action + self.weight * gate * out, out, self.weight, log_prob
         return out, np.zeros(out.shape[:-1] + (0,)), 1.0, log_prob
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Dict, Mapping, Optional, Sequence, Tuple
 
 from can_policy import checkpoint as ckpt
+from can_policy.gate import gate_values
 from can_policy.inference import (
     _check_stages, CascadeOutput, gaussian_log_prob, NumpyCascade, NumpyModule,
     observed_instances, stage_state, StageOutput)
@@ -199,7 +200,8 @@ class GaussianModule(nn.Module):
             log_prob = gaussian_log_prob(out, mean, log_std, self.spec.action_scale)
         if self.spec.is_attribute:
             w = float(self.weight)
-            return upstream_action + w * out, out, w, log_prob
+            gate = torch.from_numpy(gate_values(self.spec, state.numpy()))[..., None]
+            return upstream_action + w * gate * out, out, w, log_prob
         return out, torch.zeros(out.shape[:-1] + (0,), dtype=torch.float64), 1.0, log_prob
 
     def tensors(self) -> Dict[str, np.ndarray]:
@@ -232,19 +234,22 @@ class AttributeModule(GaussianModule):
     def __init__(self, robot: str, kind: str, state_fields: Sequence[str], action_dim: int,
                  hidden_sizes: Sequence[int] = (64, 64), action_scale: float = 1.0,
                  log_std_init: float = 0.0, obs_clip: float = 10.0, name: str = '',
-                 action_low: Sequence[float] = (), action_high: Sequence[float] = ()):
+                 action_low: Sequence[float] = (), action_high: Sequence[float] = (),
+                 gate: Sequence[float] = ()):
         """
         Build an attribute module of ``kind`` reading S_i columns ``state_fields``.
 
         With the actuator limits ``action_low``/``action_high`` the module clips a_{i-1} to them
-        before reading it and adding its compensation.
+        before reading it and adding its compensation; with ``gate`` (off, on) the compensation
+        is multiplied by g_i(s_i) (:mod:`can_policy.gate`).
         """
         spec = ModuleSpec(name=name or f'{robot}_{kind}', role=ROLE_ATTRIBUTE, robot=robot,
                           kind=kind, state_fields=tuple(state_fields),
                           action_dim=int(action_dim), hidden_sizes=tuple(hidden_sizes),
                           action_scale=float(action_scale), obs_clip=float(obs_clip),
                           action_low=tuple(float(v) for v in action_low),
-                          action_high=tuple(float(v) for v in action_high))
+                          action_high=tuple(float(v) for v in action_high),
+                          gate=tuple(float(v) for v in gate))
         super().__init__(spec, log_std_init)
 
 
@@ -364,7 +369,11 @@ class Cascade(nn.Module):
                 action = module.clip_upstream(action)
             x = module.network_input(state, action)
             out = module.mean_from_normalized(module.normalizer(x))
-            action = action + module.current_weight * out if module.spec.is_attribute else out
+            if module.spec.is_attribute:
+                gate = torch.from_numpy(gate_values(module.spec, state.numpy()))[..., None]
+                action = action + module.current_weight * gate * out
+            else:
+                action = out
         return action
 
     def to_numpy(self) -> NumpyCascade:

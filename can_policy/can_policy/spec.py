@@ -36,6 +36,18 @@ NORM_EPS = 1e-8
 """Added to the running variance before the square root in observation normalization."""
 LOG_2PI = math.log(2.0 * math.pi)
 
+GATE_COLUMNS = {
+    'obstacle': ('obstacle_clearance',),
+    'door': ('door_clearance', 'door_open', 'door_time_to_change'),
+    'speed_limit': ('limit', 'v_max'),
+}
+"""The S_i columns the compensation gate of each gated kind reads (:mod:`can_policy.gate`)."""
+
+
+def missing_gate_columns(kind: str, fields) -> Tuple[str, ...]:
+    """Return the columns a gate of ``kind`` reads that ``fields`` lacks."""
+    return tuple(c for c in GATE_COLUMNS.get(kind, ()) if c not in fields)
+
 
 def instance_kind(instance: str) -> str:
     """Return the attribute kind of an instance name: 'obstacle_1' -> 'obstacle'."""
@@ -74,6 +86,9 @@ class ModuleSpec:
     upstream action to them (empty: no clip, as the modules trained before 0.2)."""
     action_high: Tuple[float, ...] = ()
     """Upper actuator limits of the robot (see ``action_low``)."""
+    gate: Tuple[float, ...] = ()
+    """(off, on) of the compensation gate g_i(s_i) (:mod:`can_policy.gate`): the cascade
+    adds w_i g_i a^c_i; empty: g_i = 1 (modules trained before 0.3, force modules)."""
 
     def __post_init__(self):
         """Validate role/kind consistency and the limits."""
@@ -93,6 +108,17 @@ class ModuleSpec:
         if any(lo > hi for lo, hi in zip(self.action_low, self.action_high)):
             raise ValueError(f'action_low {self.action_low} exceeds action_high '
                              f'{self.action_high}')
+        if self.gate and (not self.is_attribute or len(self.gate) != 2
+                          or self.gate[0] == self.gate[1]):
+            raise ValueError(f'gate must be (off, on) with off != on on an attribute module, '
+                             f'got {self.gate}')
+        if self.gate:
+            if self.kind not in GATE_COLUMNS:
+                raise ValueError(f'a {self.kind} module has no gate, got gate {self.gate}')
+            missing = missing_gate_columns(self.kind, self.state_fields)
+            if missing:
+                raise ValueError(f'the {self.kind} gate reads S_i columns {missing}, which the '
+                                 'module does not have')
         if self.role == ROLE_MONOLITHIC and not all('/' in f for f in self.state_fields):
             raise ValueError('a monolithic policy reads INSTANCE/FIELD state fields')
 
@@ -146,6 +172,10 @@ class ModuleSpec:
         data['hidden_sizes'] = list(self.hidden_sizes)
         data['action_low'] = list(self.action_low)
         data['action_high'] = list(self.action_high)
+        if self.gate:
+            data['gate'] = list(self.gate)
+        else:
+            del data['gate']  # the JSON of an ungated module is what 0.2 wrote
         return data
 
     @classmethod
@@ -155,6 +185,6 @@ class ModuleSpec:
         kwargs = {key: value for key, value in data.items() if key in names}
         kwargs['state_fields'] = tuple(kwargs['state_fields'])
         kwargs['hidden_sizes'] = tuple(kwargs.get('hidden_sizes', (64, 64)))
-        for name in ('action_low', 'action_high'):
+        for name in ('action_low', 'action_high', 'gate'):
             kwargs[name] = tuple(float(v) for v in kwargs.get(name, ()))
         return cls(**kwargs)

@@ -1,0 +1,99 @@
+"""
+The compensation gate g_i(s_i): where an attribute module may act at all.
+
+The paper asks that a module's compensation stay near zero where its attribute does not matter,
+because that sparsity is what lets modules trained alone be cascaded. A penalty on ||a^c_i||^2
+alone did not give it (docs/results.md, "Sparsity": the 0.2 point-mass obstacle module changed
+the applied action by 0.45 of the action-range norm with the obstacle more than 0.4 m away), so
+since 0.3 an attribute module's output is gated by a fixed function of its own minimal state:
+
+    a_i = clip(a_{i-1}) + w_i * g_i(s_i) * a^c_i,    g_i in [0, 1]
+
+``g_i`` ramps linearly from 0 at ``off`` to 1 at ``on`` (ModuleSpec.gate = (off, on)) in the
+attribute's activity variable, read from the named S_i columns:
+
+=============  ==============================================================================
+kind           activity variable (g = 0 beyond ``off``, 1 from ``on``)
+=============  ==============================================================================
+obstacle       ``obstacle_clearance``, the least robot-to-obstacle gap (m)
+door           ``door_clearance`` (m), with (off, on) while the panel is closed or closes
+               within ``DOOR_CLOSING_S``; while it stays open, only a robot within
+               ``DOOR_WALL_GATE`` of a wall is gated in
+speed_limit    ``v_max / limit`` (the robot near or above the limit)
+force          none: a constant disturbance matters everywhere (g = 1)
+=============  ==============================================================================
+
+The gate is part of the policy, not of the learning rule: PPO still samples a^c_i from the
+module's Gaussian, and the environment sees g_i a^c_i (the applied action is a deterministic
+function of the sample, so the likelihood ratio is unchanged). A spec without a gate (every
+module trained before 0.3) has g = 1.
+"""
+
+from typing import Sequence, Tuple
+
+from can_policy.spec import GATE_COLUMNS, missing_gate_columns, ModuleSpec
+import numpy as np
+
+DOOR_CLOSING_S = 1.0
+"""An open door that closes within this many seconds counts as active, s."""
+
+DOOR_WALL_GATE = (0.1, 0.03)
+"""(off, on) clearance of the open door's walls, m: only a robot about to touch a wall."""
+
+__all__ = ['DEFAULT_GATES', 'DOOR_CLOSING_S', 'DOOR_WALL_GATE', 'GATE_COLUMNS', 'default_gate',
+           'gate_values']
+
+DEFAULT_GATES = {
+    'obstacle': (0.45, 0.1),
+    'door': (0.5, 0.15),
+    'speed_limit': (0.8, 0.95),
+}
+"""(off, on) of each gated kind, as the trainer builds new modules (TrainConfig.gate)."""
+
+
+def _ramp(x: np.ndarray, off, on) -> np.ndarray:
+    """Return clip((x - off) / (on - off), 0, 1): 0 at ``off``, 1 at ``on`` (either order)."""
+    return np.clip((x - off) / (on - off), 0.0, 1.0)
+
+
+def _column(fields: Sequence[str], state: np.ndarray, name: str) -> np.ndarray:
+    return state[..., list(fields).index(name)]
+
+
+def gate_values(spec: ModuleSpec, state: np.ndarray) -> np.ndarray:
+    """
+    Return g_i (...,) for raw S_i ``state`` (..., len(spec.state_fields)).
+
+    Ones for an ungated module (no ``spec.gate``, the base, force).
+    """
+    state = np.asarray(state)
+    if not spec.gate:
+        return np.ones(state.shape[:-1], dtype=state.dtype)
+    off, on = spec.gate
+    fields = spec.state_fields
+    if spec.kind == 'obstacle':
+        g = _ramp(_column(fields, state, 'obstacle_clearance'), off, on)
+    elif spec.kind == 'door':
+        clearance = _column(fields, state, 'door_clearance')
+        closing = ((_column(fields, state, 'door_open') < 0.5)
+                   | (_column(fields, state, 'door_time_to_change') <= DOOR_CLOSING_S))
+        wall_off, wall_on = DOOR_WALL_GATE
+        g = np.where(closing, _ramp(clearance, off, on), _ramp(clearance, wall_off, wall_on))
+    elif spec.kind == 'speed_limit':
+        limit = _column(fields, state, 'limit')
+        ratio = _column(fields, state, 'v_max') / np.maximum(limit, 1e-6)
+        g = _ramp(ratio, off, on)
+    else:
+        raise ValueError(f'module {spec.name!r}: kind {spec.kind!r} has no gate')
+    return g.astype(state.dtype, copy=False)
+
+
+def default_gate(kind: str, fields: Sequence[str]) -> Tuple[float, ...]:
+    """
+    Return the (off, on) a new module of ``kind`` reading ``fields`` is built with.
+
+    () for an ungated kind (force), or when ``fields`` lack the gate's columns (a custom env).
+    """
+    if kind not in DEFAULT_GATES or missing_gate_columns(kind, fields):
+        return ()
+    return tuple(DEFAULT_GATES[kind])
