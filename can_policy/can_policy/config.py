@@ -121,6 +121,15 @@ class TrainConfig:
     compensation_penalty: float = 0.01
     """Coefficient of the penalty mean ||mu^c||^2 on the compensation mean, added to the loss
     (keeps a^c near 0 where the attribute is inactive). Unused for the base module."""
+    gate: bool = True
+    """Gate the compensation by g_i(s_i) (:mod:`can_policy.gate`, the kind's default (off,
+    on), stored in the module's spec): a_i = clip(a_{i-1}) + w_i g_i a^c_i. --no-gate gives
+    the 0.2 behaviour (g_i = 1). Force modules have no gate."""
+    timeout_penalty: float = 0.0
+    """Training reward added when an episode hits its time limit (e.g. -1.0: timing out costs
+    what reaching earns), and that step is then treated as terminal, not bootstrapped. 0 (the
+    paper's reward) keeps truncation a bootstrapped time limit. Not part of the env's terms:
+    evaluation reports the paper's rewards either way."""
 
     # --- curriculum (paper Algorithm 1) -----------------------------------------------------
     curriculum: str = 'random_level'

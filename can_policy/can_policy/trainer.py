@@ -43,6 +43,7 @@ from can_policy.curriculum import make_curriculum
 from can_policy.fast_update import (
     gaussian_log_prob, limit_blas_threads, make_fast_update, numpy_ppo_update, NumpyPolicy,
     NumpyValue, upstream_mean_action)
+from can_policy.gate import default_gate, gate_values
 from can_policy.inference import clip_to_limits
 from can_policy.modules import (
     AttributeModule, BaseModule, Cascade, GaussianModule, load_module, MonolithicPolicy,
@@ -207,7 +208,8 @@ def _build(config: TrainConfig, env) -> _Setup:
         if config.clip_upstream:
             limits = {'action_low': tuple(float(v) for v in env.action_low),
                       'action_high': tuple(float(v) for v in env.action_high)}
-        module = AttributeModule(kind=kind, **common, **limits)
+        gate = default_gate(kind, common['state_fields']) if config.gate else ()
+        module = AttributeModule(kind=kind, **common, **limits, gate=gate)
     # The critic sees the whole state (every instance's S_i): it only serves training.
     critic = ValueNetwork(ckpt.whole_state_fields(env), config.hidden_sizes, config.obs_clip)
     terms = list(env.term_names)
@@ -479,6 +481,7 @@ def train(config: TrainConfig, resume: bool = False,
     reward_terms = list(setup.reward_terms)
     is_attr = module.spec.is_attribute
     scratch = config.scratch
+    timeout_penalty = float(config.timeout_penalty)
     terminal_iterations = 0
     bar = None
     if config.progress:
@@ -514,12 +517,22 @@ def train(config: TrainConfig, resume: bool = False,
             else:
                 actor_raw[t] = state
             actor_norm[t], outputs[t] = policy.sample(actor_raw[t], generator)
-            action = a_prev + weight * outputs[t] if is_attr else outputs[t]
+            if is_attr:
+                # a_i = clip(a_{i-1}) + w_i g_i(s_i) a^c_i (can_policy.gate).
+                gate = gate_values(module.spec, state)[:, None]
+                action = a_prev + weight * gate * outputs[t]
+            else:
+                action = outputs[t]
             result = env.step(action.astype(np.float64))
             step_reward = result.terms[:, reward_terms].sum(1)
             rewards[t] = step_reward
             terminated[t] = result.terminated
             truncated[t] = result.truncated
+            if timeout_penalty:
+                # A timeout is a failure the return must see (TrainConfig.timeout_penalty).
+                rewards[t] += timeout_penalty * result.truncated
+                terminated[t] |= result.truncated
+                truncated[t] = False
             obs = {inst: env.observe(inst) for inst in needed}
             next_critic_raw[t] = _concat_obs(obs, needed)
             ep_reward += step_reward
