@@ -2,8 +2,10 @@ r"""
 Evaluate a cascade of trained modules on a task (``can_evaluate``; not a ROS node).
 
 Runs exactly N episodes (one per env of a batched ``can_sim`` env, in batches of at most
-``batch`` envs) at one random level and reports the success rate, the mean return (all reward
-terms), and per reward term the violation count: the number of steps at which that term was
+``batch`` envs) at one random level and reports the clean success rate (the target reached
+with no step at which an attribute term was negative: the task done while its attributes are
+satisfied), the success rate (reached at all), the mean return (all reward terms), and per
+reward term the violation count: the number of steps at which that term was
 negative. Example::
 
     can_evaluate --task point_mass:reach+obstacle+obstacle --modules reach=runs/base/module \\
@@ -29,8 +31,11 @@ class EvalResult(NamedTuple):
     task: str
     episodes: int
     random_level: float
+    clean_success_rate: float
+    """Fraction of episodes that reached the target with no step at which an attribute term
+    was negative: the task done while its attributes are satisfied (the headline figure)."""
     success_rate: float
-    """Fraction of episodes whose last step had ``success``."""
+    """Fraction of episodes whose last step had ``success`` (reached, violations or not)."""
     mean_return: float
     """Mean over episodes of the summed total reward."""
     mean_length: float
@@ -49,7 +54,7 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
     """Run ``episodes`` episodes of ``cascade`` (a modules.Cascade) and gather statistics."""
     import torch
     generator = torch.Generator().manual_seed(seed)
-    returns, lengths, successes = [], [], []
+    returns, lengths, successes, cleans = [], [], [], []
     term_sums, viol_steps, viol_eps = None, None, None
     names = None
     done_so_far = 0
@@ -70,6 +75,7 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
         ep_viol = np.zeros((n, len(names)), bool)
         length = np.zeros(n, np.int64)
         success = np.zeros(n, bool)
+        violated = np.zeros(n, bool)
         while active.any():
             obs = {inst: env.observe(inst) for inst in cascade.observed_instances}
             out = cascade.act(obs, deterministic=deterministic, generator=generator)
@@ -78,6 +84,7 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
             ep_return[active] += result.reward[active]
             ep_terms[active] += result.terms[active]
             ep_viol[active] |= neg[active]
+            violated[active] |= neg[active][:, 1:].any(axis=1)
             viol_steps += neg[active].sum(0)
             length[active] += 1
             done = (result.terminated | result.truncated) & active
@@ -89,12 +96,14 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
         returns.extend(ep_return)
         lengths.extend(length)
         successes.extend(success)
+        cleans.extend(success & ~violated)
         term_sums += ep_terms.sum(0)
         viol_eps += ep_viol.sum(0)
         done_so_far += n
         chunk += 1
     return EvalResult(
         task=task, episodes=episodes, random_level=float(random_level),
+        clean_success_rate=float(np.mean(cleans)),
         success_rate=float(np.mean(successes)), mean_return=float(np.mean(returns)),
         mean_length=float(np.mean(lengths)),
         term_returns={k: float(v / episodes) for k, v in zip(names, term_sums)},
@@ -138,8 +147,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     result = evaluate(cascade, can_sim.make_env, args.task, args.episodes, args.random_level,
                       args.seed, not args.stochastic, args.batch)
     print(f'{result.task}: {result.episodes} episodes at random level {result.random_level}')
-    print(f'  success rate {result.success_rate:.3f}, mean return {result.mean_return:.3f}, '
-          f'mean length {result.mean_length:.1f}')
+    print(f'  clean success rate {result.clean_success_rate:.3f} (reached with no attribute '
+          f'violated), success rate {result.success_rate:.3f}')
+    print(f'  mean return {result.mean_return:.3f}, mean length {result.mean_length:.1f}')
     for name in result.violation_steps:
         print(f'  {name}: return {result.term_returns[name]:.3f}, negative on '
               f'{result.violation_steps[name]} steps in {result.violation_episodes[name]} '
