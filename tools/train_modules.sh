@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
-# Train the shipped CAN modules with the project's trainer and copy them into can_policy/models.
+# Train the shipped CAN modules with the project's trainer (reproduce them).
 #   tools/train_modules.sh base        the two base modules (point_mass_base, articulated_base)
 #   tools/train_modules.sh attributes  the eight attribute modules, on the shipped bases
 #   tools/train_modules.sh NAME...     only those modules (e.g. point_mass_obstacle, or the variant
 #                                      point_mass_obstacle_sparse)
 #   tools/train_modules.sh --print NAME...   print each module's trainer command, train nothing
-# Each run writes runs/<name>/ (module, progress.csv, training.png, resumable state); a finished
-# run is copied to can_policy/models/<name>.{safetensors,json} with its log and plot in
+#   tools/train_modules.sh --ship NAME...    also replace the shipped files with the new run
+# Each run writes runs/<name>/ (module, progress.csv, training.png, resumable state) and prints
+# how it compares with the shipped can_policy/models/<name> (tools/compare_module.py); only
+# --ship copies it over can_policy/models/<name>.{safetensors,json} and its log and plot to
 # can_policy/models/logs/<name>/. Run it inside the environment: ./can-env tools/train_modules.sh
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -51,15 +53,19 @@ models=can_policy/models
 # contact steps / episodes; runs/stalled/0.2_point_mass_obstacle_5M_budget_stopped), so every
 # attribute module keeps the same rule rather than a stopping point picked per module.
 # The terminal-level evaluation measures the violations either way (docs/results.md).
+# Since 0.3 (issue 12) every attribute module is gated (TrainConfig.gate: a_i = clip(a_{i-1}) +
+# w_i g_i(s_i) a^c_i, g_i from the module's own S_i, can_policy/gate.py) and trained with a
+# timeout penalty of -1 (--timeout-penalty -1.0: with gamma 0.99 a reach at step ~80 is worth
+# ~0.45 and a contact step -0.3, so without it the 0.2 modules learned to wait out the episode;
+# every 0.2 obstacle-module failure was a timeout). The curriculum still reads the paper's
+# R_0 + R_i.
 attribute_args() {
+  local common="--reward-threshold 0.5 --action-scale 3 --log-std-init -1.1 --timeout-penalty -1.0"
   case $1 in
-    *_obstacle) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 500" \
-      "--action-scale 3 --log-std-init -1.1" ;;
-    *_door) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 500" \
-      "--action-scale 3 --log-std-init -1.1" ;;
-    *_speed_limit) echo "--total-env-steps 3000000 --reward-threshold 0.5 --stop-after-terminal 500" \
-      "--action-scale 3 --log-std-init -1.1" ;;
-    *) echo "--total-env-steps 3000000 --reward-threshold 0.8 --stop-after-terminal 100" ;;
+    *_force) echo "--total-env-steps 3000000 --reward-threshold 0.8 --stop-after-terminal 100" \
+      "--timeout-penalty -1.0" ;;
+    articulated_*) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" ;;
+    *) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" ;;
   esac
 }
 
@@ -96,19 +102,32 @@ train_one() {
   # shellcheck disable=SC2086
   python -m can_policy.train --task "$task" --module-name "$name" --out-dir runs \
     --run-name "$name" --no-progress --resume $extra
-  mkdir -p "$models/logs/$name"
-  cp "runs/$name/module.safetensors" "$models/$name.safetensors"
-  cp "runs/$name/module.json" "$models/$name.json"
-  cp "runs/$name/progress.csv" "runs/$name/training.png" "$models/logs/$name/"
+  if ((ship)); then
+    mkdir -p "$models/logs/$name"
+    cp "runs/$name/module.safetensors" "$models/$name.safetensors"
+    cp "runs/$name/module.json" "$models/$name.json"
+    cp "runs/$name/progress.csv" "runs/$name/training.png" "$models/logs/$name/"
+    echo "== $name: shipped to $models/$name.{safetensors,json}"
+  else
+    python tools/compare_module.py "runs/$name/module" "$models/$name"
+  fi
 }
 
 print_only=0
-if [[ ${1:-} == --print ]]; then print_only=1; shift; fi
+ship=0
+while [[ ${1:-} == --* ]]; do
+  case $1 in
+    --print) print_only=1 ;;
+    --ship) ship=1 ;;
+    *) echo "train_modules.sh: unknown option $1 (expected --print or --ship)" >&2; exit 2 ;;
+  esac
+  shift
+done
 case ${1:-} in
   base) set -- point_mass_base articulated_base ;;
   attributes) set -- point_mass_obstacle point_mass_door point_mass_speed_limit point_mass_force \
     articulated_obstacle articulated_door articulated_speed_limit articulated_force ;;
-  '') sed -n '2,10p' "$0"; exit 2 ;;
+  '') sed -n '2,13p' "$0"; exit 2 ;;
 esac
 for name in "$@"; do
   if ((print_only)); then command_of "$name"; else train_one "$name"; fi
