@@ -140,6 +140,23 @@ def parse_upstream(entries, instances) -> List[Tuple[str, str]]:
     return pairs
 
 
+def training_step_reward(terms: np.ndarray, reward_terms, terminated: np.ndarray,
+                         truncated: np.ndarray, timeout_penalty: float = 0.0):
+    """
+    Return (reward, terminated, truncated) of one step as the trainer learns from them.
+
+    The reward is the sum of the module's terms (R_0, or R_0 + R_i). With a non-zero
+    ``timeout_penalty`` (TrainConfig.timeout_penalty) an episode that hits its time limit gets
+    that penalty added and ends as terminated (not bootstrapped): the timeout is a failure the
+    return must see, not a cut of an endless task.
+    """
+    reward = terms[:, list(reward_terms)].sum(1)
+    if not timeout_penalty:
+        return reward, terminated.copy(), truncated.copy()
+    return (reward + timeout_penalty * truncated, terminated | truncated,
+            np.zeros_like(truncated))
+
+
 def _log_std_init(config: TrainConfig, env):
     """Return the initial log-std: a float, or per dimension with ``log_std_per_limit``."""
     if not config.log_std_per_limit:
@@ -525,14 +542,9 @@ def train(config: TrainConfig, resume: bool = False,
                 action = outputs[t]
             result = env.step(action.astype(np.float64))
             step_reward = result.terms[:, reward_terms].sum(1)
-            rewards[t] = step_reward
-            terminated[t] = result.terminated
-            truncated[t] = result.truncated
-            if timeout_penalty:
-                # A timeout is a failure the return must see (TrainConfig.timeout_penalty).
-                rewards[t] += timeout_penalty * result.truncated
-                terminated[t] |= result.truncated
-                truncated[t] = False
+            rewards[t], terminated[t], truncated[t] = training_step_reward(
+                result.terms, reward_terms, result.terminated, result.truncated,
+                timeout_penalty)
             obs = {inst: env.observe(inst) for inst in needed}
             next_critic_raw[t] = _concat_obs(obs, needed)
             ep_reward += step_reward

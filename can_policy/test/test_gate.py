@@ -1,0 +1,109 @@
+"""The compensation gate g_i(s_i) (can_policy.gate) and the trainer's timeout penalty."""
+
+from can_policy.gate import DEFAULT_GATES, default_gate, DOOR_WALL_GATE, gate_values
+from can_policy.inference import NumpyModule
+from can_policy.modules import AttributeModule
+from can_policy.spec import ModuleSpec
+from can_policy.trainer import training_step_reward
+import numpy as np
+import pytest
+
+OBSTACLE_FIELDS = ('root_x', 'root_y', 'root_x_vel', 'root_y_vel', 'obstacle_dx',
+                   'obstacle_dy', 'obstacle_vx', 'obstacle_vy', 'obstacle_radius',
+                   'obstacle_clearance')
+DOOR_FIELDS = ('root_x', 'root_y', 'root_x_vel', 'root_y_vel', 'door_dx', 'door_low_dy',
+               'door_high_dy', 'door_thickness', 'door_open', 'door_time_to_change',
+               'door_clearance')
+SPEED_FIELDS = ('root_x', 'root_y', 'root_x_vel', 'root_y_vel', 'limit', 'v_max',
+                'limit_margin')
+
+
+def _spec(kind, fields, gate):
+    return ModuleSpec(name=f'pm_{kind}', role='attribute', robot='point_mass', kind=kind,
+                      state_fields=fields, action_dim=2, action_low=(-1.0, -1.0),
+                      action_high=(1.0, 1.0), gate=gate)
+
+
+def test_obstacle_gate_ramps_from_off_to_on():
+    spec = _spec('obstacle', OBSTACLE_FIELDS, (0.45, 0.1))
+    state = np.zeros((5, len(OBSTACLE_FIELDS)))
+    state[:, -1] = [1.0, 0.45, 0.275, 0.1, -0.05]
+    np.testing.assert_allclose(gate_values(spec, state), [0.0, 0.0, 0.5, 1.0, 1.0])
+
+
+def test_door_gate_reads_the_schedule():
+    spec = _spec('door', DOOR_FIELDS, (0.5, 0.15))
+    state = np.zeros((4, len(DOOR_FIELDS)))
+    # closed, 0.325 m away: half on; open and closing in 0.5 s: same; open for 1.3 s more at
+    # 0.325 m: off (only the walls' narrow gate); open for long, 0.065 m from a wall: half on.
+    state[:, -3:] = [[0.0, 0.7, 0.325], [1.0, 0.5, 0.325], [1.0, 1.3, 0.325],
+                     [1.0, 1.3, 0.5 * sum(DOOR_WALL_GATE)]]
+    np.testing.assert_allclose(gate_values(spec, state), [0.5, 0.5, 0.0, 0.5])
+
+
+def test_speed_limit_gate_reads_the_ratio_to_the_limit():
+    spec = _spec('speed_limit', SPEED_FIELDS, (0.8, 0.95))
+    state = np.zeros((4, len(SPEED_FIELDS)))
+    state[:, 4] = 1.0
+    state[:, 5] = [0.5, 0.8, 0.875, 1.2]
+    np.testing.assert_allclose(gate_values(spec, state), [0.0, 0.0, 0.5, 1.0])
+
+
+def test_ungated_specs_have_unit_gate_and_old_json_loads_without_one():
+    spec = _spec('obstacle', OBSTACLE_FIELDS, ())
+    assert gate_values(spec, np.zeros((3, len(OBSTACLE_FIELDS)))).tolist() == [1.0] * 3
+    data = _spec('obstacle', OBSTACLE_FIELDS, (0.45, 0.1)).to_json()
+    assert data['gate'] == [0.45, 0.1]
+    assert ModuleSpec.from_json(data).gate == (0.45, 0.1)
+    del data['gate']  # what 0.2 wrote
+    assert ModuleSpec.from_json(data).gate == ()
+    assert 'gate' not in spec.to_json()
+
+
+def test_bad_gates_are_refused_with_the_reason():
+    with pytest.raises(ValueError, match='obstacle_clearance'):
+        _spec('obstacle', OBSTACLE_FIELDS[:-1], (0.45, 0.1))
+    with pytest.raises(ValueError, match='off != on'):
+        _spec('obstacle', OBSTACLE_FIELDS, (0.2, 0.2))
+    with pytest.raises(ValueError, match='has no gate'):
+        ModuleSpec(name='f', role='attribute', robot='point_mass', kind='force',
+                   state_fields=('root_x', 'force'), action_dim=2, gate=(1.0, 2.0))
+    assert default_gate('force', ('force',)) == ()
+    assert default_gate('obstacle', OBSTACLE_FIELDS) == DEFAULT_GATES['obstacle']
+    assert default_gate('obstacle', OBSTACLE_FIELDS[:-1]) == ()
+
+
+def test_gated_module_leaves_the_clipped_upstream_where_inactive():
+    torch_module = AttributeModule('point_mass', 'obstacle', OBSTACLE_FIELDS, 2,
+                                   action_low=(-1.0, -1.0), action_high=(1.0, 1.0),
+                                   gate=(0.45, 0.1))
+    for p in torch_module.net.parameters():  # a module that always pushes hard
+        p.data.fill_(0.3)
+    twin = torch_module.to_numpy()
+    state = np.zeros((3, len(OBSTACLE_FIELDS)))
+    state[:, -1] = [0.8, 0.275, 0.0]  # far, half-way, touching
+    upstream = np.array([[2.0, -0.5]] * 3)
+    action, comp, _, _ = twin.act(state, upstream)
+    clipped = np.array([1.0, -0.5])
+    np.testing.assert_allclose(action[0], clipped)  # gate 0: exactly the clipped upstream
+    np.testing.assert_allclose(action[1], clipped + 0.5 * comp[1])
+    np.testing.assert_allclose(action[2], clipped + comp[2])
+    assert np.abs(comp).min() > 0.1
+    # The torch float64 path applies the same gate.
+    import torch
+    a64, _, _, _ = torch_module.act64(torch.from_numpy(state), torch.from_numpy(upstream),
+                                      deterministic=True)
+    np.testing.assert_allclose(a64.numpy(), action, atol=1e-12)
+    assert isinstance(twin, NumpyModule)
+
+
+def test_timeout_penalty_makes_a_timeout_a_terminal_failure():
+    terms = np.array([[1.0, -0.3], [0.0, -0.3], [0.0, 0.0]])
+    terminated = np.array([True, False, False])
+    truncated = np.array([False, True, False])
+    reward, term, trunc = training_step_reward(terms, (0, 1), terminated, truncated)
+    np.testing.assert_allclose(reward, [0.7, -0.3, 0.0])
+    assert term.tolist() == [True, False, False] and trunc.tolist() == [False, True, False]
+    reward, term, trunc = training_step_reward(terms, (0, 1), terminated, truncated, -1.0)
+    np.testing.assert_allclose(reward, [0.7, -1.3, 0.0])
+    assert term.tolist() == [True, True, False] and not trunc.any()
