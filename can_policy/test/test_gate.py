@@ -1,6 +1,6 @@
 """The compensation gate g_i(s_i) (can_policy.gate) and the trainer's timeout penalty."""
 
-from can_policy.gate import DEFAULT_GATES, default_gate, DOOR_WALL_GATE, gate_values
+from can_policy.gate import default_gate, DEFAULT_GATES, DOOR_WALL_GATE, gate_values
 from can_policy.inference import NumpyModule
 from can_policy.modules import AttributeModule
 from can_policy.spec import ModuleSpec
