@@ -125,6 +125,11 @@ class TrainConfig:
     """Gate the compensation by g_i(s_i) (:mod:`can_policy.gate`, the kind's default (off,
     on), stored in the module's spec): a_i = clip(a_{i-1}) + w_i g_i a^c_i. --no-gate gives
     the 0.2 behaviour (g_i = 1). Force modules have no gate."""
+    shaping: float = 0.0
+    """Coefficient kappa of the potential-based shaping term kappa (gamma Phi(s') - Phi(s))
+    added to an attribute module's training reward (Phi: can_policy.gate.shaping_potential,
+    0 far from the attribute, -1 at contact): a dense warning before a violation that leaves
+    the optimal policy unchanged. 0: the paper's reward."""
     timeout_penalty: float = 0.0
     """Training reward added when an episode hits its time limit (e.g. -1.0: timing out costs
     what reaching earns), and that step is then treated as terminal, not bootstrapped. 0 (the

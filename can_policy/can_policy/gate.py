@@ -88,6 +88,39 @@ def gate_values(spec: ModuleSpec, state: np.ndarray) -> np.ndarray:
     return g.astype(state.dtype, copy=False)
 
 
+SHAPING_MARGIN = {'obstacle': 0.2, 'door': 0.2, 'speed_limit': 0.15}
+"""Where the shaping potential starts: clearance (m) or 1 - v_max / limit."""
+
+
+def shaping_potential(spec: ModuleSpec, state: np.ndarray) -> np.ndarray:
+    """
+    Return Phi(s_i) <= 0 (...,), the potential of the trainer's shaping term (ungated: 0).
+
+    Phi falls linearly from 0 at ``SHAPING_MARGIN`` to -1 at contact (obstacle; the door's
+    blocking boxes while the panel is closed or closing) or at the limit (speed), and on
+    below. The trainer adds kappa (gamma Phi(s') - Phi(s)) to the reward
+    (TrainConfig.shaping): potential-based shaping (Ng, Harada, Russell 1999) leaves the
+    optimal policy unchanged, and tells the module it is getting close before it touches.
+    """
+    state = np.asarray(state)
+    fields = spec.state_fields
+    if not spec.gate:
+        return np.zeros(state.shape[:-1], dtype=state.dtype)
+    margin = SHAPING_MARGIN[spec.kind]
+    if spec.kind == 'obstacle':
+        closeness = 1.0 - _column(fields, state, 'obstacle_clearance') / margin
+    elif spec.kind == 'door':
+        closing = ((_column(fields, state, 'door_open') < 0.5)
+                   | (_column(fields, state, 'door_time_to_change') <= DOOR_CLOSING_S))
+        closeness = np.where(closing,
+                             1.0 - _column(fields, state, 'door_clearance') / margin, 0.0)
+    else:
+        ratio = _column(fields, state, 'v_max') / np.maximum(
+            _column(fields, state, 'limit'), 1e-6)
+        closeness = (ratio - (1.0 - margin)) / margin
+    return -np.maximum(closeness, 0.0).astype(state.dtype, copy=False)
+
+
 def default_gate(kind: str, fields: Sequence[str]) -> Tuple[float, ...]:
     """
     Return the (off, on) a new module of ``kind`` reading ``fields`` is built with.

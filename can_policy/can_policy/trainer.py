@@ -43,7 +43,7 @@ from can_policy.curriculum import make_curriculum
 from can_policy.fast_update import (
     gaussian_log_prob, limit_blas_threads, make_fast_update, numpy_ppo_update, NumpyPolicy,
     NumpyValue, upstream_mean_action)
-from can_policy.gate import default_gate, gate_values
+from can_policy.gate import default_gate, gate_values, shaping_potential
 from can_policy.inference import clip_to_limits
 from can_policy.modules import (
     AttributeModule, BaseModule, Cascade, GaussianModule, load_module, MonolithicPolicy,
@@ -499,6 +499,7 @@ def train(config: TrainConfig, resume: bool = False,
     is_attr = module.spec.is_attribute
     scratch = config.scratch
     timeout_penalty = float(config.timeout_penalty)
+    shaping = float(config.shaping) if is_attr else 0.0
     terminal_iterations = 0
     bar = None
     if config.progress:
@@ -546,6 +547,12 @@ def train(config: TrainConfig, resume: bool = False,
                 result.terms, reward_terms, result.terminated, result.truncated,
                 timeout_penalty)
             obs = {inst: env.observe(inst) for inst in needed}
+            if shaping:
+                # Potential-based shaping; the potential of a terminal state is 0.
+                phi_next = np.where(terminated[t], 0.0,
+                                    shaping_potential(module.spec, obs[setup.instance]))
+                rewards[t] += shaping * (config.gamma * phi_next
+                                         - shaping_potential(module.spec, state))
             next_critic_raw[t] = _concat_obs(obs, needed)
             ep_reward += step_reward
             ep_return += result.reward

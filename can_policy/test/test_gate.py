@@ -107,3 +107,21 @@ def test_timeout_penalty_makes_a_timeout_a_terminal_failure():
     reward, term, trunc = training_step_reward(terms, (0, 1), terminated, truncated, -1.0)
     np.testing.assert_allclose(reward, [0.7, -1.3, 0.0])
     assert term.tolist() == [True, True, False] and not trunc.any()
+
+
+def test_shaping_potential_falls_from_the_margin_to_contact():
+    from can_policy.gate import shaping_potential
+    spec = _spec('obstacle', OBSTACLE_FIELDS, (0.45, 0.1))
+    state = np.zeros((4, len(OBSTACLE_FIELDS)))
+    state[:, -1] = [0.5, 0.2, 0.1, -0.02]
+    np.testing.assert_allclose(shaping_potential(spec, state), [0.0, 0.0, -0.5, -1.1])
+    speed = _spec('speed_limit', SPEED_FIELDS, (0.8, 0.95))
+    state = np.zeros((3, len(SPEED_FIELDS)))
+    state[:, 4] = 1.0
+    state[:, 5] = [0.5, 0.925, 1.0]
+    np.testing.assert_allclose(shaping_potential(speed, state), [0.0, -0.5, -1.0])
+    door = _spec('door', DOOR_FIELDS, (0.5, 0.15))
+    state = np.zeros((2, len(DOOR_FIELDS)))
+    state[:, -3:] = [[0.0, 0.5, 0.1], [1.0, 1.3, 0.1]]  # closed: counts; open for long: not
+    np.testing.assert_allclose(shaping_potential(door, state), [-0.5, 0.0])
+    assert not shaping_potential(_spec('obstacle', OBSTACLE_FIELDS, ()), state[:, :10]).any()
