@@ -130,6 +130,11 @@ class TrainConfig:
     added to an attribute module's training reward (Phi: can_policy.gate.shaping_potential,
     0 far from the attribute, -1 at contact): a dense warning before a violation that leaves
     the optimal policy unchanged. 0: the paper's reward."""
+    violation_penalty: float = 0.0
+    """Training reward added at every step where one of the module's attribute terms is
+    negative (e.g. -0.3). The paper's door term (-0.01 a step) makes pushing on the closed
+    panel nearly free and a small speed excess costs -0.3 * excess: neither pays for the clean
+    success the task asks (reach with the attribute satisfied). 0: the paper's reward."""
     timeout_penalty: float = 0.0
     """Training reward added when an episode hits its time limit (e.g. -1.0: timing out costs
     what reaching earns), and that step is then treated as terminal, not bootstrapped. 0 (the

@@ -71,7 +71,8 @@ class IterationLog(NamedTuple):
     episodes: int
     """Episodes that finished in this iteration."""
     episode_reward: float
-    """Mean training reward (R_0, or R_0 + R_i) of those episodes; NaN if none finished."""
+    """Mean training reward (R_0, or R_0 + R_i, plus TrainConfig.violation_penalty at each
+    violating step) of those episodes, as the curriculum reads it; NaN if none finished."""
     episode_return: float
     """Mean total env reward (all terms) of those episodes."""
     success_rate: float
@@ -141,16 +142,21 @@ def parse_upstream(entries, instances) -> List[Tuple[str, str]]:
 
 
 def training_step_reward(terms: np.ndarray, reward_terms, terminated: np.ndarray,
-                         truncated: np.ndarray, timeout_penalty: float = 0.0):
+                         truncated: np.ndarray, timeout_penalty: float = 0.0,
+                         violation_penalty: float = 0.0):
     """
     Return (reward, terminated, truncated) of one step as the trainer learns from them.
 
-    The reward is the sum of the module's terms (R_0, or R_0 + R_i). With a non-zero
-    ``timeout_penalty`` (TrainConfig.timeout_penalty) an episode that hits its time limit gets
-    that penalty added and ends as terminated (not bootstrapped): the timeout is a failure the
-    return must see, not a cut of an endless task.
+    The reward is the sum of the module's terms (R_0, or R_0 + R_i). ``violation_penalty``
+    (TrainConfig.violation_penalty) is added at every step where one of the attribute terms
+    (``reward_terms[1:]``) is negative. With a non-zero ``timeout_penalty``
+    (TrainConfig.timeout_penalty) an episode that hits its time limit gets that penalty added
+    and ends as terminated (not bootstrapped): the timeout is a failure the return must see,
+    not a cut of an endless task.
     """
     reward = terms[:, list(reward_terms)].sum(1)
+    if violation_penalty and len(reward_terms) > 1:
+        reward = reward + violation_penalty * (terms[:, list(reward_terms[1:])] < 0.0).any(1)
     if not timeout_penalty:
         return reward, terminated.copy(), truncated.copy()
     return (reward + timeout_penalty * truncated, terminated | truncated,
@@ -499,6 +505,7 @@ def train(config: TrainConfig, resume: bool = False,
     is_attr = module.spec.is_attribute
     scratch = config.scratch
     timeout_penalty = float(config.timeout_penalty)
+    violation_penalty = float(config.violation_penalty)
     shaping = float(config.shaping) if is_attr else 0.0
     terminal_iterations = 0
     bar = None
@@ -542,10 +549,13 @@ def train(config: TrainConfig, resume: bool = False,
             else:
                 action = outputs[t]
             result = env.step(action.astype(np.float64))
-            step_reward = result.terms[:, reward_terms].sum(1)
+            # What the curriculum reads: R_0 (+ R_i) and the violation penalty, without the
+            # timeout penalty and the shaping (which sum to 0 over an episode).
+            step_reward = training_step_reward(result.terms, reward_terms, result.terminated,
+                                               result.truncated, 0.0, violation_penalty)[0]
             rewards[t], terminated[t], truncated[t] = training_step_reward(
                 result.terms, reward_terms, result.terminated, result.truncated,
-                timeout_penalty)
+                timeout_penalty, violation_penalty)
             obs = {inst: env.observe(inst) for inst in needed}
             if shaping:
                 # Potential-based shaping; the potential of a terminal state is 0.

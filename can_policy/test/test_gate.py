@@ -107,6 +107,10 @@ def test_timeout_penalty_makes_a_timeout_a_terminal_failure():
     reward, term, trunc = training_step_reward(terms, (0, 1), terminated, truncated, -1.0)
     np.testing.assert_allclose(reward, [0.7, -1.3, 0.0])
     assert term.tolist() == [True, True, False] and not trunc.any()
+    reward, _, _ = training_step_reward(terms, (0, 1), terminated, truncated, -1.0, -0.5)
+    np.testing.assert_allclose(reward, [0.2, -1.8, 0.0])
+    reward, _, _ = training_step_reward(terms, (0,), terminated, truncated, 0.0, -0.5)
+    np.testing.assert_allclose(reward, [1.0, 0.0, 0.0])  # the base has no attribute term
 
 
 def test_shaping_potential_falls_from_the_margin_to_contact():
