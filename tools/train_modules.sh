@@ -59,9 +59,15 @@ models=can_policy/models
 # ~0.45 and a contact step -0.3, so without it the 0.2 modules learned to wait out the episode;
 # every 0.2 obstacle-module failure was a timeout). The curriculum still reads the paper's
 # R_0 + R_i.
+# Door and speed limit add --violation-penalty -0.3 (TrainConfig.violation_penalty): the paper's
+# door term is -0.01 a step and a small speed excess costs -0.3 * excess, so the first 0.3 runs
+# without it reached 85 % / 99 % of their targets but only 28 % / 82 % cleanly (200 episodes,
+# evaluation seed 1): pushing on the closed panel or a 1 % excess was nearly free.
 attribute_args() {
   local common="--reward-threshold 0.5 --action-scale 3 --log-std-init -1.1 --timeout-penalty -1.0"
   case $1 in
+    *_door|*_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
+      "--violation-penalty -0.3" ;;
     *_force) echo "--total-env-steps 3000000 --reward-threshold 0.8 --stop-after-terminal 100" \
       "--timeout-penalty -1.0" ;;
     articulated_*) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" ;;
