@@ -46,6 +46,14 @@ class EvalResult(NamedTuple):
     """Per term: steps (over all episodes) at which the term was negative."""
     violation_episodes: Dict[str, int]
     """Per term: episodes with at least one such step."""
+    inactive_change: Dict[str, float]
+    """Per attribute stage (instance) whose attribute can be inactive: the median over the
+    steps where it is (can_policy.gate.INACTIVE) of the applied change
+    ||a_i - clip(a_{i-1})|| / ||action_high - action_low|| (the sparsity of issue 12)."""
+    active_change: Dict[str, float]
+    """The same median over the steps where the attribute is active."""
+    inactive_steps: Dict[str, int]
+    """Per such stage: how many steps the medians above are taken over (inactive)."""
 
 
 def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
@@ -54,7 +62,11 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
     """Run ``episodes`` episodes of ``cascade`` (a modules.Cascade) and gather statistics."""
     import torch
     generator = torch.Generator().manual_seed(seed)
+    from can_policy.gate import inactive_mask
+    from can_policy.inference import clip_to_limits
     returns, lengths, successes, cleans = [], [], [], []
+    changes: Dict[str, List[np.ndarray]] = {}
+    active_changes: Dict[str, List[np.ndarray]] = {}
     term_sums, viol_steps, viol_eps = None, None, None
     names = None
     done_so_far = 0
@@ -79,6 +91,17 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
         while active.any():
             obs = {inst: env.observe(inst) for inst in cascade.observed_instances}
             out = cascade.act(obs, deterministic=deterministic, generator=generator)
+            span = np.linalg.norm(env.action_high - env.action_low)
+            for (module, instance), prev, stage in zip(cascade.stages[1:], out.stages,
+                                                       out.stages[1:]):
+                spec = module.spec
+                if not spec.is_attribute or spec.kind == 'force':
+                    continue
+                change = np.linalg.norm(
+                    stage.action - clip_to_limits(spec, prev.action), axis=-1) / span
+                idle = inactive_mask(spec.kind, spec.state_fields, obs[instance])
+                changes.setdefault(instance, []).append(change[active & idle])
+                active_changes.setdefault(instance, []).append(change[active & ~idle])
             result = env.step(out.action)
             neg = result.terms < 0.0
             ep_return[active] += result.reward[active]
@@ -108,7 +131,15 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
         mean_length=float(np.mean(lengths)),
         term_returns={k: float(v / episodes) for k, v in zip(names, term_sums)},
         violation_steps={k: int(v) for k, v in zip(names, viol_steps)},
-        violation_episodes={k: int(v) for k, v in zip(names, viol_eps)})
+        violation_episodes={k: int(v) for k, v in zip(names, viol_eps)},
+        inactive_change={k: _median(v) for k, v in changes.items()},
+        active_change={k: _median(v) for k, v in active_changes.items()},
+        inactive_steps={k: int(sum(len(x) for x in v)) for k, v in changes.items()})
+
+
+def _median(chunks) -> float:
+    values = np.concatenate(chunks) if chunks else np.zeros(0)
+    return float(np.median(values)) if values.size else float('nan')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -154,6 +185,10 @@ def main(argv: Optional[List[str]] = None) -> int:
         print(f'  {name}: return {result.term_returns[name]:.3f}, negative on '
               f'{result.violation_steps[name]} steps in {result.violation_episodes[name]} '
               'episodes')
+    for name, value in result.inactive_change.items():
+        print(f'  {name} sparsity: applied change / action range, median {value:.3f} on '
+              f'{result.inactive_steps[name]} inactive steps ({result.active_change[name]:.3f} '
+              'active)')
     if args.json:
         with open(args.json, 'w') as stream:
             json.dump(result._asdict(), stream, indent=1)

@@ -121,6 +121,31 @@ def shaping_potential(spec: ModuleSpec, state: np.ndarray) -> np.ndarray:
     return -np.maximum(closeness, 0.0).astype(state.dtype, copy=False)
 
 
+INACTIVE = {'obstacle_clearance': 0.3, 'door_time_to_change': 1.0, 'speed_fraction': 0.8}
+"""Where an attribute does not matter, for the sparsity measure (issue 12): obstacle
+clearance above 0.3 m, the door open and not closing within 1 s, speed more than 20 % under
+the limit."""
+
+
+def inactive_mask(kind: str, fields: Sequence[str], state: np.ndarray) -> np.ndarray:
+    """
+    Return (...,) bool: where an attribute of ``kind`` does not matter (``INACTIVE``).
+
+    Read from S_i columns ``fields``; all False for a kind that always matters (force).
+    """
+    state = np.asarray(state)
+    if kind == 'obstacle':
+        return _column(fields, state, 'obstacle_clearance') > INACTIVE['obstacle_clearance']
+    if kind == 'door':
+        return ((_column(fields, state, 'door_open') > 0.5)
+                & (_column(fields, state, 'door_time_to_change')
+                   > INACTIVE['door_time_to_change']))
+    if kind == 'speed_limit':
+        return (_column(fields, state, 'v_max')
+                < INACTIVE['speed_fraction'] * _column(fields, state, 'limit'))
+    return np.zeros(state.shape[:-1], bool)
+
+
 def default_gate(kind: str, fields: Sequence[str]) -> Tuple[float, ...]:
     """
     Return the (off, on) a new module of ``kind`` reading ``fields`` is built with.
