@@ -125,6 +125,10 @@ class TrainConfig:
     """Gate the compensation by g_i(s_i) (:mod:`can_policy.gate`, the kind's default (off,
     on), stored in the module's spec): a_i = clip(a_{i-1}) + w_i g_i a^c_i. --no-gate gives
     the 0.2 behaviour (g_i = 1). Force modules have no gate."""
+    gate_range: Tuple[float, ...] = ()
+    """(off, on) of the gate instead of the kind's default (can_policy.gate.DEFAULT_GATES);
+    an obstacle gate may add a horizon: (off, on, horizon s) gates on the least clearance
+    predicted over the next horizon at constant velocities (point mass)."""
     shaping: float = 0.0
     """Coefficient kappa of the potential-based shaping term kappa (gamma Phi(s') - Phi(s))
     added to an attribute module's training reward (Phi: can_policy.gate.shaping_potential,

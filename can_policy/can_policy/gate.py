@@ -60,6 +60,25 @@ def _column(fields: Sequence[str], state: np.ndarray, name: str) -> np.ndarray:
     return state[..., list(fields).index(name)]
 
 
+def predicted_clearance(fields: Sequence[str], state: np.ndarray, horizon: float) -> np.ndarray:
+    """
+    Return the least clearance over the next ``horizon`` s at constant velocities (...,).
+
+    p = obstacle centre - robot, w = obstacle velocity - robot velocity; the gap is
+    min over s in [0, horizon] of |p + w s| minus the contact distance (|p| - clearance).
+    """
+    p = np.stack([_column(fields, state, 'obstacle_dx'), _column(fields, state, 'obstacle_dy')],
+                 axis=-1)
+    w = np.stack([_column(fields, state, 'obstacle_vx') - _column(fields, state, 'root_x_vel'),
+                  _column(fields, state, 'obstacle_vy') - _column(fields, state, 'root_y_vel')],
+                 axis=-1)
+    ww = (w * w).sum(-1)
+    s = np.clip(-(p * w).sum(-1) / np.where(ww > 0.0, ww, 1.0), 0.0, horizon)
+    closest = np.linalg.norm(p + w * s[..., None], axis=-1)
+    contact = np.linalg.norm(p, axis=-1) - _column(fields, state, 'obstacle_clearance')
+    return closest - contact
+
+
 def gate_values(spec: ModuleSpec, state: np.ndarray) -> np.ndarray:
     """
     Return g_i (...,) for raw S_i ``state`` (..., len(spec.state_fields)).
@@ -69,10 +88,13 @@ def gate_values(spec: ModuleSpec, state: np.ndarray) -> np.ndarray:
     state = np.asarray(state)
     if not spec.gate:
         return np.ones(state.shape[:-1], dtype=state.dtype)
-    off, on = spec.gate
+    off, on = spec.gate[:2]
     fields = spec.state_fields
     if spec.kind == 'obstacle':
-        g = _ramp(_column(fields, state, 'obstacle_clearance'), off, on)
+        clearance = _column(fields, state, 'obstacle_clearance')
+        if len(spec.gate) == 3:
+            clearance = np.minimum(clearance, predicted_clearance(fields, state, spec.gate[2]))
+        g = _ramp(clearance, off, on)
     elif spec.kind == 'door':
         clearance = _column(fields, state, 'door_clearance')
         closing = ((_column(fields, state, 'door_open') < 0.5)
@@ -146,12 +168,15 @@ def inactive_mask(kind: str, fields: Sequence[str], state: np.ndarray) -> np.nda
     return np.zeros(state.shape[:-1], bool)
 
 
-def default_gate(kind: str, fields: Sequence[str]) -> Tuple[float, ...]:
+def default_gate(kind: str, fields: Sequence[str],
+                 override: Sequence[float] = ()) -> Tuple[float, ...]:
     """
-    Return the (off, on) a new module of ``kind`` reading ``fields`` is built with.
+    Return the gate a new module of ``kind`` reading ``fields`` is built with.
 
-    () for an ungated kind (force), or when ``fields`` lack the gate's columns (a custom env).
+    ``override`` (TrainConfig.gate_range) replaces the kind's default (off, on). () for an
+    ungated kind (force), or when ``fields`` lack the gate's columns (a custom env).
     """
-    if kind not in DEFAULT_GATES or missing_gate_columns(kind, fields):
+    gate = tuple(float(v) for v in override) or tuple(DEFAULT_GATES.get(kind, ()))
+    if kind not in DEFAULT_GATES or missing_gate_columns(kind, fields, len(gate) == 3):
         return ()
-    return tuple(DEFAULT_GATES[kind])
+    return gate

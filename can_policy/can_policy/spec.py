@@ -44,9 +44,15 @@ GATE_COLUMNS = {
 """The S_i columns the compensation gate of each gated kind reads (:mod:`can_policy.gate`)."""
 
 
-def missing_gate_columns(kind: str, fields) -> Tuple[str, ...]:
-    """Return the columns a gate of ``kind`` reads that ``fields`` lacks."""
-    return tuple(c for c in GATE_COLUMNS.get(kind, ()) if c not in fields)
+LOOKAHEAD_COLUMNS = ('obstacle_dx', 'obstacle_dy', 'obstacle_vx', 'obstacle_vy', 'root_x_vel',
+                     'root_y_vel')
+"""What an obstacle gate with a horizon also reads (the point mass's S_i has them)."""
+
+
+def missing_gate_columns(kind: str, fields, lookahead: bool = False) -> Tuple[str, ...]:
+    """Return the columns a gate of ``kind`` (lookahead: with a horizon) needs, not in fields."""
+    need = GATE_COLUMNS.get(kind, ()) + (LOOKAHEAD_COLUMNS if lookahead else ())
+    return tuple(c for c in need if c not in fields)
 
 
 def instance_kind(instance: str) -> str:
@@ -87,8 +93,9 @@ class ModuleSpec:
     action_high: Tuple[float, ...] = ()
     """Upper actuator limits of the robot (see ``action_low``)."""
     gate: Tuple[float, ...] = ()
-    """(off, on) of the compensation gate g_i(s_i) (:mod:`can_policy.gate`): the cascade
-    adds w_i g_i a^c_i; empty: g_i = 1 (modules trained before 0.3, force modules)."""
+    """(off, on) of the compensation gate g_i(s_i) (:mod:`can_policy.gate`), or (off, on,
+    horizon) for an obstacle gate that also looks ``horizon`` s ahead: the cascade adds
+    w_i g_i a^c_i; empty: g_i = 1 (modules trained before 0.3, force modules)."""
 
     def __post_init__(self):
         """Validate role/kind consistency and the limits."""
@@ -108,14 +115,17 @@ class ModuleSpec:
         if any(lo > hi for lo, hi in zip(self.action_low, self.action_high)):
             raise ValueError(f'action_low {self.action_low} exceeds action_high '
                              f'{self.action_high}')
-        if self.gate and (not self.is_attribute or len(self.gate) != 2
-                          or self.gate[0] == self.gate[1]):
-            raise ValueError(f'gate must be (off, on) with off != on on an attribute module, '
-                             f'got {self.gate}')
+        if self.gate and (not self.is_attribute or len(self.gate) not in (2, 3)
+                          or self.gate[0] == self.gate[1]
+                          or (len(self.gate) == 3 and (self.kind != 'obstacle'
+                                                       or not self.gate[2] > 0.0))):
+            raise ValueError(f'gate must be (off, on) with off != on on an attribute module '
+                             f'(or (off, on, horizon > 0) on an obstacle module), got '
+                             f'{self.gate}')
         if self.gate:
             if self.kind not in GATE_COLUMNS:
                 raise ValueError(f'a {self.kind} module has no gate, got gate {self.gate}')
-            missing = missing_gate_columns(self.kind, self.state_fields)
+            missing = missing_gate_columns(self.kind, self.state_fields, len(self.gate) == 3)
             if missing:
                 raise ValueError(f'the {self.kind} gate reads S_i columns {missing}, which the '
                                  'module does not have')

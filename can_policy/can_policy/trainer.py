@@ -231,7 +231,8 @@ def _build(config: TrainConfig, env) -> _Setup:
         if config.clip_upstream:
             limits = {'action_low': tuple(float(v) for v in env.action_low),
                       'action_high': tuple(float(v) for v in env.action_high)}
-        gate = default_gate(kind, common['state_fields']) if config.gate else ()
+        gate = (default_gate(kind, common['state_fields'], config.gate_range) if config.gate
+                else ())
         module = AttributeModule(kind=kind, **common, **limits, gate=gate)
     # The critic sees the whole state (every instance's S_i): it only serves training.
     critic = ValueNetwork(ckpt.whole_state_fields(env), config.hidden_sizes, config.obs_clip)

@@ -129,3 +129,23 @@ def test_shaping_potential_falls_from_the_margin_to_contact():
     state[:, -3:] = [[0.0, 0.5, 0.1], [1.0, 1.3, 0.1]]  # closed: counts; open for long: not
     np.testing.assert_allclose(shaping_potential(door, state), [-0.5, 0.0])
     assert not shaping_potential(_spec('obstacle', OBSTACLE_FIELDS, ()), state[:, :10]).any()
+
+
+def test_obstacle_gate_with_a_horizon_opens_for_an_approaching_obstacle():
+    spec = _spec('obstacle', OBSTACLE_FIELDS, (0.45, 0.1, 0.5))
+    state = np.zeros((3, len(OBSTACLE_FIELDS)))
+    fields = list(OBSTACLE_FIELDS)
+    # Obstacle 1 m ahead on x (contact distance 0.15 m, clearance 0.85 m), closing at 2 m/s:
+    # in 0.5 s it is 0 m away (clearance -0.15): the gate is fully on. Still: off. Receding:
+    # off.
+    for row, vx in zip(state, (-2.0, 0.0, 2.0)):
+        row[fields.index('obstacle_dx')] = 1.0
+        row[fields.index('obstacle_clearance')] = 0.85
+        row[fields.index('obstacle_vx')] = vx
+    np.testing.assert_allclose(gate_values(spec, state), [1.0, 0.0, 0.0])
+    # The robot's own velocity counts: a robot running at a still obstacle at 1.4 m/s.
+    state[1, fields.index('root_x_vel')] = 1.4
+    np.testing.assert_allclose(gate_values(spec, state)[1], 0.0 if 0.85 - 0.7 > 0.45 else
+                               np.clip((0.45 - 0.15) / 0.35, 0, 1))
+    with pytest.raises(ValueError, match='horizon'):
+        _spec('speed_limit', SPEED_FIELDS, (0.8, 0.95, 0.5))
