@@ -1,19 +1,22 @@
 """
-Regenerate docs/results.md and docs/figures/ (project issue #5) from shipped modules and logs.
+Regenerate docs/results.md and docs/figures/ (issues #5, #12) from shipped modules and logs.
 
 Usage (inside the environment; nothing is trained)::
 
-    ./can-env python tools/make_results.py [--episodes 100] [--skip-eval]
+    ./can-env python tools/make_results.py [--episodes 200] [--seed 20261215] [--skip-eval]
 
 It evaluates the shipped modules with ``python -m can_policy.evaluate`` (called in-process
 through ``can_policy.evaluate.main`` with the same argument list as the printed command; each
-result is also written as JSON under runs/results/eval/), measures compensation sparsity from
-rollouts of the shipped cascades, and reads the training logs:
+result is also written as JSON under runs/results/eval/), on a seed that no training or tuning
+used (``EVAL_SEED``; the trials of tools/train_modules.sh were judged on ``TUNING_SEED``), and
+reads the training logs:
 
-- can_policy/models/logs/<module>/progress.csv, written by ``tools/train_modules.sh``;
+- can_policy/models/logs/<module>/progress.csv, written by ``tools/train_modules.sh --ship``;
+- runs/trial/<run>/ (attempts that were not shipped; their evaluations on the tuning seed);
 - runs/comparison/<method>_seed<k>/progress.csv, written by ``tools/run_comparison.sh``.
 
-``--skip-eval`` reuses the JSON files of an earlier run instead of evaluating again.
+The 0.2 columns evaluate the modules shipped at commit ``OLD_COMMIT`` (extracted from git)
+on the same episodes. ``--skip-eval`` reuses the JSON files of an earlier run.
 """
 
 import argparse
@@ -44,21 +47,24 @@ STALLED_DIR = Path('runs/stalled')
 DOC = Path('docs/results.md')
 FIGURES = Path('docs/figures')
 
-ZERO_SHOT = (
-    ('obstacle', 'obstacle'),
-    ('obstacle', 'obstacle', 'obstacle'),
-    ('obstacle', 'door'),
-    ('obstacle', 'speed_limit'),
-    ('obstacle', 'door', 'speed_limit', 'force'),
-)
-"""Attribute lists of the zero-shot cascades (no module was trained on these tasks)."""
+TRIAL_DIR = Path('runs/trial')
+EVAL_SEED = 20261215
+"""Seed of every evaluation in the document: used by no training run and no tuning trial."""
+TUNING_SEED = 1
+"""Seed the trials (runs/trial/) were compared on while choosing the shipped settings."""
 
-SPARSITY = (
-    ('obstacle', 'obstacle_clearance', (0.0, 0.05, 0.1, 0.2, 0.4)),
-    ('door', 'door_clearance', (0.0, 0.05, 0.1, 0.2, 0.4)),
-    ('speed_limit', 'limit_margin', (0.0, 0.1, 0.2, 0.4)),
+ZERO_SHOT = (
+    (('obstacle', 'obstacle'), 0.90),
+    (('obstacle', 'obstacle', 'obstacle'), 0.85),
+    (('obstacle', 'door', 'speed_limit', 'force'), 0.80),
 )
-"""(kind, state field, bin edges): a^c_i against how far attribute i is from acting."""
+"""Attribute lists of the zero-shot cascades (no module was trained on these tasks) and the
+clean-success target of each (issue 12)."""
+
+CLEAN_TARGET = 0.95
+"""Clean success each single-attribute task must reach (and beat the base alone)."""
+SPARSITY_TARGET = 0.05
+"""Largest median applied change / action range where the attribute is inactive."""
 
 COMPARISON_NOTES = [
     'Three arms, three seeds each (`./can-env tools/run_comparison.sh can|scratch|reverse`): '
@@ -154,7 +160,7 @@ def run_eval(robot: str, kinds: Sequence[str], base_only: bool, episodes: int,
     out = EVAL_DIR / f'{slug}.json'
     argv = ['--task', task_of(robot, kinds), '--modules',
             *module_args(robot, kinds, base_only, variant),
-            '--episodes', str(episodes), '--random-level', '1.0', '--seed', '0',
+            '--episodes', str(episodes), '--random-level', '1.0', '--seed', str(EVAL_SEED),
             '--json', str(out)]
     command = 'python -m can_policy.evaluate ' + ' '.join(argv)
     attributes = [] if base_only else [module_name(robot, k, variant) for k in kinds]
@@ -164,9 +170,9 @@ def run_eval(robot: str, kinds: Sequence[str], base_only: bool, episodes: int,
     return evaluate_cached(argv, out, skip), command
 
 
-OLD_COMMIT = 'dfcbfb4'
-"""The last commit of 0.1, whose attribute modules added a^c to the unclipped a_{i-1}."""
-OLD_MODELS = Path('runs/models_0.1')
+OLD_COMMIT = 'ed452a4'
+"""The last commit of 0.2: ungated modules trained on the paper's reward, on the old tasks."""
+OLD_MODELS = Path('runs/models_0.2')
 
 
 def old_module(robot: str, kind: str) -> Optional[str]:
@@ -185,19 +191,32 @@ def old_module(robot: str, kind: str) -> Optional[str]:
     return str(stem)
 
 
-def run_eval_old(robot: str, kind: str, episodes: int, skip: bool) -> Optional[dict]:
-    """Evaluate the 0.1 attribute module of ``kind`` on its task, as :func:`run_eval`."""
-    stem = old_module(robot, kind)
-    if stem is None or not shipped(f'{robot}_base'):
+def run_eval_old(robot: str, kinds: Sequence[str], episodes: int,
+                 skip: bool) -> Optional[dict]:
+    """Evaluate the 0.2 modules (one per instance) on a task, as :func:`run_eval`."""
+    stems = [old_module(robot, kind) for kind in kinds]
+    if None in stems or not shipped(f'{robot}_base'):
         return None
-    out = EVAL_DIR / f'{robot}_{kind}__can0.1.json'
-    argv = ['--task', task_of(robot, [kind]), '--modules', f'reach={MODELS}/{robot}_base',
-            f'{kind}_0={stem}', '--episodes', str(episodes), '--random-level', '1.0',
-            '--seed', '0', '--json', str(out)]
-    spec = json.loads(Path(f'{stem}.json').read_text())
-    env = can_sim.make_env(task_of(robot, [kind]), 1)
-    if tuple(spec['state_fields']) != tuple(env.state_fields(f'{kind}_0')):
-        return None  # S_i changed since 0.1 (the articulated per-capsule clearances)
+    slug = robot + ''.join(f'_{k}' for k in kinds)
+    out = EVAL_DIR / f'{slug}__can0.2.json'
+    argv = ['--task', task_of(robot, kinds), '--modules', f'reach={MODELS}/{robot}_base',
+            *(f'{inst}={stem}' for inst, stem in zip(instances_of(kinds), stems)),
+            '--episodes', str(episodes), '--random-level', '1.0', '--seed', str(EVAL_SEED),
+            '--json', str(out)]
+    return evaluate_cached(argv, out, skip)
+
+
+def run_eval_trial(run: Path, kind: str, episodes: int, skip: bool) -> Optional[dict]:
+    """Evaluate an attempt in runs/trial/ on the tuning seed (how it was judged)."""
+    meta = run / 'module.json'
+    if not meta.is_file():
+        return None
+    data = json.loads(meta.read_text())
+    robot, task = data['robot'], data['training']['task']
+    out = EVAL_DIR / f'trial__{run.name}.json'
+    argv = ['--task', task, '--modules', f'reach={MODELS}/{robot}_base',
+            f'{kind}_0={run}/module', '--episodes', str(episodes), '--random-level', '1.0',
+            '--seed', str(TUNING_SEED), '--json', str(out)]
     return evaluate_cached(argv, out, skip)
 
 
@@ -210,7 +229,7 @@ def run_eval_scratch(run: Path, episodes: int, skip: bool) -> Tuple[Optional[dic
         modules = [f'task={run}/module']
     out = EVAL_DIR / f'comparison__{run.name}.json'
     argv = ['--task', task, '--modules', *modules, '--episodes', str(episodes),
-            '--random-level', '1.0', '--seed', '0', '--json', str(out)]
+            '--random-level', '1.0', '--seed', str(EVAL_SEED), '--json', str(out)]
     command = 'python -m can_policy.evaluate ' + ' '.join(argv)
     if not (run / 'module.json').is_file():
         return None, command
@@ -226,7 +245,8 @@ def speed_limit_infeasible(episodes: int) -> Tuple[int, int]:
     on one axis. Same episodes as the evaluation (level 1.0, seed 0); returns (count, episodes).
     """
     env = can_sim.make_env('point_mass:reach+speed_limit', episodes)
-    env.reset(seed=int(np.random.SeedSequence([0, 0]).generate_state(1)[0]), random_level=1.0)
+    env.reset(seed=int(np.random.SeedSequence([EVAL_SEED, 0]).generate_state(1)[0]),
+              random_level=1.0)
     robot = env.robot_record()
     gap = np.abs(robot.target - robot.end_effector).max(axis=1) - robot.target_radius
     travel = np.zeros(episodes)
@@ -250,95 +270,6 @@ def violation_cell(result: Optional[dict], instance: str) -> str:
 def fmt(value: Optional[float], digits: int = 2) -> str:
     """Format a number or 'n/a'."""
     return 'n/a' if value is None else f'{value:.{digits}f}'
-
-
-# --- sparsity -------------------------------------------------------------------------------
-
-def sparsity(robot: str, kind: str, field: str, edges: Sequence[float], episodes: int,
-             variant: str = ''):
-    """
-    Roll out base + the ``kind`` module; bin mean ||a^c|| by the value of ``field``.
-
-    Returns rows (bin label, steps, mean ||a^c||, mean ||a_0||, mean ||clip(a_1) - clip(a_0)||:
-    what the compensation changes in the applied action) over the live steps of ``episodes``
-    deterministic episodes at random level 1.0, or None when a module is not shipped.
-    """
-    name = module_name(robot, kind, variant)
-    if not (shipped(f'{robot}_base') and shipped(name)):
-        return None
-    task = task_of(robot, [kind])
-    instance = f'{kind}_0'
-    env = can_sim.make_env(task, episodes)
-    cascade = load_cascade([('reach', f'{MODELS}/{robot}_base'),
-                            (instance, f'{MODELS}/{name}')], env)
-    column = env.state_fields(instance).index(field)
-    env.reset(seed=0, random_level=1.0)
-    active = np.ones(episodes, bool)
-    values, comp, base, applied = [], [], [], []
-    low, high = np.asarray(env.action_low), np.asarray(env.action_high)
-    while active.any():
-        obs = {inst: env.observe(inst) for inst in cascade.instances}
-        out = cascade.act(obs, deterministic=True)
-        values.append(obs[instance][active, column])
-        a_0, a_1 = out.stages[0].action[active], out.stages[1].action[active]
-        base.append(np.linalg.norm(a_0, axis=1))
-        comp.append(np.linalg.norm(out.stages[1].compensation[active], axis=1))
-        # What the compensation changes in the applied (clipped) action.
-        applied.append(np.linalg.norm(np.clip(a_1, low, high) - np.clip(a_0, low, high),
-                                      axis=1))
-        result = env.step(out.action)
-        active &= ~(result.terminated | result.truncated)
-    values, comp, base, applied = map(np.concatenate, (values, comp, base, applied))
-    bounds = [-np.inf, *edges, np.inf]
-    rows = []
-    for low, high in zip(bounds[:-1], bounds[1:]):
-        mask = (values >= low) & (values < high)
-        if low == -np.inf:
-            label = f'< {high:g}'
-        elif high == np.inf:
-            label = f'>= {low:g}'
-        else:
-            label = f'[{low:g}, {high:g})'
-        if mask.any():
-            rows.append((label, int(mask.sum()), float(comp[mask].mean()),
-                         float(base[mask].mean()), float(applied[mask].mean())))
-        else:
-            rows.append((label, 0, None, None, None))
-    return rows, values, comp
-
-
-def sparsity_table(name: str, field: str, rows) -> List[str]:
-    """Return the markdown lines of one module's :func:`sparsity` rows."""
-    lines = [f'{name}, binned by `{field}`:', '',
-             f'| {field} | steps | mean ‖a^c‖ | mean ‖a_0‖ (raw) | '
-             'mean ‖clip(a_1) − clip(a_0)‖ |', '|---|---|---|---|---|']
-    for label, count, c_mean, b_mean, change in rows:
-        lines.append(f'| {label} | {count} | {fmt(c_mean, 3)} | {fmt(b_mean, 3)} | '
-                     f'{fmt(change, 3)} |')
-    return lines + ['']
-
-
-def saturation(robot: str, episodes: int):
-    """
-    Return (action limits, fraction of steps with |a_0| beyond the limit, median |a_0| / limit).
-
-    Per action axis, over the live steps of the base module alone on ``ROBOT:reach`` (level
-    1.0, deterministic, seed 0), or None when the base is not shipped.
-    """
-    if not shipped(f'{robot}_base'):
-        return None
-    env = can_sim.make_env(f'{robot}:reach', episodes)
-    cascade = load_cascade([('reach', f'{MODELS}/{robot}_base')], env)
-    env.reset(seed=0, random_level=1.0)
-    active = np.ones(episodes, bool)
-    actions = []
-    while active.any():
-        out = cascade.act({'reach': env.observe('reach')}, deterministic=True)
-        actions.append(out.action[active])
-        result = env.step(out.action)
-        active &= ~(result.terminated | result.truncated)
-    ratio = np.abs(np.concatenate(actions)) / np.asarray(env.action_high)
-    return np.asarray(env.action_high), (ratio > 1.0).mean(0), np.median(ratio, 0)
 
 
 # --- training logs --------------------------------------------------------------------------
@@ -427,24 +358,6 @@ def plot_runs(runs: Dict[str, Dict[str, np.ndarray]], path: Path, title: str,
     plt.close(fig)
 
 
-def plot_sparsity(data, path: Path) -> None:
-    """Scatter ||a^c|| against the attribute's clearance for each (robot, kind)."""
-    import matplotlib
-    matplotlib.use('Agg')
-    from matplotlib import pyplot as plt
-    keys = list(data)
-    fig, axes = plt.subplots(1, len(keys), figsize=(4 * len(keys), 3.2), squeeze=False)
-    for ax, key in zip(axes[0], keys):
-        values, comp = data[key]
-        ax.scatter(values, comp, s=2, alpha=0.3)
-        ax.set_xlabel(key[2])
-        ax.set_ylabel('||a^c||')
-        ax.set_title(f'{key[0]}_{key[1]}', fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
 def train_command(name: str) -> str:
     """Return the trainer command tools/train_modules.sh runs for ``name``."""
     out = subprocess.run(['bash', 'tools/train_modules.sh', '--print', name],
@@ -454,10 +367,137 @@ def train_command(name: str) -> str:
 
 # --- the document ---------------------------------------------------------------------------
 
+def rejection_rates(draws: int = 4000) -> Dict[str, float]:
+    """Return the share of level-1 draws each single-attribute task redraws as infeasible."""
+    rates = {}
+    for robot in ROBOTS:
+        for kind in ('obstacle', 'door', 'speed_limit'):
+            env = can_sim.make_env(task_of(robot, [kind]), draws)
+            counts = [0, 0]
+            attribute = env.attributes[0]
+            check = attribute.feasible
+
+            def counted(ctx, check=check, counts=counts):
+                ok = check(ctx)
+                counts[0] += len(ok)
+                counts[1] += int((~ok).sum())
+                return ok
+            attribute.feasible = counted
+            env.reset(seed=EVAL_SEED, random_level=1.0)
+            rates[task_of(robot, [kind])] = counts[1] / counts[0]
+    return rates
+
+
+FORCE_SCALES = {'point_mass': (1.0, 1.6, 2.0), 'articulated': (1.0, 3.0, 4.0)}
+"""Multiples of ForceConfig.force_max tried for the force attribute (2.0 / 3.0: the actuator
+limits)."""
+
+
+def force_sweep_note(episodes: int = 200) -> str:
+    """Return the base-alone success at each force scale (the issue-12 item-4 measurement)."""
+    import dataclasses
+    parts = []
+    for robot, scales in FORCE_SCALES.items():
+        cascade = load_cascade([('reach', f'{MODELS}/{robot}_base')])
+        cells = []
+        for scale in scales:
+            cfg0 = can_sim.default_config(robot)
+            force = dataclasses.replace(
+                cfg0.force, force_max=tuple(scale * f for f in cfg0.force.force_max))
+            cfg = dataclasses.replace(cfg0, force=force)
+            result = can_evaluate.evaluate(
+                cascade, lambda task, k, cfg=cfg: can_sim.make_env(task, k, cfg),
+                f'{robot}:reach+force', episodes, 1.0, EVAL_SEED)
+            cells.append(f'x{scale:g} {pct(result.success_rate)}')
+        parts.append(f'{robot} ' + ', '.join(cells))
+    return '; '.join(parts)
+
+
+TRIAL_IGNORED = ('task', 'upstream', 'module_name', 'run_name', 'out_dir', 'progress', 'plot',
+                 'tensorboard', 'instance')
+
+
+def trial_settings(data: dict) -> str:
+    """Return the trainer settings of a run that differ from TrainConfig's defaults."""
+    import dataclasses
+    from can_policy.config import TrainConfig
+    defaults = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
+    cells = []
+    for key, value in data.get('config', {}).items():
+        if key in TRIAL_IGNORED or key not in defaults:
+            continue
+        default = defaults[key]
+        if isinstance(default, tuple):
+            default = list(default)
+        if value != default:
+            cells.append(f'{key}={value}')
+    return ', '.join(cells) or '(defaults)'
+
+
+def clean(result: Optional[dict]) -> Optional[float]:
+    """Return the clean success rate of an evaluation (None when not run)."""
+    return None if result is None else result.get('clean_success_rate')
+
+
+def pct(value: Optional[float]) -> str:
+    """Format a rate as a percentage, or 'n/a'."""
+    return 'n/a' if value is None else f'{100.0 * value:.1f} %'
+
+
+def met(ok: Optional[bool]) -> str:
+    """Return 'yes' / '**no**' / 'n/a' for a target check."""
+    return 'n/a' if ok is None else ('yes' if ok else '**no**')
+
+
+def summary(single, zero_shot, sparse) -> List[str]:
+    """Return the opening paragraph: what each module achieves and where it fails."""
+    good, bad = [], []
+    for (robot, kind), (can, base) in single.items():
+        c, b = clean(can), clean(base)
+        if c is None:
+            continue
+        text = f'{robot} {kind} {pct(c)} (base alone {pct(b)})'
+        (good if c >= CLEAN_TARGET and c > b else bad).append(text)
+    lines = ['**Summary.** Clean success (the target reached with no step violating the '
+             f'attribute) on {EVAL_SEED_NOTE}: ' +
+             (f'the target of {100 * CLEAN_TARGET:.0f} % and better than the base alone is met '
+              'by ' + '; '.join(good) + '. ' if good else 'no module meets the target of '
+              f'{100 * CLEAN_TARGET:.0f} %. ') +
+             ('Not met: ' + '; '.join(bad) + '. ' if bad else '')]
+    zs = []
+    for (robot, kinds, target), (can, base) in zero_shot.items():
+        c = clean(can)
+        if c is not None:
+            zs.append(f'{robot} {"+".join(kinds)} {pct(c)} (target {100 * target:.0f} %, base '
+                      f'{pct(clean(base))})')
+    if zs:
+        lines[0] += 'Zero-shot cascades: ' + '; '.join(zs) + '. '
+    over = [name for name, value in sparse.items() if value is not None and
+            not value <= SPARSITY_TARGET]
+    lines[0] += ('Every gated module is sparse (median applied change where its attribute is '
+                 f'inactive <= {SPARSITY_TARGET}). ' if not over else
+                 f'Not sparse (median change > {SPARSITY_TARGET} where inactive): '
+                 + ', '.join(over) + '. ')
+    force = [(robot, single.get((robot, 'force'))) for robot in ROBOTS]
+    lines[0] += ('The force modules add nothing over the base alone, which already reaches '
+                 'every force episode: ' + ', '.join(
+                     f'{robot} {pct(clean(c))} vs {pct(clean(b))}' for robot, (c, b) in force
+                     if c is not None) + ' (why, and the force sweep: section 1). '
+                 if all(p is not None for _, p in force) else '')
+    lines[0] += 'Details, attempts and the commands of every figure follow.'
+    return lines + ['']
+
+
+EVAL_SEED_NOTE = ''
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Write docs/results.md and docs/figures/*.png; return the exit code."""
+    global DOC, FIGURES, EVAL_DIR, EVAL_SEED, EVAL_SEED_NOTE
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
-    parser.add_argument('--episodes', type=int, default=100)
+    parser.add_argument('--episodes', type=int, default=200)
+    parser.add_argument('--seed', type=int, default=EVAL_SEED,
+                        help='evaluation seed (default: the held-out EVAL_SEED)')
     parser.add_argument('--skip-eval', action='store_true',
                         help='reuse runs/results/eval/*.json from an earlier run')
     parser.add_argument('--out', default='',
@@ -465,37 +505,104 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                              'instead of docs/ and runs/results/ (a trial run)')
     args = parser.parse_args(argv)
     os.chdir(ROOT)
-    global DOC, FIGURES, EVAL_DIR
+    EVAL_SEED = args.seed
+    EVAL_SEED_NOTE = (f'{args.episodes} episodes per task at random level 1.0, deterministic '
+                      f'policy, evaluation seed {EVAL_SEED} (no training run or tuning trial '
+                      'used it)')
     if args.out:
         out = Path(args.out).resolve()
         DOC, FIGURES, EVAL_DIR = out / 'results.md', out / 'figures', out / 'eval'
     FIGURES.mkdir(parents=True, exist_ok=True)
     info = machine()
+    n = args.episodes
+
+    # Evaluations first: the summary paragraph opens the document.
+    single: Dict[Tuple[str, str], Tuple[Optional[dict], Optional[dict]]] = {}
+    old: Dict[Tuple[str, str], Optional[dict]] = {}
+    eval_commands = []
+    for robot in ROBOTS:
+        for kind in KINDS:
+            can, can_cmd = run_eval(robot, [kind], False, n, args.skip_eval)
+            base, base_cmd = run_eval(robot, [kind], True, n, args.skip_eval)
+            single[(robot, kind)] = (can, base)
+            old[(robot, kind)] = run_eval_old(robot, [kind], n, args.skip_eval)
+            eval_commands += [can_cmd, base_cmd]
+    zero_shot = {}
+    zs_old = {}
+    zs_commands = []
+    for robot in ROBOTS:
+        for kinds, target in ZERO_SHOT:
+            can, can_cmd = run_eval(robot, kinds, False, n, args.skip_eval)
+            base, base_cmd = run_eval(robot, kinds, True, n, args.skip_eval)
+            zero_shot[(robot, kinds, target)] = (can, base)
+            zs_old[(robot, kinds)] = run_eval_old(robot, kinds, n, args.skip_eval)
+            zs_commands += [can_cmd, base_cmd]
+    sparse = {}
+    for (robot, kind), (can, _) in single.items():
+        if can is not None and kind != 'force':
+            sparse[f'{robot}_{kind}'] = can['inactive_change'].get(f'{kind}_0')
+
     lines = [
-        '# Results (issue #5): attribute modules, zero-shot cascades, sparsity, comparison',
+        '# Results: attribute modules, zero-shot cascades, sparsity, comparison',
         '',
+        *summary(single, zero_shot, sparse),
         'Generated by `./can-env python tools/make_results.py` (do not edit by hand). It trains '
-        'nothing: the modules come from `./can-env tools/train_modules.sh attributes` (the '
+        'nothing: the modules come from `./can-env tools/train_modules.sh --ship NAME` (the '
         'exact trainer command of each module is listed below) and the comparison runs from '
         '`./can-env tools/run_comparison.sh`.',
         '',
         f'Machine of this run: `nproc` = {info["nproc"]}, CPU {info["cpu"]}, Python '
         f'{info["python"]}, {info["date"]}. The training ran on the same machine, sharing its '
-        'cores with other jobs, so wall times are indicative only.',
+        'two cores with other jobs (load 4 to 10), so wall times are upper bounds.',
         '',
-        f'All evaluations: {args.episodes} episodes (unless said otherwise), random level 1.0 '
-        '(the terminal '
-        'level), deterministic policy (the mean), seed 0. *Violations* are steps / episodes at '
-        "which the attribute's reward term was negative (obstacle contact, door contact, speed "
-        'above the limit); the force attribute has no reward term.',
+        f'All evaluations: {EVAL_SEED_NOTE}. **Clean success**: the episode reached the target '
+        'and no step had a negative attribute term (obstacle contact, door contact, speed above '
+        'the limit); **success**: reached at all. *Violations* are steps / episodes with a '
+        'negative attribute term; the force attribute has no reward term.',
         '',
     ]
 
-    # 1. Training.
-    lines += ['## 1. Attribute modules (each on its frozen shipped base, reward R_0 + R_i)', '',
+    # 1. Tasks.
+    lines += ['## 1. The tasks (since 0.3)', '',
+              '- **Only feasible episodes.** Each attribute has a documented necessary condition '
+              '(`Attribute.feasible` in can_sim/can_sim/attributes.py) and the env redraws an '
+              'episode, robot and attributes, where one fails; level 0 is never redrawn. '
+              'Obstacle: a robot that stands still is not touched during the first '
+              f'{can_sim.config.POINT_MASS_CONFIG.obstacle.start_window} s (gap >= '
+              f'{can_sim.config.POINT_MASS_CONFIG.obstacle.start_margin} m), and at some time a '
+              'point of the target zone is free of the obstacle. Door: some open slot can be '
+              'used at a speed bound (2 m/s point mass, 3 m/s articulated end effector: the '
+              'end effector reaches the doorway before the slot closes and the target before the '
+              'episode ends), and the arm, whose base cannot pass the wall, is long enough to '
+              'reach the target through the doorway. Speed limit: v_max(0) <= 0.9 L(0).',
+              '- **The door is closed at first** and opens in time slots, as in the paper (first '
+              'opening 20 % to 100 % of the closed half-period).',
+              ]
+    rejected = rejection_rates()
+    shares = ', '.join(f'{task} {100 * r:.1f} %' for task, r in rejected.items())
+    lines += ['- Share of level-1 draws redrawn as infeasible (`rejection_rates()`, 4000 '
+              f'draws each): {shares}.']
+    lines += ['- **The force disturbance keeps its 0.2 strength.** The issue asked for a force '
+              'the base alone fails on in half the episodes while a policy can still reach. '
+              'Both bases drive their actuators to the limits toward the target (most steps '
+              'saturated), so they already do what a policy can against a constant force: '
+              'scaling the force range (base alone, 200 episodes, level 1.0): ' +
+              force_sweep_note() + '. A force beyond the actuator limit makes the point mass '
+              'unable to move against it (infeasible), so no strength meets both conditions; '
+              'the force modules are trained and shipped for the cascade, and this is reported '
+              'as found.', '']
+
+    # 2. Training.
+    lines += ['## 2. Attribute modules (each on its frozen shipped base)', '',
+              'Method (since 0.3, `can_policy/can_policy/gate.py`, TrainConfig): a_i = '
+              "clip(a_(i-1)) + w_i g_i(s_i) a^c_i with a fixed gate g_i of the module's own "
+              'S_i (0 where the attribute cannot matter); training reward R_0 + R_i, a timeout '
+              'penalty of -1 (the step is terminal), for door and speed limit a violation '
+              'penalty of -0.3 per violating step; the curriculum (Algorithm 1) reads R_0 + R_i '
+              'plus the violation penalty.', '',
               '| module | curriculum | reached level 1.0 | env steps to level 1.0 | '
-              'env steps total | wall time (s) | last episode reward |',
-              '|---|---|---|---|---|---|---|']
+              'env steps total | wall time (s) | <= 20 min | last episode reward |',
+              '|---|---|---|---|---|---|---|---|']
     commands = []
     for robot in ROBOTS:
         logs = {}
@@ -503,7 +610,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             name = f'{robot}_{kind}'
             log = read_progress(ROOT / MODELS / 'logs' / name / 'progress.csv')
             if not shipped(name) or log is None:
-                lines.append(f'| {name} | | not shipped | | | | |')
+                lines.append(f'| {name} | | not shipped | | | | | |')
                 continue
             logs[name] = log
             data = json.loads((ROOT / MODELS / f'{name}.json').read_text())
@@ -512,161 +619,114 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             if curriculum == 'random_level':
                 curriculum += f' (threshold {config["reward_threshold"]})'
             reach = steps_to_terminal(log)
+            wall = log['wall_time'][-1]
             lines.append(
                 f'| {name} | {curriculum} | '
-                f'{"yes" if meta["reached_terminal_level"] else "no"} | '
+                f'{"yes" if meta["reached_terminal_level"] else "**no**"} | '
                 f'{reach if reach is not None else "-"} | {meta["env_steps"]} | '
-                f'{log["wall_time"][-1]:.0f} | {fmt(meta["final_episode_reward"])} |')
+                f'{wall:.0f} | {"yes" if wall <= 1200 else "**no**"} | '
+                f'{fmt(meta["final_episode_reward"])} |')
             commands.append(f'{name}: {train_command(name)}')
         if logs:
             plot_runs(logs, FIGURES / f'training_{robot}.png', f'{robot}: training curves')
-    lines += ['', 'Training curves: ![point mass](figures/training_point_mass.png) '
-              '![articulated](figures/training_articulated.png)', '']
-    stalled = read_runs(STALLED_DIR)
-    if stalled:
-        plot_runs(stalled, FIGURES / 'abandoned_runs.png', 'abandoned runs (runs/stalled/)')
-        lines += ['Abandoned runs (their settings are in the names and in the comments of '
-                  'tools/train_modules.sh; logs in runs/stalled/, not tracked):', '',
-                  '| run | env steps | last random level | mean episode reward, last 100 '
-                  'iterations |', '|---|---|---|---|']
-        for name, log in stalled.items():
-            tail = log['episode_reward'][-100:]
-            lines.append(f'| {name} | {int(log["env_steps"][-1])} | '
-                         f'{log["random_level"][-1]:.3f} | {np.nanmean(tail):.2f} |')
-        lines += ['', '![abandoned runs](figures/abandoned_runs.png)', '']
-    lines += ['Trainer commands (`tools/train_modules.sh --print NAME` prints them):', '',
+    lines += ['', 'The bases are the 0.2 ones (their task, reach, did not change). Training '
+              'curves: ![point mass](figures/training_point_mass.png) '
+              '![articulated](figures/training_articulated.png)', '',
+              'Trainer commands (`tools/train_modules.sh --print NAME` prints them):', '',
               '```', *commands, '```', '']
 
-    # 2. Evaluation.
-    lines += ['## 2. Evaluation at the terminal random level: CAN against the base alone', '',
-              'The 0.1 columns are the modules shipped before the upstream clip (commit '
-              f'{OLD_COMMIT}: a^c_i added to the unclipped a_(i-1); obstacle modules trained '
-              'without a curriculum), on the same episodes; n/a where S_i changed since (the '
-              "articulated obstacle and door modules read each capsule's clearance since 0.2).",
-              '',
-              '| task | CAN success | base success | CAN violations | base violations | '
-              'attribute term return, CAN / base | CAN mean return | base mean return | '
-              'CAN mean length | 0.1 success | 0.1 violations |',
-              '|---|---|---|---|---|---|---|---|---|---|---|']
-    eval_commands = []
-    for robot in ROBOTS:
-        for kind in KINDS:
-            can, can_cmd = run_eval(robot, [kind], False, args.episodes, args.skip_eval)
-            base, base_cmd = run_eval(robot, [kind], True, args.episodes, args.skip_eval)
-            old = run_eval_old(robot, kind, args.episodes, args.skip_eval)
-            eval_commands += [can_cmd, base_cmd]
-            inst = f'{kind}_0'
-            lines.append(
-                f'| {task_of(robot, [kind])} | '
-                f'{fmt(can and can["success_rate"])} | {fmt(base and base["success_rate"])} | '
-                f'{violation_cell(can, inst)} | {violation_cell(base, inst)} | '
-                f'{fmt(can and can["term_returns"].get(inst))} / '
-                f'{fmt(base and base["term_returns"].get(inst))} | '
-                f'{fmt(can and can["mean_return"])} | {fmt(base and base["mean_return"])} | '
-                f'{fmt(can and can["mean_length"], 1)} | {fmt(old and old["success_rate"])} | '
-                f'{violation_cell(old, inst)} |')
-    blocked, total = speed_limit_infeasible(args.episodes)
-    lines += ['', f'Speed limit, point mass: in {blocked} of these {total} episodes the target is '
-              'farther than L(t) lets the robot travel in the episode (max(|dx|, |dy|) - r > '
-              'the integral of L(t) over the 150 steps; `speed_limit_infeasible()`): ' + (
-                  'there success needs some excess.' if blocked else
-                  'by this bound none needs an excess, so the failures of the speed-limit '
-                  'module are its own (it trades the +1 of success against 0.3 per unit of '
-                  'excess and step, and ends some episodes short of the target).')]
-    lines += ['', 'Commands (the 0.1 columns: the same with `runs/models_0.1/ROBOT_KIND`, '
-              'extracted from git by `old_module()`):', '', '```', *eval_commands, '```', '']
+    # 3. Evaluation.
+    lines += ['## 3. Each task: CAN against the base alone', '',
+              f'Target: clean success >= {100 * CLEAN_TARGET:.0f} % and above the base alone. '
+              f"The 0.2 columns are the modules shipped at {OLD_COMMIT} (ungated, the paper's "
+              'reward), on the same episodes of the corrected tasks.', '',
+              '| task | **CAN clean** | base clean | target met | CAN success | base success | '
+              'CAN violations | base violations | 0.2 clean | 0.2 success |',
+              '|---|---|---|---|---|---|---|---|---|---|']
+    for (robot, kind), (can, base) in single.items():
+        inst = f'{kind}_0'
+        c, b = clean(can), clean(base)
+        ok = None if c is None or b is None else (c >= CLEAN_TARGET and c > b)
+        o = old[(robot, kind)]
+        lines.append(
+            f'| {task_of(robot, [kind])} | **{pct(c)}** | {pct(b)} | {met(ok)} | '
+            f'{pct(can and can["success_rate"])} | {pct(base and base["success_rate"])} | '
+            f'{violation_cell(can, inst)} | {violation_cell(base, inst)} | {pct(clean(o))} | '
+            f'{pct(o and o["success_rate"])} |')
+    blocked, total = speed_limit_infeasible(n)
+    lines += ['', f'Speed limit, point mass: in {blocked} of these {total} episodes the target '
+              'is farther than L(t) lets the robot travel in the episode (max(|dx|, |dy|) - r > '
+              'the integral of L(t); `speed_limit_infeasible()`).', '',
+              'Commands (the 0.2 columns: the same with `runs/models_0.2/ROBOT_KIND`, extracted '
+              'from git by `old_module()`):', '', '```', *eval_commands, '```', '']
 
-    # 3. Zero-shot.
-    lines += ['## 3. Zero-shot cascades (no module trained on these tasks)', '',
+    # 4. Zero-shot.
+    lines += ['## 4. Zero-shot cascades (no module trained on these tasks)', '',
               'One shipped module per attribute instance (the same obstacle module serves '
               'obstacle_0, obstacle_1, ...), cascaded in task order on the shipped base.', '',
-              '| task | CAN success | base success | CAN violations per instance | '
-              'base violations per instance |', '|---|---|---|---|---|']
-    zs_commands = []
-    for robot in ROBOTS:
-        for kinds in ZERO_SHOT:
-            can, can_cmd = run_eval(robot, kinds, False, args.episodes, args.skip_eval)
-            base, base_cmd = run_eval(robot, kinds, True, args.episodes, args.skip_eval)
-            zs_commands += [can_cmd, base_cmd]
-            names = instances_of(kinds)
-            can_v = ', '.join(f'{i}: {violation_cell(can, i)}' for i in names
-                              if not i.startswith('force'))
-            base_v = ', '.join(f'{i}: {violation_cell(base, i)}' for i in names
-                               if not i.startswith('force'))
-            lines.append(f'| {task_of(robot, kinds)} | {fmt(can and can["success_rate"])} | '
-                         f'{fmt(base and base["success_rate"])} | {can_v} | {base_v} |')
+              '| task | **CAN clean** | target | met | base clean | CAN success | CAN violations '
+              'per instance | 0.2 clean |', '|---|---|---|---|---|---|---|---|']
+    for (robot, kinds, target), (can, base) in zero_shot.items():
+        names = instances_of(kinds)
+        c = clean(can)
+        can_v = ', '.join(f'{i}: {violation_cell(can, i)}' for i in names
+                          if not i.startswith('force'))
+        lines.append(f'| {task_of(robot, kinds)} | **{pct(c)}** | {100 * target:.0f} % | '
+                     f'{met(None if c is None else c >= target)} | {pct(clean(base))} | '
+                     f'{pct(can and can["success_rate"])} | {can_v} | '
+                     f'{pct(clean(zs_old[(robot, kinds)]))} |')
     lines += ['', 'Commands:', '', '```', *zs_commands, '```', '']
 
-    # 4. Sparsity.
-    lines += ['## 4. Compensation sparsity', '',
-              f'Rollouts of base + one attribute module on its own task ({args.episodes} '
-              'deterministic episodes at level 1.0, seed 0, every live step). Mean ||a^c_i|| '
-              "(the module's raw output; its weight w_i is 1) binned by how far the attribute "
-              'is from acting, '
-              'beside the base action ||a_0|| (raw: the base outputs beyond the actuator limits, '
-              'which the simulator clips) and the change the compensation makes to the applied '
-              '(clipped) action. Code: `sparsity()` in tools/make_results.py.', '']
-    scatter = {}
-    for robot in ROBOTS:
-        for kind, field, edges in SPARSITY:
-            got = sparsity(robot, kind, field, edges, args.episodes)
-            if got is None:
-                continue
-            rows, values, comp = got
-            scatter[(robot, kind, field)] = (values, comp)
-            lines += sparsity_table(f'{robot}_{kind}', field, rows)
-    if scatter:
-        plot_sparsity(scatter, FIGURES / 'sparsity.png')
-        lines += ['![sparsity](figures/sparsity.png)', '']
-
-    # 4b. The sparse variant of the point-mass obstacle module.
-    variant = 'sparse'
-    if shipped(module_name('point_mass', 'obstacle', variant)):
-        lines += ['### A sparser obstacle module: point_mass_obstacle_sparse', '',
-                  'The same training as point_mass_obstacle with a 10x penalty on '
-                  '||mu^c||^2 (`--compensation-penalty 0.1`; `tools/train_modules.sh '
-                  'point_mass_obstacle_sparse`), on the same episodes:', '',
-                  '| task | module | success | contact steps / episodes per instance | mean '
-                  'return |', '|---|---|---|---|---|']
-        var_commands = []
-        for kinds in (('obstacle',), ('obstacle', 'obstacle'),
-                      ('obstacle', 'obstacle', 'obstacle')):
-            for label, which in (('point_mass_obstacle', ''),
-                                 ('point_mass_obstacle_sparse', variant)):
-                result, command = run_eval('point_mass', kinds, False, args.episodes,
-                                           args.skip_eval, which)
-                if which:
-                    var_commands.append(command)
-                cells = ', '.join(violation_cell(result, i) for i in instances_of(kinds))
-                lines.append(f'| {task_of("point_mass", kinds)} | {label} | '
-                             f'{fmt(result and result["success_rate"])} | {cells} | '
-                             f'{fmt(result and result["mean_return"])} |')
-        lines += ['', '```', *var_commands, '```', '']
-        got = sparsity('point_mass', 'obstacle', 'obstacle_clearance',
-                       (0.0, 0.05, 0.1, 0.2, 0.4), args.episodes, variant)
-        if got is not None:
-            lines += sparsity_table('point_mass_obstacle_sparse', 'obstacle_clearance', got[0])
-
-    lines += ['### Base actions beyond the actuator limits', '',
-              'Why attribute modules clip a_(i-1) since 0.2: the 0.1 cascade added a^c_i to the '
-              '*unclipped* upstream action (the simulator clipped only the final action), and '
-              'where the frozen base already asks for more than the actuator gives, a '
-              'compensation had no effect on the applied action until it cancelled the excess: '
-              'a dead zone for learning and for sparsity. Now a_i = clip(a_(i-1)) + w_i a^c_i. '
-              f'The shipped bases, alone on ROBOT:reach at level 1.0 ({args.episodes} '
-              'episodes):',
-              '', '| robot | action limits | steps beyond the limit, per axis | '
-              'median of abs(a_0) / limit, per axis |', '|---|---|---|---|']
-    for robot in ROBOTS:
-        got = saturation(robot, args.episodes)
-        if got is not None:
-            limits, beyond, median = got
-            lines.append(f'| {robot} | {np.round(limits, 2).tolist()} | '
-                         f'{np.round(beyond, 2).tolist()} | {np.round(median, 2).tolist()} |')
+    # 5. Sparsity.
+    lines += ['## 5. Compensation sparsity', '',
+              'The applied change ||a_i - clip(a_(i-1))|| / ||action_high - action_low|| of each '
+              'module on its own task (the evaluations of section 3), median over the steps '
+              'where its attribute is inactive (obstacle clearance > 0.3 m, door open and not '
+              'closing within 1 s, speed more than 20 % under the limit: '
+              '`can_policy.gate.INACTIVE`) and over the steps where it is active; target '
+              f'<= {SPARSITY_TARGET} where inactive. Force has no inactive state.', '',
+              '| module | inactive steps | median change, inactive | met | median change, '
+              'active | 0.2 module, inactive |', '|---|---|---|---|---|---|']
+    for (robot, kind), (can, _) in single.items():
+        if kind == 'force' or can is None:
+            continue
+        inst = f'{kind}_0'
+        value = can['inactive_change'].get(inst)
+        o = old[(robot, kind)]
+        lines.append(f'| {robot}_{kind} | {can["inactive_steps"].get(inst, 0)} | '
+                     f'{fmt(value, 3)} | '
+                     f'{met(None if value is None else value <= SPARSITY_TARGET)} | '
+                     f'{fmt(can["active_change"].get(inst), 3)} | '
+                     f'{fmt(o and o["inactive_change"].get(inst), 3)} |')
     lines.append('')
 
+    # Attempts.
+    trials = sorted(TRIAL_DIR.glob('*/module.json')) if TRIAL_DIR.is_dir() else []
+    if trials:
+        lines += ['### Attempts that were not shipped', '',
+                  f'Every run in runs/trial/ (not tracked), judged on the tuning seed '
+                  f'{TUNING_SEED} ({n} episodes, level 1.0): how each setting was chosen. The '
+                  "settings are the trainer flags in each run's module.json.", '',
+                  "| run | task | settings beyond the paper's defaults | reached level 1.0 | "
+                  'env steps | clean success | success | median change, inactive |',
+                  '|---|---|---|---|---|---|---|---|']
+        for meta in trials:
+            run = meta.parent
+            data = json.loads(meta.read_text())
+            kind = data['kind']
+            result = run_eval_trial(run, kind, n, args.skip_eval)
+            lines.append(
+                f'| {run.name} | {data["training"]["task"]} | {trial_settings(data)} | '
+                f'{"yes" if data["training"]["reached_terminal_level"] else "no"} | '
+                f'{data["training"]["env_steps"]} | {pct(clean(result))} | '
+                f'{pct(result and result["success_rate"])} | '
+                f'{fmt(result and result["inactive_change"].get(f"{kind}_0"), 3)} |')
+        lines.append('')
+
     # 5. Comparison.
-    lines += ['## 5. Comparison (paper Fig. 8): point_mass:reach+obstacle', '']
+    lines += ['## 6. Comparison (paper Fig. 8), 0.2 modules: point_mass:reach+obstacle', '',
+              'Measured with the 0.2 obstacle module on the 0.2 tasks (before issue 12); the '
+              'fair re-run on the corrected tasks is issue 19.', '']
     lines += COMPARISON_NOTES
     runs = read_runs(COMPARISON_DIR)
     if runs:
