@@ -17,8 +17,9 @@ kind           activity variable (g = 0 beyond ``off``, 1 from ``on``)
 =============  ==============================================================================
 obstacle       ``obstacle_clearance``, the least robot-to-obstacle gap (m)
 door           ``door_clearance`` (m), with (off, on) while the panel is closed or closes
-               within ``DOOR_CLOSING_S``; while it stays open, only a robot within
-               ``DOOR_WALL_GATE`` of a wall is gated in
+               within ``DOOR_CLOSING_S``; while it stays open, (wall_off, wall_on): only
+               a robot about to touch a wall is gated in (gate = (off, on, wall_off,
+               wall_on))
 speed_limit    ``v_max / limit`` (the robot near or above the limit)
 force          none: a constant disturbance matters everywhere (g = 1)
 =============  ==============================================================================
@@ -37,15 +38,15 @@ import numpy as np
 DOOR_CLOSING_S = 1.0
 """An open door that closes within this many seconds counts as active, s."""
 
-DOOR_WALL_GATE = (0.1, 0.03)
-"""(off, on) clearance of the open door's walls, m: only a robot about to touch a wall."""
 
-__all__ = ['DEFAULT_GATES', 'DOOR_CLOSING_S', 'DOOR_WALL_GATE', 'GATE_COLUMNS', 'default_gate',
-           'gate_values']
+__all__ = ['DEFAULT_GATES', 'DOOR_CLOSING_S', 'GATE_COLUMNS', 'default_gate', 'gate_values']
 
 DEFAULT_GATES = {
     'obstacle': (0.45, 0.1),
-    'door': (0.5, 0.15),
+    # While the door stays open the robot passing the doorway's middle is 0.1 m from both
+    # walls: (0.05, 0.015) leaves it alone there (a first wall gate of (0.1, 0.03) moved the
+    # applied action by a median 0.18 of the range in those steps).
+    'door': (0.5, 0.15, 0.05, 0.015),
     'speed_limit': (0.8, 0.95),
 }
 """(off, on) of each gated kind, as the trainer builds new modules (TrainConfig.gate)."""
@@ -99,7 +100,7 @@ def gate_values(spec: ModuleSpec, state: np.ndarray) -> np.ndarray:
         clearance = _column(fields, state, 'door_clearance')
         closing = ((_column(fields, state, 'door_open') < 0.5)
                    | (_column(fields, state, 'door_time_to_change') <= DOOR_CLOSING_S))
-        wall_off, wall_on = DOOR_WALL_GATE
+        wall_off, wall_on = spec.gate[2:4]
         g = np.where(closing, _ramp(clearance, off, on), _ramp(clearance, wall_off, wall_on))
     elif spec.kind == 'speed_limit':
         limit = _column(fields, state, 'limit')
@@ -177,6 +178,7 @@ def default_gate(kind: str, fields: Sequence[str],
     ungated kind (force), or when ``fields`` lack the gate's columns (a custom env).
     """
     gate = tuple(float(v) for v in override) or tuple(DEFAULT_GATES.get(kind, ()))
-    if kind not in DEFAULT_GATES or missing_gate_columns(kind, fields, len(gate) == 3):
+    lookahead = kind == 'obstacle' and len(gate) == 3
+    if kind not in DEFAULT_GATES or missing_gate_columns(kind, fields, lookahead):
         return ()
     return gate

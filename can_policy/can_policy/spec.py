@@ -93,9 +93,9 @@ class ModuleSpec:
     action_high: Tuple[float, ...] = ()
     """Upper actuator limits of the robot (see ``action_low``)."""
     gate: Tuple[float, ...] = ()
-    """(off, on) of the compensation gate g_i(s_i) (:mod:`can_policy.gate`), or (off, on,
-    horizon) for an obstacle gate that also looks ``horizon`` s ahead: the cascade adds
-    w_i g_i a^c_i; empty: g_i = 1 (modules trained before 0.3, force modules)."""
+    """The compensation gate g_i(s_i) (:mod:`can_policy.gate`): (off, on); an obstacle gate
+    may add a horizon (s) it looks ahead, a door gate has (off, on, wall_off, wall_on). The
+    cascade adds w_i g_i a^c_i; empty: g_i = 1 (modules trained before 0.3, force modules)."""
 
     def __post_init__(self):
         """Validate role/kind consistency and the limits."""
@@ -115,17 +115,21 @@ class ModuleSpec:
         if any(lo > hi for lo, hi in zip(self.action_low, self.action_high)):
             raise ValueError(f'action_low {self.action_low} exceeds action_high '
                              f'{self.action_high}')
-        if self.gate and (not self.is_attribute or len(self.gate) not in (2, 3)
+        sizes = {'obstacle': (2, 3), 'door': (4,), 'speed_limit': (2,)}
+        if self.gate and (not self.is_attribute
+                          or len(self.gate) not in sizes.get(self.kind, (2,))
                           or self.gate[0] == self.gate[1]
-                          or (len(self.gate) == 3 and (self.kind != 'obstacle'
-                                                       or not self.gate[2] > 0.0))):
+                          or (self.kind == 'door' and self.gate[2] == self.gate[3])
+                          or (self.kind == 'obstacle' and len(self.gate) == 3
+                              and not self.gate[2] > 0.0)):
             raise ValueError(f'gate must be (off, on) with off != on on an attribute module '
-                             f'(or (off, on, horizon > 0) on an obstacle module), got '
-                             f'{self.gate}')
+                             f'((off, on, horizon > 0) may be given to an obstacle module, '
+                             f'(off, on, wall_off, wall_on) to a door module), got {self.gate}')
         if self.gate:
             if self.kind not in GATE_COLUMNS:
                 raise ValueError(f'a {self.kind} module has no gate, got gate {self.gate}')
-            missing = missing_gate_columns(self.kind, self.state_fields, len(self.gate) == 3)
+            missing = missing_gate_columns(self.kind, self.state_fields,
+                                           self.kind == 'obstacle' and len(self.gate) == 3)
             if missing:
                 raise ValueError(f'the {self.kind} gate reads S_i columns {missing}, which the '
                                  'module does not have')

@@ -1,6 +1,6 @@
 """The compensation gate g_i(s_i) (can_policy.gate) and the trainer's timeout penalty."""
 
-from can_policy.gate import default_gate, DEFAULT_GATES, DOOR_WALL_GATE, gate_values
+from can_policy.gate import default_gate, DEFAULT_GATES, gate_values
 from can_policy.inference import NumpyModule
 from can_policy.modules import AttributeModule
 from can_policy.spec import ModuleSpec
@@ -32,12 +32,12 @@ def test_obstacle_gate_ramps_from_off_to_on():
 
 
 def test_door_gate_reads_the_schedule():
-    spec = _spec('door', DOOR_FIELDS, (0.5, 0.15))
+    spec = _spec('door', DOOR_FIELDS, (0.5, 0.15, 0.1, 0.03))
     state = np.zeros((4, len(DOOR_FIELDS)))
     # closed, 0.325 m away: half on; open and closing in 0.5 s: same; open for 1.3 s more at
     # 0.325 m: off (only the walls' narrow gate); open for long, 0.065 m from a wall: half on.
     state[:, -3:] = [[0.0, 0.7, 0.325], [1.0, 0.5, 0.325], [1.0, 1.3, 0.325],
-                     [1.0, 1.3, 0.5 * sum(DOOR_WALL_GATE)]]
+                     [1.0, 1.3, 0.065]]
     np.testing.assert_allclose(gate_values(spec, state), [0.5, 0.5, 0.0, 0.5])
 
 
@@ -124,7 +124,7 @@ def test_shaping_potential_falls_from_the_margin_to_contact():
     state[:, 4] = 1.0
     state[:, 5] = [0.5, 0.925, 1.0]
     np.testing.assert_allclose(shaping_potential(speed, state), [0.0, -0.5, -1.0])
-    door = _spec('door', DOOR_FIELDS, (0.5, 0.15))
+    door = _spec('door', DOOR_FIELDS, (0.5, 0.15, 0.05, 0.015))
     state = np.zeros((2, len(DOOR_FIELDS)))
     state[:, -3:] = [[0.0, 0.5, 0.1], [1.0, 1.3, 0.1]]  # closed: counts; open for long: not
     np.testing.assert_allclose(shaping_potential(door, state), [-0.5, 0.0])
@@ -149,3 +149,5 @@ def test_obstacle_gate_with_a_horizon_opens_for_an_approaching_obstacle():
                                np.clip((0.45 - 0.15) / 0.35, 0, 1))
     with pytest.raises(ValueError, match='horizon'):
         _spec('speed_limit', SPEED_FIELDS, (0.8, 0.95, 0.5))
+    with pytest.raises(ValueError, match='wall_off'):
+        _spec('door', DOOR_FIELDS, (0.5, 0.15))
