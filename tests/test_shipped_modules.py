@@ -3,7 +3,8 @@ Shipped modules still solve their tasks: a regression test of can_policy/models.
 
 Each shipped module runs on its own task at the terminal random level (1.0): the base modules
 alone on ``ROBOT:reach``, each attribute module on top of its robot's shipped base on
-``ROBOT:reach+KIND``. The episodes are batched and deterministic (the policy mean, one fixed
+``ROBOT:reach+KIND``, judged by clean success (the target reached with the attribute
+satisfied) and, for the gated modules, by the sparsity of their compensation. The episodes are batched and deterministic (the policy mean, one fixed
 seed), so a run gives the same numbers every time and a drop shows a changed module, simulator
 or cascade. A module that is not shipped is skipped. The full 100-episode figures are in
 docs/results.md (tools/make_results.py).
@@ -22,19 +23,18 @@ ROBOTS = ('point_mass', 'articulated')
 KINDS = ('obstacle', 'door', 'speed_limit', 'force')
 EPISODES = 16
 """Episodes per module, one batch; at 1.0 the whole file takes about ten seconds."""
-MIN_SUCCESSES = {'point_mass_door': 13, 'articulated_obstacle': 9, 'articulated_door': 3}
+MIN_CLEAN = {}
 """
-Least successes of the 16, per module; 15 for the others.
-
-Measured when shipped (0.2; docs/results.md has the 100-episode figures): 16 of 16 but
-point_mass_door 14 (88 % of 100), point_mass_speed_limit 15, articulated_obstacle 10 and
-articulated_door 4. The articulated obstacle and door modules do not solve their tasks (67 %
-and 40 % of 100, the base alone 100 % and 37 %), so their floors only catch a regression.
+Least clean successes (reached, no attribute violated) of the 16, per module, where lower
+than ``DEFAULT_MIN_CLEAN``: modules that do not meet the issue-12 target, whose floor only
+catches a regression (docs/results.md has the 200-episode figures on the held-out seed).
 """
-DEFAULT_MIN_SUCCESSES = 15
+DEFAULT_MIN_CLEAN = 15
+SPARSITY_LIMIT = 0.05
+"""Largest median applied change / action range where the attribute is inactive (issue 12)."""
 
 EXPECTED = tuple(f'{robot}_base' for robot in ROBOTS) + tuple(
-    f'{robot}_{kind}' for robot in ROBOTS for kind in KINDS) + ('point_mass_obstacle_sparse',)
+    f'{robot}_{kind}' for robot in ROBOTS for kind in KINDS)
 
 
 @pytest.fixture(autouse=True)
@@ -65,8 +65,12 @@ def test_shipped_module_reaches_targets(name):
     result = evaluate(cascade, can_sim.make_env, task, episodes=EPISODES, random_level=1.0,
                       seed=0, deterministic=True, batch=EPISODES)
     assert result.episodes == EPISODES
-    successes = round(result.success_rate * EPISODES)
-    least = MIN_SUCCESSES.get(name, DEFAULT_MIN_SUCCESSES)
-    assert successes >= least, (
-        f'{name} on {task}: {successes} of {EPISODES} episodes reached the target, expected '
-        f'at least {least} (violation steps {result.violation_steps})')
+    clean = round(result.clean_success_rate * EPISODES)
+    least = MIN_CLEAN.get(name, DEFAULT_MIN_CLEAN)
+    assert clean >= least, (
+        f'{name} on {task}: {clean} of {EPISODES} episodes reached the target with no attribute '
+        f'violated, expected at least {least} (violation steps {result.violation_steps})')
+    for instance, change in result.inactive_change.items():
+        assert change <= SPARSITY_LIMIT, (
+            f'{name}: median applied change {change:.3f} of the action range where '
+            f'{instance} is inactive, expected at most {SPARSITY_LIMIT}')

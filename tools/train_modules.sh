@@ -63,12 +63,19 @@ models=can_policy/models
 # door term is -0.01 a step and a small speed excess costs -0.3 * excess, so the first 0.3 runs
 # without it reached 85 % / 99 % of their targets but only 28 % / 82 % cleanly (200 episodes,
 # evaluation seed 1): pushing on the closed panel or a 1 % excess was nearly free.
+# point_mass_obstacle: --violation-penalty -0.3 too (each contact step then costs 0.6) and 2500
+# iterations at level 1 (the 20-minute budget allows it): on the tuning seed the 500-iteration
+# run without the penalty got 79.5 % clean, 83.5 % with it (runs/trial/, docs/results.md);
+# shaping (--shaping 0.3), a wider gate (--gate-range 0.6 0.15), a look-ahead gate
+# (--gate-range 0.45 0.1 0.5), lr 3e-4 with 64 envs: no better.
 # articulated_speed_limit gates in from 0.6 of the limit (--gate-range 0.6 0.9): with the
 # default (0.8, 0.95) its curriculum stalled at level 0.53 for 2M env steps (the arm's first
 # joint carries the whole arm and cannot brake within the last 20 % of the limit).
 attribute_args() {
   local common="--reward-threshold 0.5 --action-scale 3 --log-std-init -1.1 --timeout-penalty -1.0"
   case $1 in
+    point_mass_obstacle) echo "--total-env-steps 8000000 --stop-after-terminal 2500 $common" \
+      "--violation-penalty -0.3" ;;
     articulated_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
       "--violation-penalty -0.3 --gate-range 0.6 0.9" ;;
     *_door|*_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
