@@ -17,9 +17,11 @@ kind           activity variable (g = 0 beyond ``off``, 1 from ``on``)
 =============  ==============================================================================
 obstacle       ``obstacle_clearance``, the least robot-to-obstacle gap (m)
 door           ``door_clearance`` (m), with (off, on) while the panel is closed or closes
-               within ``DOOR_CLOSING_S``; while it stays open, (wall_off, wall_on): only
-               a robot about to touch a wall is gated in (gate = (off, on, wall_off,
-               wall_on))
+               within ``DOOR_CLOSING_S``; while it stays open, (wall_off, wall_on): a
+               robot about to touch a wall, and with (plane_off, plane_on, margin) a robot
+               near the wall's plane (``|door_dx|``) whose end effector is not lined up
+               with the doorway (within ``margin`` of an edge or outside it): gate =
+               (off, on, wall_off, wall_on[, plane_off, plane_on, margin])
 speed_limit    ``v_max / limit`` (the robot near or above the limit)
 force          none: a constant disturbance matters everywhere (g = 1)
 =============  ==============================================================================
@@ -38,6 +40,9 @@ import numpy as np
 DOOR_CLOSING_S = 1.0
 """An open door that closes within this many seconds counts as active, s."""
 
+DOOR_ALIGN_RAMP = 0.02
+"""Width of the ramp from lined up with the doorway to not, m."""
+
 
 __all__ = ['DEFAULT_GATES', 'DOOR_CLOSING_S', 'GATE_COLUMNS', 'default_gate', 'gate_values']
 
@@ -46,7 +51,10 @@ DEFAULT_GATES = {
     # While the door stays open the robot passing the doorway's middle is 0.1 m from both
     # walls: (0.05, 0.015) leaves it alone there (a first wall gate of (0.1, 0.03) moved the
     # applied action by a median 0.18 of the range in those steps).
-    'door': (0.5, 0.15, 0.05, 0.015),
+    # A robot heading for the wall beside an open doorway needs to steer before it is 5 cm
+    # from it: (0.3, 0.1, 0.05) gates in a robot within 0.3 m of the wall's plane that is not
+    # lined up with the doorway, and leaves one passing through it alone.
+    'door': (0.5, 0.15, 0.05, 0.015, 0.3, 0.1, 0.05),
     'speed_limit': (0.8, 0.95),
 }
 """(off, on) of each gated kind, as the trainer builds new modules (TrainConfig.gate)."""
@@ -100,8 +108,16 @@ def gate_values(spec: ModuleSpec, state: np.ndarray) -> np.ndarray:
         clearance = _column(fields, state, 'door_clearance')
         closing = ((_column(fields, state, 'door_open') < 0.5)
                    | (_column(fields, state, 'door_time_to_change') <= DOOR_CLOSING_S))
-        wall_off, wall_on = spec.gate[2:4]
-        g = np.where(closing, _ramp(clearance, off, on), _ramp(clearance, wall_off, wall_on))
+        g_open = _ramp(clearance, *spec.gate[2:4])
+        if len(spec.gate) == 7:
+            # Near the wall's plane and not lined up with the doorway: steer into it.
+            plane_off, plane_on, margin = spec.gate[4:7]
+            outside = np.maximum(_column(fields, state, 'door_low_dy') + margin,
+                                 margin - _column(fields, state, 'door_high_dy'))
+            g_open = np.maximum(g_open, _ramp(np.abs(_column(fields, state, 'door_dx')),
+                                              plane_off, plane_on)
+                                * _ramp(outside, -DOOR_ALIGN_RAMP, 0.0))
+        g = np.where(closing, _ramp(clearance, off, on), g_open)
     elif spec.kind == 'speed_limit':
         limit = _column(fields, state, 'limit')
         ratio = _column(fields, state, 'v_max') / np.maximum(limit, 1e-6)

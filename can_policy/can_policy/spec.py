@@ -38,7 +38,8 @@ LOG_2PI = math.log(2.0 * math.pi)
 
 GATE_COLUMNS = {
     'obstacle': ('obstacle_clearance',),
-    'door': ('door_clearance', 'door_open', 'door_time_to_change'),
+    'door': ('door_clearance', 'door_open', 'door_time_to_change', 'door_dx', 'door_low_dy',
+             'door_high_dy'),
     'speed_limit': ('limit', 'v_max'),
 }
 """The S_i columns the compensation gate of each gated kind reads (:mod:`can_policy.gate`)."""
@@ -115,7 +116,7 @@ class ModuleSpec:
         if any(lo > hi for lo, hi in zip(self.action_low, self.action_high)):
             raise ValueError(f'action_low {self.action_low} exceeds action_high '
                              f'{self.action_high}')
-        sizes = {'obstacle': (2, 3), 'door': (4,), 'speed_limit': (2,)}
+        sizes = {'obstacle': (2, 3), 'door': (4, 7), 'speed_limit': (2,)}
         if self.gate and (not self.is_attribute
                           or len(self.gate) not in sizes.get(self.kind, (2,))
                           or self.gate[0] == self.gate[1]
@@ -123,8 +124,9 @@ class ModuleSpec:
                           or (self.kind == 'obstacle' and len(self.gate) == 3
                               and not self.gate[2] > 0.0)):
             raise ValueError(f'gate must be (off, on) with off != on on an attribute module '
-                             f'((off, on, horizon > 0) may be given to an obstacle module, '
-                             f'(off, on, wall_off, wall_on) to a door module), got {self.gate}')
+                             '((off, on, horizon > 0) may be given to an obstacle module, '
+                             '(off, on, wall_off, wall_on[, plane_off, plane_on, margin]) to '
+                             f'a door module), got {self.gate}')
         if self.gate:
             if self.kind not in GATE_COLUMNS:
                 raise ValueError(f'a {self.kind} module has no gate, got gate {self.gate}')

@@ -39,6 +39,20 @@ def test_door_gate_reads_the_schedule():
     state[:, -3:] = [[0.0, 0.7, 0.325], [1.0, 0.5, 0.325], [1.0, 1.3, 0.325],
                      [1.0, 1.3, 0.065]]
     np.testing.assert_allclose(gate_values(spec, state), [0.5, 0.5, 0.0, 0.5])
+    # With the doorway alignment term: open for long, 0.2 m before the wall's plane (half way
+    # between 0.3 and 0.1), lined up with the doorway (its edges 0.15 m to each side): off;
+    # 0.1 m beside it (edge 0.05 m away, at the margin): half on.
+    aligned = _spec('door', DOOR_FIELDS, (0.5, 0.15, 0.05, 0.015, 0.3, 0.1, 0.05))
+    state = np.zeros((2, len(DOOR_FIELDS)))
+    fields = list(DOOR_FIELDS)
+    for row, centre_offset in zip(state, (0.0, 0.1)):
+        row[fields.index('door_open')] = 1.0
+        row[fields.index('door_time_to_change')] = 1.3
+        row[fields.index('door_clearance')] = 0.2
+        row[fields.index('door_dx')] = 0.2
+        row[fields.index('door_low_dy')] = -0.15 + centre_offset
+        row[fields.index('door_high_dy')] = 0.15 + centre_offset
+    np.testing.assert_allclose(gate_values(aligned, state), [0.0, 0.5])
 
 
 def test_speed_limit_gate_reads_the_ratio_to_the_limit():
