@@ -2,8 +2,7 @@
 # Train the shipped CAN modules with the project's trainer (reproduce them).
 #   tools/train_modules.sh base        the two base modules (point_mass_base, articulated_base)
 #   tools/train_modules.sh attributes  the eight attribute modules, on the shipped bases
-#   tools/train_modules.sh NAME...     only those modules (e.g. point_mass_obstacle, or the variant
-#                                      point_mass_obstacle_sparse)
+#   tools/train_modules.sh NAME...     only those modules (e.g. point_mass_obstacle)
 #   tools/train_modules.sh --print NAME...   print each module's trainer command, train nothing
 #   tools/train_modules.sh --ship NAME...    also replace the shipped files with the new run
 # Each run writes runs/<name>/ (module, progress.csv, training.png, resumable state) and prints
@@ -41,9 +40,6 @@ models=can_policy/models
 #     without some excess, so the queue mean stays below 0.8 at high levels: with 0.8 the
 #     curriculum stalled at 0.92 (point mass) and 0.77 (articulated) after 3M env steps, 0.1).
 #   force: the paper's 0.8 (force has no reward term: 0.8 is a success rate).
-# point_mass_obstacle_sparse (not in 'attributes'): the obstacle settings (3M budget, 500
-#   iterations at the terminal level) with a 10x penalty on ||mu^c||^2 (0.1): a sparser
-#   compensation and more successes, for more contacts.
 # Obstacle, door and speed limit train on for 500 iterations (1M env steps) at the terminal
 # level: 100 left the point-mass modules trading success for fewer violations (obstacle 89 %
 # success with 118 / 12 contact steps / episodes, speed limit 91 %, door 74 %; 100 episodes),
@@ -91,8 +87,6 @@ spec() {
   case $1 in
     point_mass_base) echo "point_mass:reach|--total-env-steps 2000000 --stop-after-terminal 150" ;;
     articulated_base) echo "articulated:reach|--total-env-steps 12000000 --stop-after-terminal 300" ;;
-    point_mass_obstacle_sparse) echo "point_mass:reach+obstacle|--upstream reach=$models/point_mass_base" \
-      "$(attribute_args point_mass_obstacle) --compensation-penalty 0.1" ;;
     point_mass_*|articulated_*)
       local robot=articulated kind
       [[ $1 == point_mass_* ]] && robot=point_mass
@@ -145,7 +139,7 @@ case ${1:-} in
   base) set -- point_mass_base articulated_base ;;
   attributes) set -- point_mass_obstacle point_mass_door point_mass_speed_limit point_mass_force \
     articulated_obstacle articulated_door articulated_speed_limit articulated_force ;;
-  '') sed -n '2,13p' "$0"; exit 2 ;;
+  '') sed -n '2,12p' "$0"; exit 2 ;;
 esac
 for name in "$@"; do
   if ((print_only)); then command_of "$name"; else train_one "$name"; fi
