@@ -1,7 +1,7 @@
 # syntax=docker/dockerfile:1
 # The CAN stack on the official ROS 2 Jazzy image (Ubuntu 24.04, Python 3.12): one image for
 # every service of compose.yaml. ROS 2 comes from apt; the Python packages apt lacks come from
-# PyPI at the versions pinned in requirements.txt; colcon builds can_msgs, can_sim and can_policy.
+# PyPI at the versions pinned in requirements.txt; colcon builds the six can_* packages.
 #   docker compose build          (or: docker build -t can-stack:jazzy .)
 # Untested here: the development machines have no container engine (docs/compose.md).
 FROM ros:jazzy
@@ -47,7 +47,8 @@ COPY . /ws
 RUN source /opt/ros/jazzy/setup.bash \
     && mkdir -p ros_ws bags runs \
     && cd ros_ws \
-    && python -m colcon build --base-paths ../can_msgs ../can_sim ../can_policy \
+    && python -m colcon build --base-paths ../can_msgs ../can_ros ../can_sim ../can_bag \
+         ../can_policy ../can_bringup \
          --event-handlers console_cohesion+ \
     && rm -rf build log
 

@@ -95,7 +95,7 @@ services:
     # Records every can_msgs topic into bags/rosbag2_<date-time>/ (the bags volume).
     working_dir: /ws/bags
     command: >-
-      ros2 run can_policy recorder --ros-args --params-file /ws/deploy/params/recorder.yaml
+      ros2 run can_bag recorder --ros-args --params-file /ws/deploy/params/recorder.yaml
       -r __ns:=/can
 
   trainer:

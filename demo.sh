@@ -3,4 +3,4 @@
 # cascade) through ROS topics, recorded to bags/demo/, rendered, and reported. After ./setup.sh.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
-exec "$root/can-env" ros2 run can_policy demo "$@"
+exec "$root/can-env" ros2 run can_bringup demo "$@"

@@ -2,7 +2,7 @@
 # One-command setup of the CAN stack on a fresh machine (safe and quick to run again):
 #   1. a virtual environment in .venv with every pinned dependency of requirements.txt,
 #   2. the ROS 2 wheels' CMake exports pointed at that venv (tools/fix_ros_wheel_prefix.py),
-#   3. the colcon workspace ros_ws/ built (can_msgs, can_sim, can_policy).
+#   3. the colcon workspace ros_ws/ built (can_msgs, can_ros, can_sim, can_bag, can_policy, can_bringup).
 # The venv is the ROS prefix: env.sh sets AMENT_PREFIX_PATH and CMAKE_PREFIX_PATH to it.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
@@ -46,7 +46,8 @@ echo '== building the colcon workspace ros_ws/'
 # shellcheck source=/dev/null
 source "$root/env.sh"
 mkdir -p ros_ws
-(cd ros_ws && colcon build --symlink-install --base-paths ../can_msgs ../can_sim ../can_policy \
+(cd ros_ws && colcon build --symlink-install --base-paths ../can_msgs ../can_ros ../can_sim ../can_bag \
+  ../can_policy ../can_bringup \
   --event-handlers console_cohesion- summary+ >build.out 2>&1) || {
   cat ros_ws/build.out >&2; echo 'setup.sh: colcon build failed (ros_ws/log/latest_build)' >&2; exit 1; }
 tail -n 3 ros_ws/build.out
@@ -55,5 +56,5 @@ cat <<TXT
 == setup done in $(( $(date +%s) - start )) s
 Use the environment:   source env.sh        (or prefix a command with ./can-env)
 Run the tests:         ./test.sh
-Run a node:            ./can-env ros2 run can_sim topic_echo --ros-args -p type:=can_msgs/msg/Action
+Run a node:            ./can-env ros2 run can_ros topic_echo --ros-args -p type:=can_msgs/msg/Action
 TXT

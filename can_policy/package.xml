@@ -3,14 +3,17 @@
 <package format="3">
   <name>can_policy</name>
   <version>0.2.0</version>
-  <description>CAN modules as ROS 2 nodes: the base and attribute modules (PyTorch), PPO with GAE
-    and the curriculum, the trainer and evaluator, attribute_node, and MCAP record and replay.</description>
+  <description>CAN modules: the base and attribute modules (PyTorch, numpy inference),
+    PPO with GAE and the curriculum, the trainer and evaluator, PPO from recorded bags, and
+    attribute_node, which runs one module as a ROS 2 node.</description>
   <maintainer email="can-stack@example.org">CAN stack developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>can_msgs</exec_depend>
   <exec_depend>can_sim</exec_depend>
+  <exec_depend>can_ros</exec_depend>
+  <exec_depend>can_bag</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -21,19 +21,14 @@ setup(
     zip_safe=False,
     maintainer='CAN stack developers',
     maintainer_email='can-stack@example.org',
-    description='CAN modules, PPO training and the attribute_node of the CAN stack.',
+    description='CAN modules, PPO training (online and from bags) and attribute_node.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'attribute_node = can_policy.ros.attribute_node:main',
-            'compose_up = can_policy.launch.compose_launcher:main',
-            'demo = can_policy.ros.demo:main',
-            'evaluate = can_policy.evaluate:main',
-            'player = can_policy.ros.player_node:main',
-            'ppo_loop = can_policy.ros.ppo_loop:main',
-            'recorder = can_policy.ros.recorder_node:main',
-            'train = can_policy.train:main',
-            'train_from_bags = can_policy.bag_train:main',
+            'evaluate = can_policy.cli.evaluate:main',
+            'train = can_policy.cli.train:main',
+            'train_from_bags = can_policy.offline.bag_train:main',
         ],
     },
 )

@@ -5,12 +5,13 @@
   <version>0.1.0</version>
   <description>MuJoCo simulator of the CAN stack: the point mass and the planar articulated robot,
     the reach, obstacle, door, speed-limit and force-disturbance attributes, a batched core for
-    training, and sim_node, which runs one environment as a ROS 2 node.</description>
+    training, a Gymnasium view, and sim_node, which runs one environment as a ROS 2 node.</description>
   <maintainer email="can-stack@example.org">CAN stack developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>can_msgs</exec_depend>
+  <exec_depend>can_ros</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

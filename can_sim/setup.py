@@ -24,10 +24,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'param_set = can_sim.ros.param_tools:main',
             'sim_node = can_sim.ros.sim_node:main',
-            'topic_pub = can_sim.ros.topic_tools:pub_main',
-            'topic_echo = can_sim.ros.topic_tools:echo_main',
         ],
     },
 )

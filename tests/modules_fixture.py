@@ -2,8 +2,8 @@
 
 import pathlib
 
-from can_policy.modules import module_from_spec, save_module
-from can_policy.spec import ModuleSpec, ROLE_ATTRIBUTE, ROLE_BASE, ROLE_MONOLITHIC
+from can_policy.model.modules import module_from_spec, save_module
+from can_policy.model.spec import ModuleSpec, ROLE_ATTRIBUTE, ROLE_BASE, ROLE_MONOLITHIC
 from can_sim.observations import state_fields
 from can_sim.robots import robot_geometry
 import torch

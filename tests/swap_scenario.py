@@ -2,7 +2,7 @@
 Swap modules in a running realtime graph and count the control steps that fell back.
 
 Used by tests/test_swap.py (loose bounds, a loaded CI machine) and by
-can_policy/benchmarks/bench_swap.py (prints the figures). The graph: sim_node in realtime mode,
+can_bringup/benchmarks/bench_swap.py (prints the figures). The graph: sim_node in realtime mode,
 the base module and an obstacle module, each in its own process; then
 
 1. replace the obstacle module by another (start the new one with the same remappings, wait

@@ -5,7 +5,7 @@ import signal
 import subprocess
 
 from can_msgs.msg import Action, ObstacleState, RobotState
-from can_policy.inference import load_numpy_module
+from can_policy.model.inference import load_numpy_module
 from can_sim.env import make_env
 from modules_fixture import random_module
 import numpy as np

@@ -3,12 +3,12 @@
 import pathlib
 import shutil
 
-from can_policy.bag import (
+from can_bag import (
     BagExistsError, BagNotFoundError, BagWriter, CorruptBagError, INFINITE_NS,
     message_definition, open_bag, parse_remaps, QosProfile, reindex, schedule, TopicError,
     TopicMetadata, TruncatedBagWarning, type_hash, WriterOptions)
-from can_policy.bag.definitions import DELIMITER
-from can_policy.bag.metadata import (
+from can_bag.definitions import DELIMITER
+from can_bag.metadata import (
     info_from_yaml, parse_qos_profiles, qos_to_string)
 from mcap.reader import make_reader
 from msg_samples import msg_class, MSG_NAMES, sample_message, to_plain

@@ -3,7 +3,7 @@
 import signal
 
 from can_msgs.msg import Action
-from can_policy.inference import load_numpy_module, NumpyCascade
+from can_policy.model.inference import load_numpy_module, NumpyCascade
 from can_sim.env import make_env
 from modules_fixture import random_module
 import numpy as np

@@ -18,9 +18,9 @@ import sys
 import textwrap
 import time
 
-from can_policy.inference import load_numpy_module, NumpyCascade
-from can_policy.launch import compose_launcher as cl
-from can_policy.ros.demo import read_episodes
+from can_bringup import compose_launcher as cl
+from can_bringup.demo import read_episodes
+from can_policy.model.inference import load_numpy_module, NumpyCascade
 from can_sim.env import make_env
 import jsonschema
 from modules_fixture import random_module
@@ -173,7 +173,7 @@ def _py(code):
 
 
 def _launch(*args, env=None, timeout=60):
-    exe = rosproc.executable('can_policy', 'compose_up')
+    exe = rosproc.executable('can_bringup', 'compose_up')
     proc = subprocess.Popen([exe, *map(str, args)], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, env=env)
     start = time.monotonic()
@@ -330,7 +330,7 @@ def test_a_failing_module_brings_the_graph_down(modules, tmp_path):
 @pytest.mark.ros
 def test_ctrl_c_stops_the_graph_cleanly(modules, tmp_path):
     env = _graph_env(modules, tmp_path, CAN_MAX_EPISODES='0')
-    exe = rosproc.executable('can_policy', 'compose_up')
+    exe = rosproc.executable('can_bringup', 'compose_up')
     proc = subprocess.Popen([exe, '-f', str(COMPOSE)], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, env=env)
     bags = tmp_path / 'bags'

@@ -5,14 +5,14 @@ import json
 import os
 
 from ament_index_python.packages import get_package_prefix
-from can_sim.ros.convert import message_to_dict
-from can_sim.ros.run import ExecutableNotFound, find_executable
+from can_ros.convert import message_to_dict
+from can_ros.run import ExecutableNotFound, find_executable
 from msg_samples import msg_class, MSG_NAMES, sample_message, to_plain
 import pytest
 import rosproc
 import yaml
 
-PACKAGES = ('can_sim', 'can_policy')
+PACKAGES = ('can_ros', 'can_sim', 'can_bag', 'can_policy', 'can_bringup')
 
 
 def _console_scripts(package: str) -> list[str]:
@@ -49,11 +49,11 @@ def test_two_processes_exchange_every_message_with_remapped_topics():
         msg = sample_message(msg_class(name), seed=index)
         topic = f'/remap_test/{name.lower()}'
         type_arg = f'type:=can_msgs/msg/{name}'
-        echo = rosproc.start('can_sim', 'topic_echo', '-p', type_arg, '-p', 'count:=3',
+        echo = rosproc.start('can_ros', 'topic_echo', '-p', type_arg, '-p', 'count:=3',
                              '-p', 'timeout:=60.0', '-r', f'topic:={topic}')
         # The value is YAML inside the parameter: quote it so rcl reads it as a string.
         values = yaml.safe_dump(message_to_dict(msg), default_flow_style=True, width=10**6)
-        pub = rosproc.start('can_sim', 'topic_pub', '-p', type_arg, '-p', 'count:=3',
+        pub = rosproc.start('can_ros', 'topic_pub', '-p', type_arg, '-p', 'count:=3',
                             '-p', 'rate:=20.0', '-p', 'wait_timeout:=60.0',
                             '-p', f"values:='{values.strip()}'", '-r', f'topic:={topic}')
         pairs.append((name, msg, echo, pub))
@@ -72,9 +72,9 @@ def test_two_processes_exchange_every_message_with_remapped_topics():
 def test_echo_on_another_topic_receives_nothing():
     """The remapping is what connects the two: a different name gets no message."""
     type_arg = 'type:=can_msgs/msg/Action'
-    echo = rosproc.start('can_sim', 'topic_echo', '-p', type_arg, '-p', 'count:=1',
+    echo = rosproc.start('can_ros', 'topic_echo', '-p', type_arg, '-p', 'count:=1',
                          '-p', 'timeout:=4.0', '-r', 'topic:=/remap_test/elsewhere')
-    pub = rosproc.start('can_sim', 'topic_pub', '-p', type_arg, '-p', 'count:=20',
+    pub = rosproc.start('can_ros', 'topic_pub', '-p', type_arg, '-p', 'count:=20',
                         '-p', 'wait_subscribers:=0', '-r', 'topic:=/remap_test/here')
     code, out, _ = rosproc.finish(echo, timeout=30)
     rosproc.finish(pub, timeout=30)
@@ -83,10 +83,10 @@ def test_echo_on_another_topic_receives_nothing():
 
 @pytest.mark.ros
 def test_bad_parameters_exit_with_a_clear_message():
-    proc = rosproc.start('can_sim', 'topic_pub', '-p', 'type:=can_msgs/msg/NoSuchMsg')
+    proc = rosproc.start('can_ros', 'topic_pub', '-p', 'type:=can_msgs/msg/NoSuchMsg')
     code, _, err = rosproc.finish(proc, timeout=30)
     assert code == 2 and 'NoSuchMsg' in err
-    proc = rosproc.start('can_sim', 'topic_pub', '-p', 'type:=can_msgs/msg/Action',
+    proc = rosproc.start('can_ros', 'topic_pub', '-p', 'type:=can_msgs/msg/Action',
                          '-p', "values:='{no_field: 1}'")
     code, _, err = rosproc.finish(proc, timeout=30)
     assert code == 2 and 'no_field' in err

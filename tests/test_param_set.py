@@ -9,7 +9,7 @@ pytestmark = pytest.mark.ros
 
 
 def _param_set(*params):
-    proc = rosproc.start('can_sim', 'param_set', *[x for p in params for x in ('-p', p)])
+    proc = rosproc.start('can_ros', 'param_set', *[x for p in params for x in ('-p', p)])
     return rosproc.finish(proc, timeout=60)
 
 

@@ -2,12 +2,12 @@
 
 import json
 
-from can_policy.bag_train import train_from_bags
-from can_policy.bag_transitions import load_transitions, TransitionError
-from can_policy.config import TrainConfig
-from can_policy.modules import save_module
-from can_policy.ros.ppo_loop import run_loop
-from can_policy.trainer import _build
+from can_bringup.ppo_loop import run_loop
+from can_policy.model.modules import save_module
+from can_policy.offline.bag_train import train_from_bags
+from can_policy.offline.bag_transitions import load_transitions, TransitionError
+from can_policy.rl.config import TrainConfig
+from can_policy.rl.trainer import _build
 from can_sim.env import make_env
 import numpy as np
 import pytest

@@ -7,10 +7,10 @@ import threading
 import time
 import warnings
 
-from can_msgs.msg import Action
-from can_policy.bag import (
+from can_bag import (
     BagWriter, open_bag, reindex, TopicMetadata, TruncatedBagWarning, WriterOptions)
-from can_sim.ros.convert import dict_to_message, message_to_dict
+from can_msgs.msg import Action
+from can_ros.convert import dict_to_message, message_to_dict
 import pytest
 import rclpy
 from rclpy.serialization import deserialize_message, serialize_message
@@ -25,7 +25,7 @@ ACTION = 'type:=can_msgs/msg/Action'
 
 
 def _pub(topic: str, count: int, rate: float) -> object:
-    return rosproc.start('can_sim', 'topic_pub', '-p', ACTION, '-p', f'count:={count}',
+    return rosproc.start('can_ros', 'topic_pub', '-p', ACTION, '-p', f'count:={count}',
                          '-p', f'rate:={rate}', '-p', 'wait_timeout:=30.0',
                          '-p', f"values:='{json.dumps(VALUES)}'", '-r', f'topic:={topic}')
 
@@ -46,7 +46,7 @@ def test_recorder_records_every_message_and_finishes_on_signal(tmp_path, stop):
     topic = f'/rec_test/{stop.name.lower()}/action'
     # SIGINT: the default topic selection (every can_msgs topic); SIGTERM: an explicit list.
     select = () if stop == signal.SIGINT else ('-p', f'topics:=[{topic}]')
-    recorder = rosproc.start('can_policy', 'recorder', '-p', f'output:={tmp_path / "bag"}',
+    recorder = rosproc.start('can_bag', 'recorder', '-p', f'output:={tmp_path / "bag"}',
                              '-p', 'discovery_interval:=0.1', *select)
     pub = _pub(topic, count=20, rate=50.0)
     code, _, err = rosproc.finish(pub, timeout=60)
@@ -73,7 +73,7 @@ def test_recorder_records_every_message_and_finishes_on_signal(tmp_path, stop):
 def test_sigkilled_recorder_leaves_its_complete_chunks_readable(tmp_path):
     topic = '/rec_test/kill/action'
     bag = tmp_path / 'bag'
-    recorder = rosproc.start('can_policy', 'recorder', '-p', f'output:={bag}',
+    recorder = rosproc.start('can_bag', 'recorder', '-p', f'output:={bag}',
                              '-p', 'discovery_interval:=0.1', '-p', 'chunk_size:=1024',
                              '-p', 'flush_interval:=0.2', '-p', 'compression:=none')
     pub = _pub(topic, count=150, rate=50.0)  # 3 s of messages
@@ -124,7 +124,7 @@ class _LineClock:
 
 
 def _echo(type_arg: str, topic: str, count: int):
-    return rosproc.start('can_sim', 'topic_echo', '-p', type_arg, '-p', f'count:={count}',
+    return rosproc.start('can_ros', 'topic_echo', '-p', type_arg, '-p', f'count:={count}',
                          '-p', 'timeout:=60.0', '-r', f'topic:={topic}')
 
 
@@ -143,7 +143,7 @@ def test_player_replays_with_the_original_timing(tmp_path, rate):
         node.create_subscription(Action, target,
                                  lambda msg, info: got.append((info['source_timestamp'], msg)),
                                  QOS)
-        player = rosproc.start('can_policy', 'player', '-p', f'bag:={tmp_path / "bag"}',
+        player = rosproc.start('can_bag', 'player', '-p', f'bag:={tmp_path / "bag"}',
                                '-p', f'rate:={rate}', '-p', 'wait_subscribers:=1',
                                '-p', 'wait_timeout:=30.0', '-p', 'delay:=0.3',
                                '-p', f"remap:=['/recorded/action:={target}']")
@@ -168,7 +168,7 @@ def test_player_plays_a_rosbag2_fixture_and_a_truncated_bag(tmp_path):
     # The talker fixture's /topic (std_msgs/String, 10 messages over 4.5 s), ten times as
     # fast, moved by standard ROS remapping.
     echo = _echo('type:=std_msgs/msg/String', '/fixture/topic', 10)
-    player = rosproc.start('can_policy', 'player', '-p', f'bag:={FIXTURES / "talker"}',
+    player = rosproc.start('can_bag', 'player', '-p', f'bag:={FIXTURES / "talker"}',
                            '-p', 'rate:=10.0', '-p', 'topics:=[/topic]',
                            '-p', 'wait_subscribers:=1', '-p', 'wait_timeout:=30.0',
                            '-r', '/topic:=/fixture/topic')
@@ -186,7 +186,7 @@ def test_player_plays_a_rosbag2_fixture_and_a_truncated_bag(tmp_path):
         complete = len(list(open_bag(tmp_path / 'cut').messages()))
     assert 0 < complete < 40
     echo = _echo(ACTION, '/cut/action', complete)
-    player = rosproc.start('can_policy', 'player', '-p', f'bag:={tmp_path / "cut"}',
+    player = rosproc.start('can_bag', 'player', '-p', f'bag:={tmp_path / "cut"}',
                            '-p', 'wait_subscribers:=1', '-p', 'wait_timeout:=30.0')
     code, _, err = rosproc.finish(player, timeout=60)
     assert code == 0 and 'truncated' in err, err

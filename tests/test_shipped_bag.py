@@ -2,7 +2,7 @@
 
 import pathlib
 
-from can_policy.ros.demo import read_episodes
+from can_bringup.demo import read_episodes
 from rosbags.rosbag2 import Reader
 
 BAG = pathlib.Path(__file__).resolve().parents[1] / 'bags' / 'point_mass_obstacle_demo' / \

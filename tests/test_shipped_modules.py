@@ -4,17 +4,17 @@ Shipped modules still solve their tasks: a regression test of can_policy/models.
 Each shipped module runs on its own task at the terminal random level (1.0): the base modules
 alone on ``ROBOT:reach``, each attribute module on top of its robot's shipped base on
 ``ROBOT:reach+KIND``, judged by clean success (the target reached with the attribute
-satisfied) and, for the gated modules, by the sparsity of their compensation. The episodes are batched and deterministic (the policy mean, one fixed
-seed), so a run gives the same numbers every time and a drop shows a changed module, simulator
+satisfied) and, for the gated modules, by the sparsity of their compensation. The episodes
+are batched and deterministic (the policy mean, one fixed seed), so a run gives the same numbers every time and a drop shows a changed module, simulator
 or cascade. A module that is not shipped is skipped. The full 100-episode figures are in
 docs/results.md (tools/make_results.py).
 """
 
 import json
 
-from can_policy.evaluate import evaluate
-from can_policy.modules import load_cascade
-from can_policy.shipped import resolve_module, shipped_names
+from can_policy.cli.evaluate import evaluate
+from can_policy.model.modules import load_cascade
+from can_policy.model.shipped import resolve_module, shipped_names
 import can_sim
 import pytest
 import torch

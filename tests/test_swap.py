@@ -10,7 +10,7 @@ def test_swap_insert_remove_and_recover_from_a_killed_module(tmp_path):
     report = swap_scenario.run(tmp_path)
     print(report)
     # The timing figures (at most one fallback per swap at 50 Hz) come from
-    # can_policy/benchmarks/bench_swap.py on a quiet machine; here only what cannot flake:
+    # can_bringup/benchmarks/bench_swap.py on a quiet machine; here only what cannot flake:
     # every phase ran, the killed module made sim_node fall back at (nearly) every step, and
     # control came back once the replacement was up.
     # (After a SIGKILL, DDS can hold the graph for a moment while it gives up on the dead

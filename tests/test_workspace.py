@@ -34,12 +34,13 @@ def test_workspace_builds_from_a_clean_copy(tmp_path):
     env['PYTHONPATH'] = ''
     (tmp_path / 'ros_ws').mkdir(exist_ok=True)
     result = subprocess.run(
-        ['colcon', 'build', '--base-paths', '../can_msgs', '../can_sim', '../can_policy',
+        ['colcon', 'build', '--base-paths', '../can_msgs', '../can_ros', '../can_sim',
+         '../can_bag', '../can_policy', '../can_bringup',
          '--event-handlers', 'console_cohesion-'],
         cwd=tmp_path / 'ros_ws', env=env, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     install = tmp_path / 'ros_ws' / 'install'
-    for package, exe in [('can_sim', 'topic_pub'), ('can_sim', 'topic_echo'),
+    for package, exe in [('can_ros', 'topic_pub'), ('can_ros', 'topic_echo'),
                          ('can_policy', 'train'), ('can_policy', 'evaluate')]:
         path = install / package / 'lib' / package / exe
         assert os.access(path, os.X_OK), f'missing {path}'

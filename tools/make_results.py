@@ -5,8 +5,8 @@ Usage (inside the environment; nothing is trained)::
 
     ./can-env python tools/make_results.py [--episodes 200] [--seed 20261215] [--skip-eval]
 
-It evaluates the shipped modules with ``python -m can_policy.evaluate`` (called in-process
-through ``can_policy.evaluate.main`` with the same argument list as the printed command; each
+It evaluates the shipped modules with ``python -m can_policy.cli.evaluate`` (called in-process
+through ``can_policy.cli.evaluate.main`` with the same argument list as the printed command; each
 result is also written as JSON under runs/results/eval/), on a seed that no training or tuning
 used (``EVAL_SEED``; the trials of tools/train_modules.sh were judged on ``TUNING_SEED``), and
 reads the training logs:
@@ -32,8 +32,8 @@ import subprocess
 import sys
 from typing import Dict, List, Optional, Sequence, Tuple
 
-from can_policy import evaluate as can_evaluate
-from can_policy.modules import load_cascade
+from can_policy.cli import evaluate as can_evaluate
+from can_policy.model.modules import load_cascade
 import can_sim
 import numpy as np
 
@@ -146,7 +146,7 @@ def evaluate_cached(argv: List[str], out: Path, skip: bool) -> dict:
         with contextlib.redirect_stdout(io.StringIO()):
             code = can_evaluate.main(argv)
         if code != 0:
-            raise RuntimeError(f'python -m can_policy.evaluate {" ".join(argv)} exited with '
+            raise RuntimeError(f'python -m can_policy.cli.evaluate {" ".join(argv)} exited with '
                                f'{code}')
     with open(out) as stream:
         return json.load(stream)
@@ -162,7 +162,7 @@ def run_eval(robot: str, kinds: Sequence[str], base_only: bool, episodes: int,
             *module_args(robot, kinds, base_only, variant),
             '--episodes', str(episodes), '--random-level', '1.0', '--seed', str(EVAL_SEED),
             '--json', str(out)]
-    command = 'python -m can_policy.evaluate ' + ' '.join(argv)
+    command = 'python -m can_policy.cli.evaluate ' + ' '.join(argv)
     attributes = [] if base_only else [module_name(robot, k, variant) for k in kinds]
     needed = [f'{robot}_base'] + attributes
     if not all(shipped(name) for name in needed):
@@ -230,7 +230,7 @@ def run_eval_scratch(run: Path, episodes: int, skip: bool) -> Tuple[Optional[dic
     out = EVAL_DIR / f'comparison__{run.name}.json'
     argv = ['--task', task, '--modules', *modules, '--episodes', str(episodes),
             '--random-level', '1.0', '--seed', str(EVAL_SEED), '--json', str(out)]
-    command = 'python -m can_policy.evaluate ' + ' '.join(argv)
+    command = 'python -m can_policy.cli.evaluate ' + ' '.join(argv)
     if not (run / 'module.json').is_file():
         return None, command
     return evaluate_cached(argv, out, skip), command
@@ -420,7 +420,7 @@ TRIAL_IGNORED = ('task', 'upstream', 'module_name', 'run_name', 'out_dir', 'prog
 def trial_settings(data: dict) -> str:
     """Return the trainer settings of a run that differ from TrainConfig's defaults."""
     import dataclasses
-    from can_policy.config import TrainConfig
+    from can_policy.rl.config import TrainConfig
     defaults = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
     cells = []
     for key, value in data.get('config', {}).items():
@@ -594,7 +594,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     # 2. Training.
     lines += ['## 2. Attribute modules (each on its frozen shipped base)', '',
-              'Method (since 0.3, `can_policy/can_policy/gate.py`, TrainConfig): a_i = '
+              'Method (since 0.3, `can_policy/can_policy/model/gate.py`, TrainConfig): a_i = '
               "clip(a_(i-1)) + w_i g_i(s_i) a^c_i with a fixed gate g_i of the module's own "
               'S_i (0 where the attribute cannot matter); training reward R_0 + R_i, a timeout '
               'penalty of -1 (the step is terminal), for door and speed limit a violation '
@@ -683,7 +683,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               'module on its own task (the evaluations of section 3), median over the steps '
               'where its attribute is inactive (obstacle clearance > 0.3 m, door open and not '
               'closing within 1 s, speed more than 20 % under the limit: '
-              '`can_policy.gate.INACTIVE`) and over the steps where it is active; target '
+              '`can_policy.model.gate.INACTIVE`) and over the steps where it is active; target '
               f'<= {SPARSITY_TARGET} where inactive. Force has no inactive state.', '',
               '| module | inactive steps | median change, inactive | met | median change, '
               'active | 0.2 module, inactive |', '|---|---|---|---|---|---|']

@@ -55,14 +55,14 @@ PY
 command_of() {
   local seed=$1
   case $arm in
-    can) echo "python -m can_policy.train --task point_mass:reach+obstacle" \
+    can) echo "python -m can_policy.cli.train --task point_mass:reach+obstacle" \
       "--module-name point_mass_obstacle --out-dir runs/comparison --run-name can_seed$seed" \
       "--no-progress --resume --seed $seed $(sed 's/--total-env-steps [0-9]*//' <<<"$can_args")" \
       "--total-env-steps $can_steps" ;;
     scratch|reverse)
       local curriculum=random_level
       [[ $arm == reverse ]] && curriculum=reverse
-      echo "python -m can_policy.train --task point_mass:reach+obstacle --scratch" \
+      echo "python -m can_policy.cli.train --task point_mass:reach+obstacle --scratch" \
         "--module-name point_mass_scratch --out-dir runs/comparison --run-name ${arm}_seed$seed" \
         "--no-progress --resume --seed $seed --curriculum $curriculum --reward-threshold 0.5" \
         "--total-env-steps $base_steps --stop-after-terminal 100" ;;

@@ -107,7 +107,7 @@ command_of() {
   line=$(spec "$name")
   task=${line%%|*}
   extra=${line#*|}
-  echo "python -m can_policy.train --task $task --module-name $name --out-dir runs" \
+  echo "python -m can_policy.cli.train --task $task --module-name $name --out-dir runs" \
     "--run-name $name --no-progress --resume $extra"
 }
 
@@ -118,7 +118,7 @@ train_one() {
   extra=${line#*|}
   echo "== $name: $task $extra"
   # shellcheck disable=SC2086
-  python -m can_policy.train --task "$task" --module-name "$name" --out-dir runs \
+  python -m can_policy.cli.train --task "$task" --module-name "$name" --out-dir runs \
     --run-name "$name" --no-progress --resume $extra
   if ((ship)); then
     mkdir -p "$models/logs/$name"

@@ -8,7 +8,7 @@ separate actor and critic MLPs with two tanh hidden layers of 64, log-std init, 
 and one BLAS thread, pinned to one core) on the same simulator core at a fixed random level:
 the CAN trainer (default ``update_backend='numpy'``; ``--backend torch`` for the autograd
 reference) on one batched ``can_sim`` env, SB3 on a DummyVecEnv of the same number of Gymnasium
-wrappers (``can_policy.gym_wrapper.CanReachEnv``) around single ``can_sim`` envs. Prints
+wrappers (``can_sim.gym_env.CanReachEnv``) around single ``can_sim`` envs. Prints
 env-steps/s and wall time of both and the ratio. The CAN time includes its setup (env, modules,
 final checkpoint); the SB3 time is ``learn()`` alone. Usage::
 
@@ -20,9 +20,9 @@ import os
 import tempfile
 import time
 
-from can_policy.config import TrainConfig
-from can_policy.fast_update import limit_blas_threads
-from can_policy.trainer import train
+from can_policy.rl.config import TrainConfig
+from can_policy.rl.numpy_update import limit_blas_threads
+from can_policy.rl.trainer import train
 import torch
 
 
@@ -58,7 +58,7 @@ def main():
 
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
-    from can_policy.gym_wrapper import CanReachEnv
+    from can_sim.gym_env import CanReachEnv
     vec = make_vec_env(CanReachEnv, n_envs=args.num_envs, seed=args.seed,
                        env_kwargs={'random_level': args.random_level})
     model = PPO('MlpPolicy', vec, learning_rate=config.learning_rate, n_steps=args.num_steps,

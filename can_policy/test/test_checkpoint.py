@@ -3,9 +3,9 @@
 import json
 import pickle
 
-from can_policy import checkpoint as ckpt
-from can_policy.inference import load_numpy_module
-from can_policy.modules import AttributeModule, BaseModule, load_cascade, load_module, \
+from can_policy.model import checkpoint as ckpt
+from can_policy.model.inference import load_numpy_module
+from can_policy.model.modules import AttributeModule, BaseModule, load_cascade, load_module, \
     save_module, ValueNetwork
 import numpy as np
 import pytest

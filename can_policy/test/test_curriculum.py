@@ -2,7 +2,7 @@
 
 import math
 
-from can_policy.curriculum import NoCurriculum, RandomLevelCurriculum, ReverseCurriculum
+from can_policy.rl.curriculum import NoCurriculum, RandomLevelCurriculum, ReverseCurriculum
 import numpy as np
 import pytest
 

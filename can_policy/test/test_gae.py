@@ -1,6 +1,6 @@
 """GAE against closed-form answers, with and without time-limit bootstrapping."""
 
-from can_policy.ppo import compute_gae
+from can_policy.rl.ppo import compute_gae
 import numpy as np
 import pytest
 

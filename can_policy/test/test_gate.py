@@ -1,10 +1,10 @@
-"""The compensation gate g_i(s_i) (can_policy.gate) and the trainer's timeout penalty."""
+"""The compensation gate g_i(s_i) (can_policy.model.gate) and the trainer's timeout penalty."""
 
-from can_policy.gate import default_gate, DEFAULT_GATES, gate_values
-from can_policy.inference import NumpyModule
-from can_policy.modules import AttributeModule
-from can_policy.spec import ModuleSpec
-from can_policy.trainer import training_step_reward
+from can_policy.model.gate import default_gate, DEFAULT_GATES, gate_values
+from can_policy.model.inference import NumpyModule
+from can_policy.model.modules import AttributeModule
+from can_policy.model.spec import ModuleSpec
+from can_policy.rl.trainer import training_step_reward
 import numpy as np
 import pytest
 
@@ -128,7 +128,7 @@ def test_timeout_penalty_makes_a_timeout_a_terminal_failure():
 
 
 def test_shaping_potential_falls_from_the_margin_to_contact():
-    from can_policy.gate import shaping_potential
+    from can_policy.model.gate import shaping_potential
     spec = _spec('obstacle', OBSTACLE_FIELDS, (0.45, 0.1))
     state = np.zeros((4, len(OBSTACLE_FIELDS)))
     state[:, -1] = [0.5, 0.2, 0.1, -0.02]

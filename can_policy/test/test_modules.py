@@ -1,9 +1,9 @@
 """CAN modules and cascades: composition, sampling, and numpy/torch agreement."""
 
-from can_policy.fast_update import NumpyPolicy, upstream_mean_action
-from can_policy.modules import (
+from can_policy.model.modules import (
     AttributeModule, BaseModule, Cascade, MonolithicPolicy, RunningNormalizer, weight_schedule)
-from can_policy.spec import ModuleSpec
+from can_policy.model.spec import ModuleSpec
+from can_policy.rl.numpy_update import NumpyPolicy, upstream_mean_action
 import numpy as np
 import pytest
 import torch

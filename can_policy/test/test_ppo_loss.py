@@ -2,8 +2,8 @@
 
 import math
 
-from can_policy.inference import gaussian_log_prob
-from can_policy.ppo import clipped_surrogate, compensation_penalty, normalize, value_loss
+from can_policy.model.inference import gaussian_log_prob
+from can_policy.rl.ppo import clipped_surrogate, compensation_penalty, normalize, value_loss
 import pytest
 import torch
 

@@ -2,11 +2,11 @@
 
 import csv
 
-from can_policy.config import TrainConfig
-from can_policy.evaluate import evaluate
-from can_policy.modules import load_cascade, load_critic, load_module
-from can_policy.train import main as train_main
-from can_policy.trainer import train
+from can_policy.cli.evaluate import evaluate
+from can_policy.cli.train import main as train_main
+from can_policy.model.modules import load_cascade, load_critic, load_module
+from can_policy.rl.config import TrainConfig
+from can_policy.rl.trainer import train
 import numpy as np
 import pytest
 import torch
@@ -88,7 +88,7 @@ def test_attribute_module_reads_the_clipped_upstream_action(tmp_path, fake_env_f
     with torch.no_grad():
         loud.net[-1].weight.mul_(2000.0)
         loud.net[-1].bias.fill_(5.0)
-    from can_policy.modules import save_module
+    from can_policy.model.modules import save_module
     loud_path = save_module(loud, tmp_path / 'loud')
     means = {}
     for clip in (True, False):
@@ -151,8 +151,8 @@ def test_console_rejects_bad_config(capsys):
 @pytest.mark.slow
 def test_short_run_improves_reach_at_low_level(tmp_path):
     can_sim = pytest.importorskip('can_sim')
-    from can_policy.evaluate import evaluate
-    from can_policy.modules import Cascade
+    from can_policy.cli.evaluate import evaluate
+    from can_policy.model.modules import Cascade
     level = 0.05
     config = TrainConfig(task='point_mass:reach', total_env_steps=40_960, num_envs=32,
                          num_steps=64, learning_rate=3e-4, curriculum='none',

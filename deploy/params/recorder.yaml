@@ -1,6 +1,6 @@
 # The recorder of the compose graph (compose.yaml, service recorder), node /can/recorder.
 # No `output`: the bag goes to rosbag2_<date-time>/ in the working directory, the bags volume.
-# Parameters: can_policy/can_policy/ros/recorder_node.py.
+# Parameters: can_bag/can_bag/ros/recorder_node.py.
 /can/recorder:
   ros__parameters:
     type_packages: [can_msgs]

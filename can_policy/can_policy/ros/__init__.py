@@ -1,1 +1,1 @@
-"""ROS 2 nodes of can_policy: thin shells over the pure-Python cores (these import rclpy)."""
+"""ROS 2 shell of can_policy: attribute_node, the only module of the package that imports rclpy."""

@@ -30,18 +30,18 @@ from typing import Any
 
 from can_msgs.msg import (Action, DoorState, ForceDisturbanceState, ObstacleState, RobotState,
                           SpeedLimitState)
-from can_policy import checkpoint as ckpt
-from can_policy.inference import load_numpy_module, NumpyModule
-from can_policy.shipped import resolve_module
-from can_policy.spec import instance_kind, ROLE_MONOLITHIC
+from can_policy.model import checkpoint as ckpt
+from can_policy.model.inference import load_numpy_module, NumpyModule
+from can_policy.model.shipped import resolve_module
+from can_policy.model.spec import instance_kind, ROLE_MONOLITHIC
+from can_ros.convert import message_to_dict
+from can_ros.node_main import control_qos, run_node
+from can_ros.params import declare_config, ParameterError
+from can_ros.switchable import SwitchableSubscription
 from can_sim.observations import observation_from_records, state_fields
 from can_sim.records import (DoorRecord, ForceDisturbanceRecord, ObstacleRecord, RobotRecord,
                              SpeedLimitRecord)
 from can_sim.robots import robot_geometry
-from can_sim.ros.convert import message_to_dict
-from can_sim.ros.node_main import control_qos, run_node
-from can_sim.ros.params import declare_config, ParameterError
-from can_sim.ros.switchable import SwitchableSubscription
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy

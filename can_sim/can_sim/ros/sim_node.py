@@ -31,11 +31,11 @@ from typing import Any
 from can_msgs.msg import (Action, DoorState, ForceDisturbanceState, ObstacleState, RobotState,
                           SpeedLimitState, StepReward)
 from can_msgs.srv import Reset
+from can_ros.node_main import control_qos, run_node
+from can_ros.params import declare_config
+from can_ros.switchable import SwitchableSubscription
 from can_sim.config import default_config
 from can_sim.env import make_env
-from can_sim.ros.node_main import control_qos, run_node
-from can_sim.ros.params import declare_config
-from can_sim.ros.switchable import SwitchableSubscription
 from can_sim.task import TaskSpec
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult

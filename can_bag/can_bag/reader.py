@@ -1,0 +1,476 @@
+"""
+BagReader: read rosbag2 MCAP bags, complete or cut short, without rclpy.
+
+:func:`open_bag` takes a bag directory (with or without metadata.yaml) or one ``.mcap`` file.
+It reads the bags this package writes, the bags rosbag2 writes (any metadata version from 4,
+QoS as integers or names, chunked or not, zstd/lz4/uncompressed chunks), and files whose tail
+is missing (a recorder killed with SIGKILL, a copy cut short): for those it yields the
+messages of every record that is complete on disk and issues one
+:class:`~can_bag.errors.TruncatedBagWarning` per file, listed in
+:attr:`BagReader.warnings` too.
+
+A complete file is read through its summary and chunk indexes (``mcap``'s seeking reader); a
+file without a footer is read record by record from its start, each record only once its
+declared length is on disk, so a torn last record is never decoded. Messages come in log-time
+order either way (a truncated file is sorted in memory).
+"""
+
+import dataclasses
+import heapq
+import io
+import os
+import pathlib
+import struct
+from typing import Iterable, Iterator, Optional, Union
+import warnings
+
+from can_bag.errors import (
+    BagNotFoundError, CorruptBagError, TruncatedBagWarning, UnsupportedBagError)
+from can_bag.metadata import info_from_yaml, parse_qos_profiles, summarize
+from can_bag.records import (
+    BagInfo, BagMessage, CHANNEL_QOS_KEY, CHANNEL_TYPE_HASH_KEY, FileInformation,
+    MCAP_METADATA_KEY, MCAP_METADATA_NAME, MESSAGE_ENCODING, MessageDefinition, METADATA_FILE,
+    METADATA_VERSION, PROFILE, STORAGE_IDENTIFIER, TopicMetadata, UNSET_TIME_NS)
+from can_bag.writer import LIBRARY, write_metadata
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
+from mcap.stream_reader import breakup_chunk, CRCValidationError
+from mcap.writer import CompressionType, Writer
+
+MAGIC = b'\x89MCAP0\r\n'
+"""The 8 bytes at both ends of an MCAP file."""
+_RECORD_HEAD = struct.Struct('<BQ')  # opcode (uint8), record length (uint64)
+_SCHEMA_FREE = ('', 'unknown')
+
+
+@dataclasses.dataclass
+class _Scan:
+    """What one file holds, found when the reader opens it."""
+
+    complete: bool = True
+    topics: dict[str, TopicMetadata] = dataclasses.field(default_factory=dict)
+    counts: dict[str, int] = dataclasses.field(default_factory=dict)
+    definitions: dict[str, MessageDefinition] = dataclasses.field(default_factory=dict)
+    start_ns: int = UNSET_TIME_NS
+    end_ns: int = 0
+    embedded: Optional[BagInfo] = None
+    skipped: set[str] = dataclasses.field(default_factory=set)
+
+
+class _StreamState:
+    """Where a record-by-record read of a file stopped."""
+
+    def __init__(self) -> None:
+        self.complete = False
+        self.stopped_at = 0
+        self.reason = ''
+
+
+def _opcode_name(opcode: int) -> str:
+    try:
+        return Opcode(opcode).name
+    except ValueError:
+        return f'opcode 0x{opcode:02x}'
+
+
+def _read_records(stream: io.BufferedReader, state: _StreamState) -> Iterator[object]:
+    """
+    Yield the complete records of an MCAP stream from its start, chunks opened.
+
+    Stops at the footer (``state.complete``), or before the first record whose bytes are not
+    all on disk (``state.reason`` says what was missing). A complete record that does not
+    decode raises CorruptBagError.
+    """
+    magic = stream.read(len(MAGIC))
+    if magic != MAGIC:
+        if len(magic) < len(MAGIC) and MAGIC.startswith(magic):
+            state.reason = f'file ends inside the magic ({len(magic)} bytes)'
+            return
+        raise CorruptBagError(f'not an MCAP file (starts with {magic[:8]!r})')
+    offset = len(MAGIC)
+    while True:
+        state.stopped_at = offset
+        head = stream.read(_RECORD_HEAD.size)
+        if len(head) < _RECORD_HEAD.size:
+            state.reason = f'file ends at byte {offset + len(head)}, before its footer'
+            return
+        opcode, length = _RECORD_HEAD.unpack(head)
+        body = stream.read(length)
+        if len(body) < length:
+            state.reason = (f'{_opcode_name(opcode)} record at byte {offset} needs {length} '
+                            f'bytes, {len(body)} are on disk')
+            return
+        offset += _RECORD_HEAD.size + length
+        data = ReadDataStream(io.BytesIO(body))
+        try:
+            if opcode == Opcode.FOOTER:
+                Footer.read(data)
+                state.complete = stream.read(len(MAGIC)) == MAGIC
+                if not state.complete:
+                    state.reason = 'file ends after its footer without the closing magic'
+                return
+            if opcode == Opcode.SCHEMA:
+                yield Schema.read(data)
+            elif opcode == Opcode.CHANNEL:
+                yield Channel.read(data)
+            elif opcode == Opcode.MESSAGE:
+                yield Message.read(data, length)
+            elif opcode == Opcode.METADATA:
+                yield Metadata.read(data)
+            elif opcode == Opcode.CHUNK:
+                yield from breakup_chunk(Chunk.read(data), validate_crc=True)
+        except (McapError, CRCValidationError, struct.error, UnicodeDecodeError,
+                ValueError) as exc:
+            # zstandard.ZstdError and lz4's RuntimeError subclass neither: caught below.
+            raise CorruptBagError(f'{_opcode_name(opcode)} record at byte '
+                                  f'{offset - length - _RECORD_HEAD.size} does not decode: '
+                                  f'{exc}') from None
+        except Exception as exc:  # noqa: B902 (decompressors raise their own error classes)
+            raise CorruptBagError(f'{_opcode_name(opcode)} record at byte '
+                                  f'{offset - length - _RECORD_HEAD.size} does not decode: '
+                                  f'{exc!r}') from None
+
+
+def _topic_of(channel: Channel, schema: Optional[Schema]) -> TopicMetadata:
+    return TopicMetadata(
+        name=channel.topic,
+        type_name=schema.name if schema is not None else '',
+        serialization_format=channel.message_encoding,
+        offered_qos_profiles=parse_qos_profiles(channel.metadata.get(CHANNEL_QOS_KEY, '')),
+        type_description_hash=channel.metadata.get(CHANNEL_TYPE_HASH_KEY, ''))
+
+
+def _definition_of(schema: Schema, type_hash: str) -> MessageDefinition:
+    return MessageDefinition(schema.name, schema.encoding or 'unknown',
+                             schema.data.decode('utf-8', errors='replace'), type_hash)
+
+
+class _McapFile:
+    """One MCAP file of a bag: scanned once when opened, then read on demand."""
+
+    def __init__(self, path: pathlib.Path) -> None:
+        self.path = path
+        self.scan = _Scan()
+        self.note = ''
+        self._seekable_summary = False
+        self._scan()
+
+    # --- scanning ---------------------------------------------------------------------------
+    def _scan(self) -> None:
+        try:
+            with open(self.path, 'rb') as stream:
+                reader = SeekingReader(stream)
+                summary = reader.get_summary()
+                if summary is None or summary.statistics is None:
+                    raise McapError('no summary')
+                self._scan_summary(reader, summary)
+                self._seekable_summary = True
+                return
+        except (McapError, struct.error, OSError, ValueError, EOFError):
+            pass  # no footer, or no summary: read it record by record
+        self._scan_stream()
+
+    def _note_topic(self, channel: Channel, schema: Optional[Schema]) -> None:
+        scan = self.scan
+        if channel.message_encoding != MESSAGE_ENCODING:
+            scan.skipped.add(channel.topic)
+            return
+        topic = _topic_of(channel, schema)
+        scan.topics.setdefault(topic.name, topic)
+        scan.counts.setdefault(topic.name, 0)
+        if schema is not None and schema.encoding not in _SCHEMA_FREE:
+            scan.definitions.setdefault(schema.name,
+                                        _definition_of(schema, topic.type_description_hash))
+
+    def _scan_summary(self, reader: SeekingReader, summary) -> None:
+        for channel in summary.channels.values():
+            self._note_topic(channel, summary.schemas.get(channel.schema_id))
+        stats = summary.statistics
+        for channel_id, count in stats.channel_message_counts.items():
+            channel = summary.channels.get(channel_id)
+            if channel is not None and channel.topic in self.scan.counts:
+                self.scan.counts[channel.topic] += count
+        if stats.message_count:
+            self.scan.start_ns = stats.message_start_time
+            self.scan.end_ns = stats.message_end_time
+        self.scan.embedded = self._embedded(reader.iter_metadata())
+
+    def _embedded(self, records: Iterable[Metadata]) -> Optional[BagInfo]:
+        info = None
+        for record in records:  # rosbag2 may write several; the last one is the final one
+            if record.name == MCAP_METADATA_NAME and MCAP_METADATA_KEY in record.metadata:
+                try:
+                    info = info_from_yaml(record.metadata[MCAP_METADATA_KEY])
+                except CorruptBagError:
+                    pass
+        return info
+
+    def _scan_stream(self) -> None:
+        state = _StreamState()
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+        metadata: list[Metadata] = []
+        with open(self.path, 'rb') as stream:
+            for record in _read_records(stream, state):
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                    self._note_topic(record, schemas.get(record.schema_id))
+                elif isinstance(record, Metadata):
+                    metadata.append(record)
+                elif isinstance(record, Message):
+                    channel = channels.get(record.channel_id)
+                    if channel is None:
+                        raise CorruptBagError(f'{self.path}: a message names channel '
+                                              f'{record.channel_id}, never defined before it')
+                    if channel.topic in self.scan.counts:
+                        self.scan.counts[channel.topic] += 1
+                        self.scan.start_ns = min(self.scan.start_ns, record.log_time)
+                        self.scan.end_ns = max(self.scan.end_ns, record.log_time)
+        self.scan.embedded = self._embedded(metadata)
+        self.scan.complete = state.complete
+        if not state.complete:
+            count = sum(self.scan.counts.values())
+            self.note = (f'{self.path}: truncated ({state.reason}); reading the {count} '
+                         'messages of its complete records')
+
+    # --- reading ----------------------------------------------------------------------------
+    def file_information(self) -> FileInformation:
+        """Return this file's entry of metadata.yaml ``files``."""
+        count = sum(self.scan.counts.values())
+        return FileInformation(self.path.name, self.scan.start_ns if count else UNSET_TIME_NS,
+                               self.scan.end_ns - self.scan.start_ns if count else 0, count)
+
+    def messages(self, topics: Optional[set[str]], start_ns: Optional[int],
+                 end_ns: Optional[int]) -> Iterator[BagMessage]:
+        """Yield the file's messages in log-time order, filtered."""
+        wanted = set(self.scan.topics) if topics is None else topics & set(self.scan.topics)
+        if not wanted:
+            return
+        if self._seekable_summary:
+            with open(self.path, 'rb') as stream:
+                reader = SeekingReader(stream)
+                for schema, channel, message in reader.iter_messages(
+                        topics=sorted(wanted), log_time_order=True, starting_at=start_ns,
+                        ending_before=end_ns):
+                    yield self._bag_message(schema, channel, message)
+            return
+        yield from sorted(self._stream_messages(wanted, start_ns, end_ns),
+                          key=lambda m: m.log_time_ns)
+
+    def _stream_messages(self, wanted: set[str], start_ns: Optional[int],
+                         end_ns: Optional[int]) -> Iterator[BagMessage]:
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+        with open(self.path, 'rb') as stream:
+            for record in _read_records(stream, _StreamState()):
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message):
+                    channel = channels[record.channel_id]
+                    if channel.topic not in wanted:
+                        continue
+                    if start_ns is not None and record.log_time < start_ns:
+                        continue
+                    if end_ns is not None and record.log_time >= end_ns:
+                        continue
+                    yield self._bag_message(schemas.get(channel.schema_id), channel, record)
+
+    def _bag_message(self, schema: Optional[Schema], channel: Channel,
+                     message: Message) -> BagMessage:
+        return BagMessage(
+            topic=channel.topic, type_name=self.scan.topics[channel.topic].type_name,
+            data=bytes(message.data), log_time_ns=message.log_time,
+            publish_time_ns=message.publish_time, sequence=message.sequence)
+
+
+class BagReader:
+    """
+    A bag opened for reading: its topics, counts and definitions, and its messages.
+
+    Nothing stays open between calls: each :meth:`messages` call reads the files anew.
+    """
+
+    def __init__(self, path: Union[str, os.PathLike]) -> None:
+        self.path = pathlib.Path(path)
+        self.warnings: list[str] = []
+        """What was found wrong and read around (truncated files, missing files, skipped
+        topics), one line each; every line was also issued as a warning."""
+        self.metadata: Optional[BagInfo] = None
+        """metadata.yaml as found in the bag directory, None where there is none."""
+        self._files = [_McapFile(p) for p in self._file_paths()]
+        for mcap_file in self._files:
+            if mcap_file.note:
+                self._warn(mcap_file.note, TruncatedBagWarning)
+            for topic in sorted(mcap_file.scan.skipped):
+                self._warn(f'{mcap_file.path}: topic {topic} is not CDR-encoded; skipped')
+
+    def _warn(self, text: str, category: type = UserWarning) -> None:
+        self.warnings.append(text)
+        warnings.warn(text, category, stacklevel=4)
+
+    def _file_paths(self) -> list[pathlib.Path]:
+        if self.path.is_file():
+            return [self.path]
+        if not self.path.is_dir():
+            raise BagNotFoundError(f'{self.path}: no such bag directory or file')
+        meta_path = self.path / METADATA_FILE
+        paths: list[pathlib.Path] = []
+        if meta_path.is_file():
+            self.metadata = info_from_yaml(meta_path.read_text(encoding='utf-8'))
+            if self.metadata.storage_identifier not in ('', STORAGE_IDENTIFIER):
+                raise UnsupportedBagError(f'{self.path}: storage '
+                                          f'{self.metadata.storage_identifier!r} is not mcap')
+            if self.metadata.compression_mode.upper() not in ('', 'NONE'):
+                raise UnsupportedBagError(f'{self.path}: compression mode '
+                                          f'{self.metadata.compression_mode!r} is not read')
+            names = self.metadata.relative_file_paths or tuple(
+                f.path for f in self.metadata.files)
+            for name in names:
+                candidate = self.path / pathlib.PurePath(name).name
+                if candidate.is_file():
+                    paths.append(candidate)
+                else:
+                    self._warn(f'{self.path}: {name}, listed in {METADATA_FILE}, is missing')
+        if not paths:
+            paths = sorted(self.path.glob('*.mcap'))
+        if not paths:
+            raise BagNotFoundError(f'{self.path}: no .mcap file in the bag directory')
+        return paths
+
+    @property
+    def truncated(self) -> bool:
+        """Return True when some file of the bag lacks its footer."""
+        return any(not f.scan.complete for f in self._files)
+
+    @property
+    def topics(self) -> dict[str, TopicMetadata]:
+        """Return the bag's topics by name, in the order the files define them."""
+        topics: dict[str, TopicMetadata] = {}
+        for mcap_file in self._files:
+            for name, topic in mcap_file.scan.topics.items():
+                topics.setdefault(name, topic)
+        return topics
+
+    @property
+    def message_counts(self) -> dict[str, int]:
+        """Return how many readable messages each topic has."""
+        counts = dict.fromkeys(self.topics, 0)
+        for mcap_file in self._files:
+            for name, count in mcap_file.scan.counts.items():
+                counts[name] += count
+        return counts
+
+    @property
+    def definitions(self) -> dict[str, MessageDefinition]:
+        """Return the message definitions stored in the bag, by type name."""
+        found: dict[str, MessageDefinition] = {}
+        for mcap_file in self._files:
+            for name, definition in mcap_file.scan.definitions.items():
+                found.setdefault(name, definition)
+        return found
+
+    @property
+    def info(self) -> BagInfo:
+        """
+        Return the metadata of what is readable, computed from the files themselves.
+
+        Counts and times come from the files (so they are right for a truncated bag that has
+        no or a stale metadata.yaml); ``custom_data`` and ``ros_distro`` come from
+        metadata.yaml or the metadata record embedded in the file, where there is one.
+        """
+        base = self.metadata or next(
+            (f.scan.embedded for f in self._files if f.scan.embedded is not None), None)
+        counts = self.message_counts
+        return summarize(((t, counts[name]) for name, t in self.topics.items()),
+                         [f.file_information() for f in self._files], base=base,
+                         version=METADATA_VERSION, storage_identifier=STORAGE_IDENTIFIER,
+                         compression_format='', compression_mode='')
+
+    def messages(self, topics: Optional[Iterable[str]] = None, start_ns: Optional[int] = None,
+                 end_ns: Optional[int] = None) -> Iterator[BagMessage]:
+        """
+        Yield the messages in log-time order.
+
+        ``topics`` selects topics (default: all); ``start_ns`` (inclusive) and ``end_ns``
+        (exclusive) bound the log time, ns since the Unix epoch.
+        """
+        wanted = None if topics is None else set(topics)
+        streams = [f.messages(wanted, start_ns, end_ns) for f in self._files]
+        if len(streams) == 1:
+            yield from streams[0]
+        else:
+            yield from heapq.merge(*streams, key=lambda m: m.log_time_ns)
+
+    def __iter__(self) -> Iterator[BagMessage]:
+        return self.messages()
+
+    def __enter__(self) -> 'BagReader':
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        pass
+
+
+def open_bag(path: Union[str, os.PathLike]) -> BagReader:
+    """Open a bag directory (metadata.yaml optional) or a single MCAP file for reading."""
+    return BagReader(path)
+
+
+def _rewrite_complete(path: pathlib.Path) -> pathlib.Path:
+    """Copy the complete records of a truncated MCAP file into a complete one at ``path``."""
+    partial = path.with_name(path.name + '.partial')
+    schema_ids: dict[int, int] = {}
+    channel_ids: dict[int, int] = {}
+    with open(path, 'rb') as source, open(partial, 'wb') as target:
+        writer = Writer(target, compression=CompressionType.ZSTD)
+        writer.start(profile=PROFILE, library=LIBRARY)
+        for record in _read_records(source, _StreamState()):
+            if isinstance(record, Schema) and record.id not in schema_ids:
+                schema_ids[record.id] = writer.register_schema(
+                    record.name, record.encoding, record.data)
+            elif isinstance(record, Channel) and record.id not in channel_ids:
+                channel_ids[record.id] = writer.register_channel(
+                    record.topic, record.message_encoding, schema_ids.get(record.schema_id, 0),
+                    dict(record.metadata))
+            elif isinstance(record, Message) and record.channel_id in channel_ids:
+                writer.add_message(channel_ids[record.channel_id], record.log_time,
+                                   record.data, record.publish_time, record.sequence)
+            elif isinstance(record, Metadata):
+                writer.add_metadata(record.name, dict(record.metadata))
+        writer.finish()
+    kept = path.with_name(path.name + '.truncated')
+    os.replace(path, kept)
+    os.replace(partial, path)
+    return kept
+
+
+def reindex(path: Union[str, os.PathLike], repair: bool = True) -> BagInfo:
+    """
+    Write a bag directory's metadata.yaml from its files' content (as ``ros2 bag reindex``).
+
+    For a bag whose recorder was killed. With ``repair``, each truncated file is first
+    rewritten as a complete MCAP file holding its complete records (the original is kept
+    beside it as ``<file>.truncated``), so that readers which need the summary and footer,
+    such as ``rosbags``, open it too. Returns the metadata written.
+    """
+    path = pathlib.Path(path)
+    if not path.is_dir():
+        raise BagNotFoundError(f'{path}: reindex needs a bag directory')
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', TruncatedBagWarning)
+        reader = BagReader(path)
+        if repair and reader.truncated:
+            for mcap_file in reader._files:
+                if not mcap_file.scan.complete:
+                    _rewrite_complete(mcap_file.path)
+            reader = BagReader(path)
+    info = reader.info
+    write_metadata(path, info)
+    return info

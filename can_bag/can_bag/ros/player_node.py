@@ -1,0 +1,193 @@
+r"""
+player: replay a bag on its topics with the recorded timing (a thin shell over BagReader).
+
+    ros2 run can_bag player --ros-args -p bag:=bags/run1
+    ros2 run can_bag player --ros-args -p bag:=bags/run1 -p rate:=2.0 -p start_offset:=1.5 \
+        -p "topics:=[/can/action]" -p "remap:=['/can/action:=/replay/action']" -p loop:=true
+
+ROS parameters:
+
+* ``bag`` (string, required): a bag directory or one ``.mcap`` file. Our bags, rosbag2's, and
+  truncated ones (what is complete is played, with a warning) all play.
+* ``rate`` (default 1.0): speed factor; 2.0 plays twice as fast.
+* ``start_offset`` (s, default 0): skip the first seconds of the bag.
+* ``topics`` (string list, default all): the topics to play.
+* ``remap`` (string list of ``from:=to``, default none): publish bag topic ``from`` on ``to``.
+  Quote each rule inside the list, as above: rcl reads the value as YAML, where an unquoted
+  ``:`` inside ``[...]`` does not parse.
+  Standard ROS remapping works as well, since the player creates its publishers with the bag's
+  (absolute) names: ``--ros-args -r /can/action:=/replay/action`` does the same. ``remap`` is
+  applied first.
+* ``loop`` (bool, default false): start again after the last message, until stopped.
+* ``wait_subscribers`` (int, default 0) and ``wait_timeout`` (s, default 10): before playing,
+  wait until every publisher has that many matched subscriptions (exit code 1 on timeout), so
+  that a subscriber started together with the player misses nothing.
+
+Messages are published as the bytes the bag holds (``Publisher.publish(bytes)``, rclpy's
+``publish_raw``), never deserialized; the publisher still needs the type's Python class, so a
+topic whose type is not installed (e.g. the fixtures' ``test_msgs``) is skipped with a warning.
+Each publisher offers the reliability and durability its topic's publishers offered when
+recorded, where they agreed (:func:`can_bag.qos.adapt_offer_to_recorded`). The send
+time of a replayed message is the replay time: rclpy cannot set a source timestamp.
+"""
+
+import dataclasses
+import sys
+import time
+from typing import Optional
+import warnings
+
+from can_bag import BagError, BagMessage, BagReader, open_bag, parse_remaps, schedule
+from can_bag.qos import adapt_offer_to_recorded
+from can_bag.ros.qos import to_rclpy
+from can_ros.convert import get_interface_class, MessageTypeError
+import rclpy
+from rclpy.exceptions import InvalidTopicNameException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
+
+
+@dataclasses.dataclass(frozen=True)
+class PlayerConfig:
+    """The player's parameters, read once at start."""
+
+    bag: str
+    """Bag directory or MCAP file."""
+    rate: float = 1.0
+    """Speed factor."""
+    start_offset_s: float = 0.0
+    """Seconds of the bag to skip, from its first message."""
+    topics: tuple[str, ...] = ()
+    """Topics to play; empty: all."""
+    remaps: tuple[tuple[str, str], ...] = ()
+    """(bag topic, published topic) pairs."""
+    loop: bool = False
+    """Play again and again until stopped."""
+    wait_subscribers: int = 0
+    """Matched subscriptions each publisher waits for before playback."""
+    wait_timeout_s: float = 10.0
+    """How long to wait for them, s."""
+    delay_s: float = 0.0
+    """Wait this long after the subscribers matched before the first message, s (rosbag2's
+    --delay): DDS discovery completes on the subscriber's side a little after the publisher's."""
+
+
+def _string_list(node: Node, name: str) -> tuple[str, ...]:
+    # Declared by type: an empty-list default would be typed as a byte array by rclpy.
+    value = node.declare_parameter(name, Parameter.Type.STRING_ARRAY).value
+    return () if value is None else tuple(str(v) for v in value)
+
+
+class Player(Node):
+    """Publishers for the bag's topics, and the replay loop that feeds them."""
+
+    def __init__(self) -> None:
+        super().__init__('player')
+        self.config = PlayerConfig(
+            bag=self.declare_parameter('bag', '').value,
+            rate=float(self.declare_parameter('rate', 1.0).value),
+            start_offset_s=float(self.declare_parameter('start_offset', 0.0).value),
+            topics=tuple(t if t.startswith('/') else '/' + t
+                         for t in _string_list(self, 'topics')),
+            remaps=tuple(parse_remaps(_string_list(self, 'remap')).items()),
+            loop=self.declare_parameter('loop', False).value,
+            wait_subscribers=self.declare_parameter('wait_subscribers', 0).value,
+            wait_timeout_s=float(self.declare_parameter('wait_timeout', 10.0).value),
+            delay_s=float(self.declare_parameter('delay', 0.0).value))
+        if not self.config.bag:
+            raise ValueError("parameter 'bag' is required, e.g. -p bag:=bags/run1")
+        if self.config.rate <= 0:
+            raise ValueError(f"parameter 'rate' must be positive, got {self.config.rate}")
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')  # the reader's warnings go to the node's log
+            self.reader: BagReader = open_bag(self.config.bag)
+        for line in self.reader.warnings:
+            self.get_logger().warning(line)
+        self.publishers_by_topic: dict[str, Publisher] = {}
+        remaps = dict(self.config.remaps)
+        counts = self.reader.message_counts
+        for name, topic in self.reader.topics.items():
+            if self.config.topics and name not in self.config.topics:
+                continue
+            try:
+                msg_class = get_interface_class(topic.type_name)
+            except MessageTypeError as exc:
+                self.get_logger().warning(f'skipping {name} ({counts[name]} messages): {exc}')
+                continue
+            qos = to_rclpy(adapt_offer_to_recorded(topic.offered_qos_profiles))
+            self.publishers_by_topic[name] = self.create_publisher(
+                msg_class, remaps.get(name, name), qos)
+        missing = set(self.config.topics) - set(self.reader.topics)
+        if missing:
+            self.get_logger().warning(f'not in the bag: {", ".join(sorted(missing))}')
+        self.published = 0
+
+    def wait_for_subscribers(self) -> bool:
+        """Spin until each publisher has ``wait_subscribers`` matches, or the timeout passes."""
+        deadline = time.monotonic() + self.config.wait_timeout_s
+        while any(p.get_subscription_count() < self.config.wait_subscribers
+                  for p in self.publishers_by_topic.values()):
+            if time.monotonic() > deadline:
+                return False
+            rclpy.spin_once(self, timeout_sec=0.05)
+        return True
+
+    def publish(self, message: BagMessage) -> None:
+        """Publish one recorded message's bytes on its (remapped) topic."""
+        self.publishers_by_topic[message.topic].publish(message.data)
+        self.published += 1
+
+    def play_once(self) -> None:
+        """Play the bag once, each message at its scaled original time after the start."""
+        start = time.monotonic()
+        for due_s, message in schedule(self.reader, tuple(self.publishers_by_topic),
+                                       self.config.start_offset_s, self.config.rate):
+            while True:
+                remaining = start + due_s - time.monotonic()
+                if remaining <= 0:
+                    break
+                # Spin while waiting (parameter services, graph events); sleep the last
+                # millisecond, where the wait set's timeout is too coarse.
+                if remaining > 0.002:
+                    rclpy.spin_once(self, timeout_sec=min(remaining - 0.001, 0.05))
+                else:
+                    time.sleep(remaining)
+            self.publish(message)
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Entry point of ``player``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = Player()
+        if not node.publishers_by_topic:
+            node.get_logger().error(f'nothing to play in {node.config.bag}')
+            return 1
+        if not node.wait_for_subscribers():
+            node.get_logger().error(f'not every topic had {node.config.wait_subscribers} '
+                                    f'subscriber(s) within {node.config.wait_timeout_s} s')
+            return 1
+        end = time.monotonic() + node.config.delay_s
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
+        node.play_once()
+        while node.config.loop and rclpy.ok():
+            node.play_once()
+        # Give reliable delivery a moment to finish before the publishers go away.
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        node.get_logger().info(f'played {node.published} messages from {node.config.bag}')
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    except (BagError, InvalidTopicNameException, ValueError) as exc:
+        print(f'player: {exc}', file=sys.stderr, flush=True)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

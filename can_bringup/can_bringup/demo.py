@@ -1,0 +1,181 @@
+"""
+demo: the main job. The point-mass cascade through ROS topics, recorded, rendered, reported.
+
+    ./demo.sh            (= ./can-env ros2 run can_bringup demo)
+
+Two phases, each a real graph of processes (sim_node in lockstep, one attribute_node per
+module, the recorder), run for ``--episodes`` episodes:
+
+1. ``point_mass:reach+obstacle`` with the shipped base and obstacle modules;
+2. zero-shot: ``point_mass:reach+obstacle+obstacle`` with the base and *two copies* of the same
+   obstacle module, one per obstacle instance (no module was trained on two obstacles).
+
+Each phase is recorded to ``bags/demo/<phase>`` (a rosbag2 MCAP bag). From the bags the demo
+reports per episode success, steps and obstacle contact steps, and renders the first episode of
+each phase: it replays the recorded actions through the simulator with the same seed
+(lockstep runs are exact, so the replay must reproduce the recorded states; the report says how
+closely it did) into an MP4 and a PNG trajectory plot under ``bags/demo/``.
+"""
+
+import argparse
+import json
+import os
+from pathlib import Path
+import shutil
+import sys
+import time
+from typing import Dict, List, Optional, Sequence
+
+from can_bringup.supervise import start_node, stop_node
+from can_policy.offline.bag_transitions import decoded_messages
+from can_sim.env import make_env
+from can_sim.render import FrameRenderer, run_episode, save_trajectory_plot, save_video
+from can_sim.task import TaskSpec
+import numpy as np
+
+PHASES = (
+    ('obstacle', 'point_mass:reach+obstacle'),
+    ('zero_shot_two_obstacles', 'point_mass:reach+obstacle+obstacle'),
+)
+NAMESPACE = '/can_demo'
+
+
+def run_phase(name: str, task: str, out: Path, episodes: int, seed: int, level: float,
+              base: str, obstacle: str) -> Path:
+    """Run one graph until sim_node has finished ``episodes`` episodes; return the bag."""
+    spec = TaskSpec.parse(task)
+    logs = out / 'logs'
+    logs.mkdir(parents=True, exist_ok=True)
+    bag = out / name
+    if bag.exists():
+        shutil.rmtree(bag)
+    ns = f'{NAMESPACE}/{name}'
+    chain = list(spec.instances)
+    topics = {inst: f'{ns}/{inst}/action' for inst in chain}
+    topics[chain[-1]] = f'{ns}/action'
+    procs = [start_node('can_bag', 'recorder', [
+        '-r', f'__ns:={ns}', '-p', f'output:={bag}', '-p', 'discovery_interval:=0.1'],
+        logs / f'{name}_recorder.log')]
+    for k, inst in enumerate(chain):
+        args = ['-r', f'__ns:={ns}', '-r', f'__node:={inst}_module',
+                '-p', f'module:={base if k == 0 else obstacle}', '-p', f'instance:={inst}',
+                '-r', f'action_out:={topics[inst]}']
+        if k:
+            args += ['-r', f'action_in:={topics[chain[k - 1]]}']
+        procs.append(start_node('can_policy', 'attribute_node', args,
+                                logs / f'{name}_{inst}.log'))
+    # The recorder subscribes to every topic it discovers; sim_node starts once the modules
+    # and the recorder subscribe to its state (min_subscribers), so the bag misses no step.
+    sim = start_node('can_sim', 'sim_node', [
+        '-r', f'__ns:={ns}', '-p', f'task:={task}', '-p', 'mode:=lockstep', '-p', f'seed:={seed}',
+        '-p', f'random_level:={level}', '-p', f'max_episodes:={episodes}',
+        '-p', f'min_subscribers:={len(chain) + 1}', '-p', 'start_delay:=1.5'],
+        logs / f'{name}_sim.log')
+    try:
+        code = sim.wait(timeout=600)
+        if code != 0:
+            raise RuntimeError(f'sim_node of {name} exited {code}: {logs / (name + "_sim.log")}')
+        time.sleep(0.5)  # the last messages reach the recorder
+    finally:
+        for proc in reversed(procs):
+            stop_node(proc)
+        stop_node(sim)
+    return bag
+
+
+def read_episodes(bag: Path) -> Dict[int, dict]:
+    """Per episode: steps, success, obstacle contact steps, recorded actions and positions."""
+    episodes: Dict[int, dict] = {}
+    for _, type_name, _, msg in decoded_messages([bag]):
+        if type_name == 'can_msgs/msg/StepReward':
+            ep = episodes.setdefault(msg.episode, {'rewards': [], 'states': {}})
+            ep['rewards'].append(msg)
+        elif type_name == 'can_msgs/msg/RobotState':
+            ep = episodes.setdefault(msg.episode, {'rewards': [], 'states': {}})
+            ep['states'][msg.step] = list(msg.end_effector)
+    report = {}
+    for index, ep in sorted(episodes.items()):
+        rewards = sorted(ep['rewards'], key=lambda r: r.step)
+        if not rewards or not (rewards[-1].terminated or rewards[-1].truncated):
+            continue
+        terms = list(rewards[0].terms)
+        contacts = {t: int(sum(r.rewards[terms.index(t)] < 0 for r in rewards))
+                    for t in terms if t.startswith('obstacle')}
+        report[index] = {
+            'steps': len(rewards), 'success': bool(rewards[-1].success),
+            'return': float(sum(r.total for r in rewards)), 'contact_steps': contacts,
+            'fallbacks': int(sum(r.fallback for r in rewards)),
+            'actions': [list(r.applied_action) for r in rewards],
+            'end_effector': [ep['states'].get(k) for k in range(len(rewards) + 1)]}
+    return report
+
+
+def render_first(task: str, episode: dict, seed: int, level: float, stem: Path) -> dict:
+    """Replay the first episode's recorded actions with the same seed; write MP4 and PNG."""
+    env = make_env(task, num_envs=1)
+    actions = iter(episode['actions'])
+    renderer = FrameRenderer(env)
+    try:
+        trajectory, frames = run_episode(
+            env, policy=lambda e: np.asarray([next(actions)]), seed=seed, random_level=level,
+            renderer=renderer)
+    finally:
+        renderer.close()
+    recorded = np.asarray([p for p in episode['end_effector'] if p is not None])
+    replayed = trajectory['end_effector'][:len(recorded)]
+    video = save_video(frames, f'{stem}.mp4')
+    plot = save_trajectory_plot(env, trajectory, f'{stem}.png')
+    return {'video': video, 'plot': plot, 'backend': renderer.backend,
+            'replay_max_deviation_m': float(np.abs(recorded - replayed).max())}
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of ``demo``."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
+    parser.add_argument('--out', type=Path, default=Path(os.environ.get('CAN_ROOT', '.'))
+                        / 'bags' / 'demo', help='where bags, videos and plots go')
+    parser.add_argument('--episodes', type=int, default=3, help='episodes per phase')
+    parser.add_argument('--seed', type=int, default=3)
+    parser.add_argument('--random-level', type=float, default=1.0)
+    parser.add_argument('--base', default='point_mass_base')
+    parser.add_argument('--obstacle', default='point_mass_obstacle')
+    args = parser.parse_args(argv)
+    if os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST':
+        print('demo: set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (run it through ./demo.sh)',
+              file=sys.stderr)
+        return 2
+    start = time.monotonic()
+    args.out.mkdir(parents=True, exist_ok=True)
+    summary: List[dict] = []
+    ok = True
+    for name, task in PHASES:
+        t0 = time.monotonic()
+        print(f'== {name}: {task}, {args.episodes} episodes through ROS topics', flush=True)
+        bag = run_phase(name, task, args.out, args.episodes, args.seed, args.random_level,
+                        args.base, args.obstacle)
+        episodes = read_episodes(bag)
+        for index, ep in episodes.items():
+            contacts = ', '.join(f'{k} {v}' for k, v in ep['contact_steps'].items())
+            print(f'   episode {index}: {"success" if ep["success"] else "FAILED"} in '
+                  f'{ep["steps"]} steps, contact steps: {contacts}, return {ep["return"]:.2f}'
+                  + (f', fallbacks {ep["fallbacks"]}' if ep['fallbacks'] else ''))
+        first = episodes[min(episodes)]
+        media = render_first(task, first, args.seed, args.random_level, args.out / name)
+        successes = sum(ep['success'] for ep in episodes.values())
+        ok = ok and len(episodes) == args.episodes
+        print(f'   success {successes}/{len(episodes)}; bag {bag}; video {media["video"]} '
+              f'({media["backend"]}); plot {media["plot"]}; replay matches the bag to '
+              f'{media["replay_max_deviation_m"]:.1e} m; {time.monotonic() - t0:.0f} s',
+              flush=True)
+        summary.append({'phase': name, 'task': task, 'bag': str(bag), **media,
+                        'episodes': {k: {x: v[x] for x in ('steps', 'success', 'return',
+                                                           'contact_steps', 'fallbacks')}
+                                     for k, v in episodes.items()}})
+    report = args.out / 'report.json'
+    report.write_text(json.dumps(summary, indent=1) + '\n')
+    print(f'== done in {time.monotonic() - start:.0f} s; report {report}')
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,236 @@
+"""
+ppo_loop: record episodes through the live graph, train from the bags, swap, record again.
+
+The closed loop of PPO from bags, on real nodes (each its own process)::
+
+    ros2 run can_bringup ppo_loop --task point_mass:reach --init CKPT --workdir runs/loop \
+        --iterations 6 --episodes 20 --random-level 0.2
+
+It starts sim_node (lockstep), the frozen upstream modules (deterministic) and the trained
+module (``explore:=true``), then for each iteration: starts a recorder into
+``<workdir>/bags/iter_<k>``, resets the simulator with the iteration's seed and resumes it, lets
+``--episodes`` episodes run, pauses the simulator (its ``paused`` parameter), stops the recorder,
+runs one PPO update from that bag (:func:`can_policy.offline.bag_train.train_from_bags`), writes
+``<workdir>/iter_<k+1>`` and swaps the new checkpoint in: a new attribute_node is started with
+the same remappings and the old one is stopped. Each iteration prints one JSON line (episodes,
+mean return and success of the exploring policy in that bag). Lockstep and the pause make a run
+reproducible for a seed. Not a ROS node itself but a supervisor (argparse), with one small node
+that watches rewards and sets sim_node's parameters.
+"""
+
+import argparse
+import json
+import os
+from pathlib import Path
+import sys
+import time
+from typing import List, Optional, Sequence
+
+from can_bringup.supervise import start_node, stop_node
+from can_msgs.msg import StepReward
+from can_msgs.srv import Reset
+from can_policy.offline.bag_train import train_from_bags
+from can_policy.rl.config import TrainConfig
+from can_policy.rl.trainer import parse_upstream
+from can_sim.task import TaskSpec
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+
+class LoopError(RuntimeError):
+    """A step of the loop failed; the text says which and why."""
+
+
+class Supervisor(Node):
+    """Watches sim_node's rewards and calls its parameter and reset services."""
+
+    def __init__(self, namespace: str) -> None:
+        super().__init__('ppo_loop', namespace=namespace)
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.rewards: List[StepReward] = []
+        self.create_subscription(StepReward, 'reward', self.rewards.append, qos)
+        self.params = self.create_client(SetParameters, 'sim_node/set_parameters')
+        self.reset = self.create_client(Reset, 'reset')
+
+    def spin_until(self, condition, timeout: float, what: str) -> None:
+        """Spin until ``condition()``; raise LoopError naming ``what`` after ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                raise LoopError(f'timed out after {timeout} s waiting for {what}')
+            rclpy.spin_once(self, timeout_sec=0.05)
+
+    def spin_for(self, seconds: float) -> None:
+        """Spin for ``seconds``."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            rclpy.spin_once(self, timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
+
+    def call(self, client, request, what: str):
+        """Call a service and wait for its answer."""
+        self.spin_until(client.service_is_ready, 60, f'the {what} service')
+        future = client.call_async(request)
+        self.spin_until(future.done, 60, f'the answer of {what}')
+        return future.result()
+
+    def set_paused(self, paused: bool) -> None:
+        """Pause or resume sim_node."""
+        value = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=paused)
+        result = self.call(self.params, SetParameters.Request(
+            parameters=[Parameter(name='paused', value=value)]), 'sim_node/set_parameters')
+        if not result.results[0].successful:
+            raise LoopError(f'sim_node refused paused={paused}: {result.results[0].reason}')
+
+    def episodes_ended(self, since: int) -> int:
+        """Episodes that ended among the rewards received from index ``since`` on."""
+        return sum(r.terminated or r.truncated for r in self.rewards[since:])
+
+
+def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int,
+             random_level: float, upstream: Sequence[str] = (), instance: str = '',
+             seed: int = 0, config: Optional[TrainConfig] = None,
+             namespace: str = '/ppo_loop', log=print) -> List[dict]:
+    """Run the loop; return one summary dict per iteration (also passed to ``log``)."""
+    spec = TaskSpec.parse(task)
+    pairs = parse_upstream(upstream, spec.instances)
+    served = {inst for inst, _ in pairs}
+    instance = instance or next(i for i in spec.instances if i not in served)
+    config = config or TrainConfig()
+    config = TrainConfig(**{**config.__dict__, 'task': task, 'instance': instance,
+                            'upstream': tuple(upstream), 'progress': False,
+                            'tensorboard': False, 'plot': False})
+    workdir.mkdir(parents=True, exist_ok=True)
+    (workdir / 'logs').mkdir(exist_ok=True)
+    order = [inst for inst in spec.instances if inst in served or inst == instance]
+    topics = {inst: f'{namespace}/{inst}/action' for inst in order}
+    topics[order[-1]] = f'{namespace}/action'
+    paths = dict(pairs)
+    procs: dict = {}
+    rclpy.init()
+    node = Supervisor(namespace)
+    results: List[dict] = []
+
+    def module_args(inst: str, checkpoint: str, explore: bool, name: str, rng_seed: int):
+        k = order.index(inst)
+        args = ['-r', f'__ns:={namespace}', '-r', f'__node:={name}',
+                '-p', f'module:={checkpoint}', '-p', f'instance:={inst}',
+                '-p', f'explore:={str(explore).lower()}', '-p', f'seed:={rng_seed}',
+                '-r', f'action_out:={topics[inst]}']
+        if k:
+            args += ['-r', f'action_in:={topics[order[k - 1]]}']
+        return args
+
+    try:
+        for inst in order:
+            if inst != instance:
+                procs[inst] = start_node('can_policy', 'attribute_node',
+                                         module_args(inst, paths[inst], False, inst, 0),
+                                         workdir / 'logs' / f'{inst}.log')
+        current = str(init)
+        procs['trained'] = start_node('can_policy', 'attribute_node',
+                                      module_args(instance, current, True, 'trained_0', seed),
+                                      workdir / 'logs' / 'trained_0.log')
+        procs['sim'] = start_node('can_sim', 'sim_node', [
+            '-r', f'__ns:={namespace}', '-p', f'task:={task}', '-p', 'mode:=lockstep',
+            '-p', f'seed:={seed}', '-p', f'random_level:={random_level}', '-p', 'paused:=true',
+            '-p', f'min_subscribers:={len(order)}', '-p', 'start_delay:=1.0'],
+            workdir / 'logs' / 'sim.log')
+        for k in range(iterations):
+            bag = workdir / 'bags' / f'iter_{k}'
+            recorded = [f'{namespace}/state/robot', f'{namespace}/reward',
+                        *(f'{namespace}/state/{inst}' for inst in spec.instances[1:]),
+                        *topics.values()]
+            name = f'recorder_{k}'
+            recorder = start_node('can_bag', 'recorder', [
+                '-r', f'__ns:={namespace}', '-r', f'__node:={name}', '-p', f'output:={bag}',
+                '-p', f'topics:=[{", ".join(recorded)}]', '-p', 'discovery_interval:=0.1'],
+                workdir / 'logs' / f'{name}.log')
+            node.spin_until(lambda: all(
+                any(info.node_name == name for info in node.get_subscriptions_info_by_topic(t))
+                for t in recorded), 60, 'the recorder to subscribe to every topic')
+            # The graph shows the recorder's subscriptions before every publisher has matched
+            # them (the new module's publisher discovers the recorder on its own): settle for
+            # longer than Fast DDS's 3 s heartbeat period, which bounds the resend of a lost
+            # discovery message (2 s lost 7 of 16 short episodes once on a loaded machine).
+            node.spin_for(3.5)
+            start = len(node.rewards)
+            answer = node.call(node.reset, Reset.Request(seed=seed * 1000 + k,
+                                                         random_level=random_level), 'reset')
+            if not answer.success:
+                raise LoopError(f'reset refused: {answer.message}')
+            node.set_paused(False)
+            node.spin_until(lambda: node.episodes_ended(start) >= episodes, 600,
+                            f'{episodes} episodes')
+            node.set_paused(True)
+            node.spin_for(0.3)
+            if stop_node(recorder) != 0:
+                raise LoopError(f'the recorder of iteration {k} failed: '
+                                f'{workdir}/logs/recorder_{k}.log')
+            ended = [r for r in node.rewards[start:] if r.terminated or r.truncated]
+            out = workdir / f'iter_{k + 1}'
+            update = train_from_bags([str(bag)], current, str(out), config, iteration=k,
+                                     seed=seed + k)
+            summary = {'iteration': k, 'checkpoint': current, 'bag': str(bag),
+                       'episodes': update.episodes, 'steps': update.steps,
+                       'mean_return': update.mean_return,
+                       'success_rate': sum(r.success for r in ended) / max(1, len(ended)),
+                       'skipped_episodes': update.skipped_episodes,
+                       'approx_kl': update.approx_kl, 'written': str(update.checkpoint)}
+            results.append(summary)
+            log(json.dumps(summary))
+            # Swap: the new module up first (same remappings), then the old one stopped.
+            name = f'trained_{k + 1}'
+            new = start_node(
+                'can_policy', 'attribute_node',
+                module_args(instance, str(update.checkpoint), True, name, seed + k + 1),
+                workdir / 'logs' / f'{name}.log')
+            node.spin_until(lambda: node.count_publishers(topics[instance]) >= 2, 60,
+                            'the new module to come up')
+            stop_node(procs['trained'])
+            node.spin_until(lambda: node.count_publishers(topics[instance]) == 1, 30,
+                            'the old module to go')
+            procs['trained'] = new
+            current = str(update.checkpoint)
+        return results
+    finally:
+        for proc in procs.values():
+            stop_node(proc)
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of ``ppo_loop``."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
+    parser.add_argument('--task', required=True)
+    parser.add_argument('--init', required=True, help='checkpoint to start from')
+    parser.add_argument('--workdir', required=True, type=Path)
+    parser.add_argument('--upstream', nargs='*', default=[], help='INSTANCE=CHECKPOINT ...')
+    parser.add_argument('--instance', default='')
+    parser.add_argument('--iterations', type=int, default=5)
+    parser.add_argument('--episodes', type=int, default=20, help='episodes per iteration')
+    parser.add_argument('--random-level', type=float, default=1.0)
+    parser.add_argument('--learning-rate', type=float, default=TrainConfig.learning_rate)
+    parser.add_argument('--seed', type=int, default=0)
+    args = parser.parse_args(argv)
+    if os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST':
+        print('ppo_loop: set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (run it under ./can-env)',
+              file=sys.stderr)
+        return 2
+    try:
+        run_loop(args.task, args.init, args.workdir, args.iterations, args.episodes,
+                 args.random_level, args.upstream, args.instance, args.seed,
+                 TrainConfig(learning_rate=args.learning_rate))
+    except (LoopError, ValueError) as exc:
+        print(f'ppo_loop: {exc}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

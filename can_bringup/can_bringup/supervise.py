@@ -1,0 +1,38 @@
+"""
+Start and stop node processes the way ``ros2 run`` would, for the supervising commands.
+
+ppo_loop and demo run each node in its own process, resolved as ros2run resolves it
+(:func:`can_ros.run.find_executable`), with its output in a log file (a long-running node
+must never block on a full pipe), and stop them with SIGINT, as Ctrl-C would.
+"""
+
+from pathlib import Path
+import signal
+import subprocess
+from typing import List, Optional
+
+from can_ros.run import find_executable
+
+
+def start_node(package: str, executable: str, ros_args: List[str],
+               log: Path) -> subprocess.Popen:
+    """Start ``ros2 run package executable --ros-args ros_args...`` with output in ``log``."""
+    stream = open(log, 'w')
+    try:
+        return subprocess.Popen([find_executable(package, executable), '--ros-args', *ros_args],
+                                stdout=stream, stderr=subprocess.STDOUT)
+    finally:
+        stream.close()
+
+
+def stop_node(proc: Optional[subprocess.Popen], timeout: float = 15.0) -> int:
+    """Stop ``proc`` with SIGINT (SIGKILL after ``timeout`` s); return its exit code."""
+    if proc is None:
+        return 0
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()

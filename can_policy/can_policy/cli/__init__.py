@@ -1,0 +1,1 @@
+"""The command lines of can_policy: ``train`` and ``evaluate``."""

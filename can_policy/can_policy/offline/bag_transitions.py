@@ -1,0 +1,236 @@
+"""
+Rebuild one module's PPO transitions from bags recorded through the ROS graph.
+
+A bag of a cascade run (``recorder`` with its default topic selection) holds, per control step
+k of episode e: the robot state (``state/robot``), every attribute instance's state
+(``state/<instance>``), every module's Action (each on its own topic, each naming its
+``module``, ``instance`` and ``depth``) and sim_node's StepReward. After an episode's last step
+sim_node also publishes the state it reached, flagged ``final``: the s' a time limit bootstraps
+from. From these this module rebuilds, for the module that serves one instance,
+
+    (S_j for every instance j, a_{i-1}, a^c_i (or a_0 for the base), log pi_old, R_0 + R_i,
+     terminated, truncated, S'_j)
+
+with S_j rebuilt by the simulator's own :func:`can_sim.observation_from_records`, exactly as
+the module saw it. Only steps whose action the module *sampled* (``explore:=true``) carry a
+usable log-probability; episodes with a fallback step (sim_node applied something else than the
+cascade's action) or with a missing message are left out and counted.
+
+Messages are decoded without rclpy, from the ``ros2msg`` schema the bag itself stores.
+"""
+
+import dataclasses
+import os
+from typing import Dict, Iterable, List, Optional, Sequence, Tuple, Union
+
+from can_bag import open_bag
+from can_sim.observations import observation_from_records
+from can_sim.records import (DoorRecord, ForceDisturbanceRecord, ObstacleRecord, RobotRecord,
+                             SpeedLimitRecord)
+from can_sim.task import BASE, TaskSpec
+from mcap.records import Schema
+from mcap_ros2.decoder import DecoderFactory
+import numpy as np
+
+RECORD_OF_TYPE = {
+    'can_msgs/msg/ObstacleState': ObstacleRecord,
+    'can_msgs/msg/DoorState': DoorRecord,
+    'can_msgs/msg/SpeedLimitState': SpeedLimitRecord,
+    'can_msgs/msg/ForceDisturbanceState': ForceDisturbanceRecord,
+}
+"""Attribute state message type -> the simulator's record of it."""
+
+RECORD_OF_KIND = {
+    'obstacle': ObstacleRecord, 'door': DoorRecord, 'speed_limit': SpeedLimitRecord,
+    'force': ForceDisturbanceRecord,
+}
+
+Key = Tuple[int, int]
+"""(episode, step)."""
+
+
+class TransitionError(ValueError):
+    """The bags cannot give the transitions asked for; the text says why."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Transitions:
+    """One module's transitions, in time order per episode; every array has T rows."""
+
+    instance: str
+    """Instance the module serves ('reach' for the base)."""
+    module: str
+    """Name of the module that acted (Action.module)."""
+    obs: Dict[str, np.ndarray]
+    """S_j of every instance j at the step, (T, d_j)."""
+    next_obs: Dict[str, np.ndarray]
+    """S_j of the state each step reached (before any reset), (T, d_j)."""
+    upstream_action: Optional[np.ndarray]
+    """a_{i-1}, (T, A); None for the base module."""
+    output: np.ndarray
+    """The module's sampled output: a^c_i for an attribute module, a_0 for the base, (T, A)."""
+    log_prob: np.ndarray
+    """log pi_old(output | input) as the module published it, (T,)."""
+    reward: np.ndarray
+    """R_0 + R_i of the step (R_0 alone for the base), (T,)."""
+    terminated: np.ndarray
+    """(T,) bool."""
+    truncated: np.ndarray
+    """(T,) bool."""
+    episode: np.ndarray
+    """(T,) episode index of each step."""
+    skipped_episodes: Dict[str, int]
+    """Episodes left out, by reason."""
+
+    @property
+    def num_steps(self) -> int:
+        """T."""
+        return len(self.reward)
+
+    def episode_returns(self) -> np.ndarray:
+        """Undiscounted return of each complete episode, in episode order."""
+        _, first = np.unique(self.episode, return_index=True)
+        return np.add.reduceat(self.reward, np.sort(first))
+
+
+def decoded_messages(paths: Sequence[Union[str, os.PathLike]]):
+    """Yield (topic, type name, log time, decoded message) of every message of the bags."""
+    factory = DecoderFactory()
+    decoders = {}
+    for path in paths:
+        reader = open_bag(path)
+        definitions = reader.definitions
+        for message in reader.messages():
+            decoder = decoders.get((str(path), message.type_name))
+            if decoder is None:
+                definition = definitions[message.type_name]
+                schema = Schema(id=len(decoders) + 1, name=message.type_name,
+                                encoding=definition.encoding,
+                                data=definition.text.encode())
+                decoder = factory.decoder_for('cdr', schema)
+                if decoder is None:
+                    raise TransitionError(
+                        f'{path}: topic {message.topic} has no ros2msg schema to decode')
+                decoders[(str(path), message.type_name)] = decoder
+            yield message.topic, message.type_name, message.log_time_ns, decoder(message.data)
+
+
+def _fields(decoded, names: Iterable[str]) -> dict:
+    return {name: getattr(decoded, name) for name in names}
+
+
+_ROBOT_FIELDS = [f.name for f in dataclasses.fields(RobotRecord)]
+
+
+def load_transitions(paths: Sequence[Union[str, os.PathLike]], task: str, instance: str,
+                     module: Optional[str] = None) -> Transitions:
+    """
+    Rebuild the transitions of the module serving ``instance`` of ``task`` from bags.
+
+    ``module`` picks the acting module by name when several served the instance (a swap);
+    by default every Action for the instance counts. Raises :class:`TransitionError` when
+    nothing usable is in the bags, naming why.
+    """
+    spec = TaskSpec.parse(task)
+    if instance not in spec.instances:
+        raise TransitionError(f'instance {instance!r} is not in task {task} ({spec.instances})')
+    robots: Dict[Key, object] = {}
+    attrs: Dict[str, Dict[Key, object]] = {inst: {} for inst in spec.instances[1:]}
+    acted: Dict[Key, object] = {}
+    upstream: Dict[Key, object] = {}
+    rewards: Dict[Key, object] = {}
+    depth = spec.instances.index(instance)
+    for _topic, type_name, _t, msg in decoded_messages(paths):
+        if type_name == 'can_msgs/msg/RobotState':
+            robots[(msg.episode, msg.step)] = msg
+        elif type_name in RECORD_OF_TYPE:
+            if msg.instance in attrs:
+                attrs[msg.instance][(msg.episode, msg.step)] = msg
+        elif type_name == 'can_msgs/msg/Action':
+            served = msg.instance or BASE
+            if served == instance and msg.depth == depth and (module is None
+                                                              or msg.module == module):
+                acted[(msg.episode, msg.step)] = msg
+            elif msg.depth == depth - 1:
+                upstream[(msg.episode, msg.step)] = msg
+        elif type_name == 'can_msgs/msg/StepReward':
+            rewards[(msg.episode, msg.step)] = msg
+    if not acted:
+        raise TransitionError(f'no Action of a module serving {instance!r} at depth {depth} '
+                              f'in {[str(p) for p in paths]}')
+    return _assemble(spec, instance, robots, attrs, acted, upstream, rewards)
+
+
+def _observations(spec: TaskSpec, robot_msg, attrs, key: Key) -> Optional[Dict[str, np.ndarray]]:
+    robot_rec = RobotRecord.from_single(**_fields(robot_msg, _ROBOT_FIELDS))
+    obs = {BASE: observation_from_records(BASE, robot_rec)[0]}
+    for inst in spec.instances[1:]:
+        msg = attrs[inst].get(key)
+        if msg is None:
+            return None
+        kind = spec.kind_of(inst)
+        record_type = RECORD_OF_KIND[kind]
+        names = [f.name for f in dataclasses.fields(record_type)]
+        rec = record_type.from_single(**_fields(msg, names))
+        obs[inst] = observation_from_records(kind, robot_rec, rec)[0]
+    return obs
+
+
+def _assemble(spec, instance, robots, attrs, acted, upstream, rewards) -> Transitions:
+    skipped: Dict[str, int] = {}
+    rows: List[tuple] = []
+    episodes = sorted({key[0] for key in acted})
+    for episode in episodes:
+        steps = sorted(k for e, k in rewards if e == episode)
+        ended = [k for k in steps if rewards[(episode, k)].terminated
+                 or rewards[(episode, k)].truncated]
+        reason = ''
+        if not steps or not ended or steps != list(range(ended[0] + 1)):
+            reason = 'incomplete'
+        elif any(rewards[(episode, k)].fallback for k in steps):
+            reason = 'fallback'
+        episode_rows = []
+        for k in steps if not reason else []:
+            key, next_key = (episode, k), (episode, k + 1)
+            action = acted.get(key)
+            if action is None or key not in robots or next_key not in robots:
+                reason = 'incomplete'
+                break
+            if not action.sampled:
+                reason = 'not sampled'
+                break
+            up = upstream.get(key)
+            if instance != BASE and up is None:
+                reason = 'incomplete'
+                break
+            obs = _observations(spec, robots[key], attrs, key)
+            next_obs = _observations(spec, robots[next_key], attrs, next_key)
+            if obs is None or next_obs is None:
+                reason = 'incomplete'
+                break
+            reward_msg = rewards[key]
+            terms = list(reward_msg.terms)
+            reward = reward_msg.rewards[terms.index(BASE)]
+            if instance != BASE:
+                reward += reward_msg.rewards[terms.index(instance)]
+            output = action.action if instance == BASE else action.compensation
+            episode_rows.append((obs, next_obs, None if up is None else up.action, output,
+                                 action.log_prob, reward, reward_msg.terminated,
+                                 reward_msg.truncated, episode, action.module))
+        if reason:
+            skipped[reason] = skipped.get(reason, 0) + 1
+            continue
+        rows.extend(episode_rows)
+    if not rows:
+        raise TransitionError(f'no complete episode of {instance!r} with sampled actions '
+                              f'(skipped: {skipped})')
+    instances = spec.instances
+    return Transitions(
+        instance=instance, module=rows[-1][9],
+        obs={i: np.array([r[0][i] for r in rows]) for i in instances},
+        next_obs={i: np.array([r[1][i] for r in rows]) for i in instances},
+        upstream_action=None if instance == BASE else np.array([r[2] for r in rows], float),
+        output=np.array([r[3] for r in rows], float), log_prob=np.array([r[4] for r in rows]),
+        reward=np.array([r[5] for r in rows]), terminated=np.array([r[6] for r in rows], bool),
+        truncated=np.array([r[7] for r in rows], bool),
+        episode=np.array([r[8] for r in rows]), skipped_episodes=skipped)

@@ -1,0 +1,259 @@
+"""
+The one configuration record of a CAN training run, and the sizes derived from it.
+
+Every setting of the trainer, PPO and the curriculum is a field of :class:`TrainConfig`, with a
+docstring under it. Defaults follow the CAN paper where it gives a value (Adam, learning rate
+1e-4, minibatch 256, 20 updates per iteration); the others are the usual PPO values. Sizes that
+follow from the fields (batch size, minibatches, iterations) are computed once, by
+:func:`derive_sizes`.
+"""
+
+import dataclasses
+from typing import Any, Mapping, NamedTuple, Optional, Tuple
+
+CURRICULUM_MODES = ('random_level', 'reverse', 'none')
+"""Curriculum modes: the paper's Algorithm 1, the reverse-curriculum baseline, none."""
+
+UPDATE_BACKENDS = ('numpy', 'torch')
+"""PPO update backends: hand-derived numpy gradients (default), torch autograd (reference)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Configuration of one training run of one CAN module (base or attribute)."""
+
+    # --- task and cascade -----------------------------------------------------------------
+    task: str = 'point_mass:reach'
+    """Task string ``ROBOT:reach[+KIND]*`` (docs/core_api.md), passed to ``can_sim.make_env``."""
+    instance: str = ''
+    """Attribute instance the trained module serves ('reach' for the base module). Empty: the
+    first instance of the task that no upstream module serves."""
+    upstream: Tuple[str, ...] = ()
+    """Frozen upstream modules, each ``INSTANCE=CHECKPOINT`` or a bare ``CHECKPOINT`` (then it
+    serves the next instance of the task, in task order). Checkpoint paths without suffix."""
+    module_name: str = ''
+    """Name of the trained module (Action.msg ``module``). Empty: ``<robot>_<kind>``."""
+    scratch: bool = False
+    """Train a monolithic policy from scratch on the whole task instead of a CAN module (the
+    paper's PPO baselines): no upstream, input every instance's S_i, reward all terms."""
+
+    # --- budget and rollout -----------------------------------------------------------------
+    seed: int = 0
+    """Seed of the environments, the torch generator (init, sampling, minibatches) and numpy."""
+    total_env_steps: int = 2_000_000
+    """Environment steps (summed over the vectorized envs) to train for, at most."""
+    num_envs: int = 32
+    """Number of environments stepped together in one batched ``can_sim`` env."""
+    num_steps: int = 64
+    """Steps per environment in each iteration's rollout."""
+    stop_after_terminal: int = -1
+    """Iterations to keep training once the curriculum reached its terminal level; then stop.
+    -1: never stop early (train for ``total_env_steps``)."""
+
+    # --- PPO --------------------------------------------------------------------------------
+    learning_rate: float = 1e-4
+    """Adam learning rate (paper: 1e-4)."""
+    anneal_lr: bool = False
+    """Decay the learning rate linearly to 0 over the run."""
+    adam_eps: float = 1e-5
+    """Adam epsilon."""
+    num_epochs: int = 20
+    """Passes over each iteration's batch (paper: 20 updates per iteration)."""
+    minibatch_size: int = 256
+    """Samples per gradient step (paper: 256). A remainder of the batch that does not fill a
+    minibatch is left out of that epoch (a fresh permutation each epoch)."""
+    gamma: float = 0.99
+    """Discount factor."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    clip_coef: float = 0.2
+    """PPO probability-ratio clip epsilon."""
+    clip_value_loss: bool = False
+    """Clip the value update to ``clip_coef`` around the rollout's values (PPO2 style)."""
+    vf_coef: float = 0.5
+    """Weight of the value loss."""
+    ent_coef: float = 0.0
+    """Weight of the entropy bonus."""
+    max_grad_norm: float = 0.5
+    """Global gradient-norm clip over policy and critic parameters."""
+    normalize_advantages: bool = True
+    """Normalize advantages to zero mean, unit std within each minibatch."""
+    target_kl: Optional[float] = None
+    """Stop the epochs of an iteration early once the approximate KL exceeds this. None: off."""
+    update_backend: str = 'numpy'
+    """'numpy': the PPO update with hand-derived gradients and Adam on flat numpy arrays, and
+    the rollout's policy forward in numpy (:mod:`can_policy.rl.numpy_update`; several times faster
+    on these small networks). 'torch': the autograd reference
+    (:func:`can_policy.rl.ppo.ppo_update`).
+    Both compute the same losses, gradients and Adam steps (to float32 rounding) and draw the
+    same random numbers; checkpoints and training states are interchangeable."""
+
+    # --- networks ---------------------------------------------------------------------------
+    hidden_sizes: Tuple[int, ...] = (64, 64)
+    """Hidden widths of the policy and critic MLPs (two hidden layers: three linear layers)."""
+    log_std_init: float = 0.0
+    """Initial log standard deviation of the Gaussian, in units of ``action_scale`` (0: std =
+    the point mass's actuator limit; the sparse reach reward needs that much exploration)."""
+    log_std_per_limit: bool = False
+    """Start each action dimension's log-std at log_std_init + log(limit_j / largest limit),
+    so that the exploration noise is the same fraction of every actuator's range (the
+    articulated robot's limits span 0.15 to 1.5)."""
+    action_scale: float = 1.0
+    """Scale of the policy output: mean = action_scale * net(x), std = action_scale *
+    exp(log_std). Set it to the order of magnitude of the actuator limits."""
+    obs_clip: float = 10.0
+    """Normalized observations are clipped to [-obs_clip, obs_clip]."""
+    norm_max_count: float = 100_000.0
+    """Running normalization: the old statistics weigh at most this many samples in an update,
+    so they follow the state distribution as the curriculum widens it."""
+    norm_min_var: float = 1e-2
+    """Running normalization: floor of the stored variance (std >= 0.1 in state units)."""
+
+    # --- attribute module -------------------------------------------------------------------
+    weight_initial: float = 0.1
+    """Weight w_i of the compensation at iteration 0 (a_i = a_{i-1} + w_i a^c_i)."""
+    weight_final: float = 1.0
+    """Weight w_i once the ramp is over; it stays there."""
+    weight_ramp_iterations: int = 50
+    """Iterations over which w_i grows linearly from ``weight_initial`` to ``weight_final``."""
+    clip_upstream: bool = True
+    """Clip a_{i-1} to the actuator limits before the module reads it and adds its
+    compensation (stored in the module's spec; --no-clip-upstream gives the 0.1 behaviour)."""
+    compensation_penalty: float = 0.01
+    """Coefficient of the penalty mean ||mu^c||^2 on the compensation mean, added to the loss
+    (keeps a^c near 0 where the attribute is inactive). Unused for the base module."""
+    gate: bool = True
+    """Gate the compensation by g_i(s_i) (:mod:`can_policy.model.gate`, the kind's default (off,
+    on), stored in the module's spec): a_i = clip(a_{i-1}) + w_i g_i a^c_i. --no-gate gives
+    the 0.2 behaviour (g_i = 1). Force modules have no gate."""
+    gate_range: Tuple[float, ...] = ()
+    """(off, on) of the gate instead of the kind's default (can_policy.model.gate.DEFAULT_GATES);
+    an obstacle gate may add a horizon: (off, on, horizon s) gates on the least clearance
+    predicted over the next horizon at constant velocities (point mass)."""
+    shaping: float = 0.0
+    """Coefficient kappa of the potential-based shaping term kappa (gamma Phi(s') - Phi(s))
+    added to an attribute module's training reward (Phi: can_policy.model.gate.shaping_potential,
+    0 far from the attribute, -1 at contact): a dense warning before a violation that leaves
+    the optimal policy unchanged. 0: the paper's reward."""
+    violation_penalty: float = 0.0
+    """Training reward added at every step where one of the module's attribute terms is
+    negative (e.g. -0.3). The paper's door term (-0.01 a step) makes pushing on the closed
+    panel nearly free and a small speed excess costs -0.3 * excess: neither pays for the clean
+    success the task asks (reach with the attribute satisfied). 0: the paper's reward."""
+    timeout_penalty: float = 0.0
+    """Training reward added when an episode hits its time limit (e.g. -1.0: timing out costs
+    what reaching earns), and that step is then treated as terminal, not bootstrapped. 0 (the
+    paper's reward) keeps truncation a bootstrapped time limit. Not part of the env's terms:
+    evaluation reports the paper's rewards either way."""
+
+    # --- curriculum (paper Algorithm 1) -----------------------------------------------------
+    curriculum: str = 'random_level'
+    """'random_level' (Algorithm 1), 'reverse' (reverse-curriculum baseline), or 'none'
+    (always the terminal level)."""
+    initial_random_level: float = 0.05
+    """Random level of the first iteration (> 0, since the level grows multiplicatively)."""
+    level_increase_rate: float = 0.2
+    """On each increase the random level becomes level * (1 + rate), capped at the terminal."""
+    reward_threshold: float = 0.8
+    """The level increases when the mean of the reward queue exceeds this (can_sim's reach
+    reward is +1 on reaching the target, so for the base module this is a success rate)."""
+    reward_queue_size: int = 64
+    """Length of the queue of episode rewards; it must be full before the threshold is
+    checked, and it is cleared on each increase."""
+    terminal_random_level: float = 1.0
+    """Highest random level (1.0 = the whole state space)."""
+    reverse_bins: int = 20
+    """Reverse curriculum: number of level bins over [0, terminal level]."""
+    reverse_success_low: float = 0.1
+    """Reverse curriculum: a bin is a 'good start' when its success rate is at least this."""
+    reverse_success_high: float = 0.9
+    """Reverse curriculum: ... and at most this."""
+    reverse_step: float = 0.05
+    """Reverse curriculum: std of the Brownian step that proposes new levels from good ones."""
+    reverse_replay: float = 0.3
+    """Reverse curriculum: fraction of starts replayed from levels visited before."""
+
+    # --- output -----------------------------------------------------------------------------
+    out_dir: str = 'runs'
+    """Directory under which the run directory is created."""
+    run_name: str = ''
+    """Run directory name. Empty: derived from the task, the trained instance and the seed."""
+    checkpoint_every: int = 10
+    """Write the resumable training state every this many iterations (and at the end)."""
+    torch_threads: int = 1
+    """Intra-op threads of torch and of numpy's OpenBLAS (1 is fastest for these small
+    networks)."""
+    progress: bool = True
+    """Show a tqdm progress bar."""
+    tensorboard: bool = True
+    """Also log to TensorBoard when ``torch.utils.tensorboard`` is importable."""
+    plot: bool = True
+    """Write PNG plots of episode reward and random level against env steps at the end."""
+
+    def __post_init__(self):
+        """Check the fields that would fail late or silently."""
+        if self.update_backend not in UPDATE_BACKENDS:
+            raise ValueError(
+                f'update_backend must be one of {UPDATE_BACKENDS}, got {self.update_backend!r}')
+        if self.curriculum not in CURRICULUM_MODES:
+            raise ValueError(
+                f'curriculum must be one of {CURRICULUM_MODES}, got {self.curriculum!r}')
+        positive = ('num_envs', 'num_steps', 'num_epochs', 'minibatch_size', 'total_env_steps',
+                    'reward_queue_size', 'reverse_bins', 'checkpoint_every', 'torch_threads')
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise ValueError(f'{name} must be positive, got {getattr(self, name)}')
+        if self.minibatch_size > self.num_envs * self.num_steps:
+            raise ValueError(
+                f'minibatch_size {self.minibatch_size} exceeds the batch '
+                f'num_envs * num_steps = {self.num_envs * self.num_steps}')
+        if not 0.0 < self.initial_random_level <= self.terminal_random_level <= 1.0:
+            raise ValueError('need 0 < initial_random_level <= terminal_random_level <= 1')
+        if self.level_increase_rate <= 0.0:
+            raise ValueError('level_increase_rate must be positive')
+        if self.weight_ramp_iterations < 0:
+            raise ValueError('weight_ramp_iterations must be >= 0')
+        if self.scratch and (self.upstream or self.instance not in ('', 'task')):
+            raise ValueError('a policy trained from scratch (scratch) takes no upstream '
+                             'modules and serves the whole task (no instance)')
+
+
+class Sizes(NamedTuple):
+    """Sizes derived once from a :class:`TrainConfig`."""
+
+    batch_size: int
+    """Samples per iteration: num_envs * num_steps."""
+    num_minibatches: int
+    """Gradient steps per epoch: batch_size // minibatch_size."""
+    num_iterations: int
+    """Iterations of the run: total_env_steps // batch_size (at least 1)."""
+
+
+def derive_sizes(config: TrainConfig) -> Sizes:
+    """Compute the batch size, minibatches per epoch and number of iterations."""
+    batch_size = config.num_envs * config.num_steps
+    return Sizes(
+        batch_size=batch_size,
+        num_minibatches=batch_size // config.minibatch_size,
+        num_iterations=max(1, config.total_env_steps // batch_size),
+    )
+
+
+def config_to_dict(config: TrainConfig) -> dict:
+    """Return the config as a JSON-ready dict (tuples become lists)."""
+    return {
+        key: list(value) if isinstance(value, tuple) else value
+        for key, value in dataclasses.asdict(config).items()
+    }
+
+
+def config_from_dict(data: Mapping[str, Any]) -> TrainConfig:
+    """Rebuild a config from :func:`config_to_dict` output; unknown keys are an error."""
+    fields = {field.name for field in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(data) - fields)
+    if unknown:
+        raise ValueError(f'unknown TrainConfig fields: {unknown}')
+    kwargs = {
+        key: tuple(value) if isinstance(value, list) else value for key, value in data.items()
+    }
+    return TrainConfig(**kwargs)

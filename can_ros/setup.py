@@ -1,0 +1,28 @@
+"""Build script of can_ros (ament_python): console scripts go to lib/can_ros."""
+
+from setuptools import find_packages, setup
+
+package_name = 'can_ros'
+
+setup(
+    name=package_name,
+    version='0.2.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='CAN stack developers',
+    maintainer_email='can-stack@example.org',
+    description='Node plumbing of the CAN stack (run_node, QoS, parameters) and topic tools.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'param_set = can_ros.param_tools:main',
+            'topic_echo = can_ros.topic_tools:echo_main',
+            'topic_pub = can_ros.topic_tools:pub_main',
+        ],
+    },
+)
