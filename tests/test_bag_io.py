@@ -19,8 +19,8 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 import yaml
 
-# CI lays shared/ beside the clone, as here: ../shared/fixtures.
-FIXTURES = pathlib.Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
+# Real rosbag2 bags, vendored with their licence (fixtures/rosbag2/README.md).
+FIXTURES = pathlib.Path(__file__).resolve().parent / 'fixtures' / 'rosbag2'
 T0 = 1_700_000_000_000_000_000  # ns since the Unix epoch
 QOS = (QosProfile(history='keep_last', depth=10),)
 

@@ -18,8 +18,8 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 import rosproc
 from scripted import PrivateGraph, QOS
 
-# CI lays shared/ beside the clone, as here: ../shared/fixtures.
-FIXTURES = pathlib.Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
+# Real rosbag2 bags, vendored with their licence (fixtures/rosbag2/README.md).
+FIXTURES = pathlib.Path(__file__).resolve().parent / 'fixtures' / 'rosbag2'
 VALUES = {'step': 3, 'module': 'base', 'action': [0.1, -0.2]}
 ACTION = 'type:=can_msgs/msg/Action'
 
