@@ -1,14 +1,17 @@
 """
-Convert ROS 2 messages to and from plain Python values, without rosidl_runtime_py.
+Convert ROS 2 messages to and from plain Python values and records, without rosidl_runtime_py.
 
 ros2cli (and with it rosidl_runtime_py) is not installable from the PyPI wheels, so this module
 does the little that the project needs: resolve a type name such as ``can_msgs/msg/RobotState``
-to its class, and turn a message into nested dicts and lists (and back) through the fields
-that rosidl generates (``get_fields_and_field_types``).
+to its class, turn a message into nested dicts and lists (and back) through the fields that
+rosidl generates (``get_fields_and_field_types``), and turn a message into a simulator record
+and back (:func:`record_from_message`, :func:`message_from_record`). It imports no rclpy: the
+cores use it on messages decoded from bags.
 """
 
+import dataclasses
 import importlib
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -77,3 +80,33 @@ def dict_to_message(cls: type, values: dict[str, Any]) -> Any:
             value = [dict_to_message(inner_cls, v) for v in value]
         setattr(msg, field, value)
     return msg
+
+
+class Record(Protocol):
+    """A simulator record (``can_sim.records``): a dataclass with the conversions of one env."""
+
+    def to_single(self, i: int = 0) -> dict[str, Any]:
+        """Fields of env ``i`` as plain Python values."""
+
+    @classmethod
+    def from_single(cls, **fields: Any) -> Any:
+        """Build an N = 1 record from one message's fields."""
+
+
+R = TypeVar('R', bound=Record)
+
+
+def record_from_message(record_type: type[R], msg: Any) -> R:
+    """
+    Build an N = 1 record of ``record_type`` from a message's fields of the same names.
+
+    ``msg`` is an rclpy message or one decoded from a bag (any object with those attributes);
+    float64 values are kept bit for bit.
+    """
+    names = [f.name for f in dataclasses.fields(record_type)]  # type: ignore[arg-type]
+    return record_type.from_single(**{name: _to_plain(getattr(msg, name)) for name in names})
+
+
+def message_from_record(cls: type, record: Record, i: int = 0, **extra: Any) -> Any:
+    """Build a ``cls`` message from env ``i`` of ``record``, plus ``extra`` fields (stamps)."""
+    return cls(**extra, **record.to_single(i))

@@ -67,6 +67,37 @@ def _exp(x):
     return x.exp() if hasattr(x, 'exp') else np.exp(x)
 
 
+def mlp_forward(x, layers):
+    """
+    Run the module MLP Linear-Tanh-...-Linear on x (..., d); return every activation.
+
+    ``layers`` holds (W (out, in), b (out,)) per linear layer, numpy arrays or torch tensors
+    (the float64 path of a node, the float32 numpy rollout and update, and ``act64``: the one
+    forward all of them run). ``acts[k]`` is the input of layer k (the tanh output of layer
+    k - 1); ``acts[-1]`` is the output of the last (linear) layer.
+    """
+    acts = [x]
+    h = x
+    last = len(layers) - 1
+    for k, (w, b) in enumerate(layers):
+        h = h @ w.T
+        h += b
+        if k < last:
+            h = _tanh_(h)
+        acts.append(h)
+    return acts
+
+
+def mlp_output(x, layers):
+    """Return the output of :func:`mlp_forward` alone."""
+    return mlp_forward(x, layers)[-1]
+
+
+def _tanh_(h):
+    """Tanh in place, on a numpy array or a torch tensor."""
+    return h.tanh_() if hasattr(h, 'tanh_') else np.tanh(h, out=h)
+
+
 def clip_to_limits(spec: ModuleSpec, action) -> np.ndarray:
     """
     Return a_{i-1} as the module of ``spec`` reads it: clipped to its actuator limits.
@@ -98,8 +129,11 @@ class NumpyModule:
         t = {name: np.asarray(tensors[name], dtype=np.float64).reshape(shape)
              for name, shape in shapes.items()}
         n_layers = len(spec.hidden_sizes) + 1
+        # W held as the transpose of a C-contiguous W^T copy: h @ W.T in mlp_forward is then
+        # a product with W^T in memory order, the BLAS call this node has always made.
         self.layers = [
-            (t[f'net.{2 * k}.weight'].T.copy(), t[f'net.{2 * k}.bias']) for k in range(n_layers)
+            (t[f'net.{2 * k}.weight'].T.copy().T, t[f'net.{2 * k}.bias'])
+            for k in range(n_layers)
         ]
         self.log_std = t['log_std']
         self.mean = t['normalizer.mean']
@@ -109,11 +143,7 @@ class NumpyModule:
     def distribution(self, x: np.ndarray) -> np.ndarray:
         """Return the Gaussian's mean for the raw network input x, (..., input_dim)."""
         h = np.clip((x - self.mean) / self.std, -self.spec.obs_clip, self.spec.obs_clip)
-        for k, (w_t, b) in enumerate(self.layers):
-            h = h @ w_t + b
-            if k < len(self.layers) - 1:
-                h = np.tanh(h)
-        return self.spec.action_scale * h
+        return self.spec.action_scale * mlp_output(h, self.layers)
 
     def act(self, state: np.ndarray, upstream_action: Optional[np.ndarray] = None,
             deterministic: bool = True, rng: Optional[np.random.Generator] = None):

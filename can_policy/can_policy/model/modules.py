@@ -26,7 +26,7 @@ from typing import Dict, Mapping, Optional, Sequence, Tuple
 from can_policy.model import checkpoint as ckpt
 from can_policy.model.gate import gate_values
 from can_policy.model.inference import (
-    _check_stages, CascadeOutput, gaussian_log_prob, NumpyCascade, NumpyModule,
+    _check_stages, CascadeOutput, gaussian_log_prob, mlp_output, NumpyCascade, NumpyModule,
     observed_instances, stage_state, StageOutput)
 from can_policy.model.shipped import resolve_module
 from can_policy.model.spec import (
@@ -183,13 +183,9 @@ class GaussianModule(nn.Module):
         if self.spec.is_attribute and upstream_action is not None:
             upstream_action = self.clip_upstream(upstream_action)
         x = self.network_input(state, upstream_action)
-        h = self.normalizer(x)
-        linears = [m for m in self.net if isinstance(m, nn.Linear)]
-        for k, layer in enumerate(linears):
-            h = h @ layer.weight.double().T + layer.bias.double()
-            if k < len(linears) - 1:
-                h = torch.tanh(h)
-        mean = self.spec.action_scale * h
+        layers = [(m.weight.double(), m.bias.double()) for m in self.net
+                  if isinstance(m, nn.Linear)]
+        mean = self.spec.action_scale * mlp_output(self.normalizer(x), layers)
         log_std = self.log_std.double()
         if deterministic:
             out = mean

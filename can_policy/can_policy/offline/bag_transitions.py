@@ -21,32 +21,32 @@ Messages are decoded without rclpy, from the ``ros2msg`` schema the bag itself s
 
 import dataclasses
 import os
-from typing import Dict, Iterable, List, Optional, Sequence, Tuple, Union
+from typing import Dict, NamedTuple, Optional, Sequence, Tuple, Union
 
 from can_bag import open_bag
-from can_sim.observations import observation_from_records
-from can_sim.records import (DoorRecord, ForceDisturbanceRecord, ObstacleRecord, RobotRecord,
-                             SpeedLimitRecord)
+from can_sim.interfaces import KIND_OF_MESSAGE, observation_from_messages, ROBOT_STATE
 from can_sim.task import BASE, TaskSpec
 from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 
-RECORD_OF_TYPE = {
-    'can_msgs/msg/ObstacleState': ObstacleRecord,
-    'can_msgs/msg/DoorState': DoorRecord,
-    'can_msgs/msg/SpeedLimitState': SpeedLimitRecord,
-    'can_msgs/msg/ForceDisturbanceState': ForceDisturbanceRecord,
-}
-"""Attribute state message type -> the simulator's record of it."""
-
-RECORD_OF_KIND = {
-    'obstacle': ObstacleRecord, 'door': DoorRecord, 'speed_limit': SpeedLimitRecord,
-    'force': ForceDisturbanceRecord,
-}
-
 Key = Tuple[int, int]
 """(episode, step)."""
+
+
+class _Row(NamedTuple):
+    """One transition of one step, before the rows are stacked into :class:`Transitions`."""
+
+    obs: dict[str, np.ndarray]
+    next_obs: dict[str, np.ndarray]
+    upstream_action: Optional[Sequence[float]]
+    output: Sequence[float]
+    log_prob: float
+    reward: float
+    terminated: bool
+    truncated: bool
+    episode: int
+    module: str
 
 
 class TransitionError(ValueError):
@@ -115,13 +115,6 @@ def decoded_messages(paths: Sequence[Union[str, os.PathLike]]):
             yield message.topic, message.type_name, message.log_time_ns, decoder(message.data)
 
 
-def _fields(decoded, names: Iterable[str]) -> dict:
-    return {name: getattr(decoded, name) for name in names}
-
-
-_ROBOT_FIELDS = [f.name for f in dataclasses.fields(RobotRecord)]
-
-
 def load_transitions(paths: Sequence[Union[str, os.PathLike]], task: str, instance: str,
                      module: Optional[str] = None) -> Transitions:
     """
@@ -141,9 +134,9 @@ def load_transitions(paths: Sequence[Union[str, os.PathLike]], task: str, instan
     rewards: Dict[Key, object] = {}
     depth = spec.instances.index(instance)
     for _topic, type_name, _t, msg in decoded_messages(paths):
-        if type_name == 'can_msgs/msg/RobotState':
+        if type_name == ROBOT_STATE.message:
             robots[(msg.episode, msg.step)] = msg
-        elif type_name in RECORD_OF_TYPE:
+        elif type_name in KIND_OF_MESSAGE:
             if msg.instance in attrs:
                 attrs[msg.instance][(msg.episode, msg.step)] = msg
         elif type_name == 'can_msgs/msg/Action':
@@ -162,23 +155,18 @@ def load_transitions(paths: Sequence[Union[str, os.PathLike]], task: str, instan
 
 
 def _observations(spec: TaskSpec, robot_msg, attrs, key: Key) -> Optional[Dict[str, np.ndarray]]:
-    robot_rec = RobotRecord.from_single(**_fields(robot_msg, _ROBOT_FIELDS))
-    obs = {BASE: observation_from_records(BASE, robot_rec)[0]}
+    obs = {BASE: observation_from_messages(BASE, robot_msg)}
     for inst in spec.instances[1:]:
         msg = attrs[inst].get(key)
         if msg is None:
             return None
-        kind = spec.kind_of(inst)
-        record_type = RECORD_OF_KIND[kind]
-        names = [f.name for f in dataclasses.fields(record_type)]
-        rec = record_type.from_single(**_fields(msg, names))
-        obs[inst] = observation_from_records(kind, robot_rec, rec)[0]
+        obs[inst] = observation_from_messages(spec.kind_of(inst), robot_msg, msg)
     return obs
 
 
 def _assemble(spec, instance, robots, attrs, acted, upstream, rewards) -> Transitions:
     skipped: Dict[str, int] = {}
-    rows: List[tuple] = []
+    rows: list[_Row] = []
     episodes = sorted({key[0] for key in acted})
     for episode in episodes:
         steps = sorted(k for e, k in rewards if e == episode)
@@ -214,9 +202,11 @@ def _assemble(spec, instance, robots, attrs, acted, upstream, rewards) -> Transi
             if instance != BASE:
                 reward += reward_msg.rewards[terms.index(instance)]
             output = action.action if instance == BASE else action.compensation
-            episode_rows.append((obs, next_obs, None if up is None else up.action, output,
-                                 action.log_prob, reward, reward_msg.terminated,
-                                 reward_msg.truncated, episode, action.module))
+            episode_rows.append(_Row(
+                obs=obs, next_obs=next_obs, upstream_action=None if up is None else up.action,
+                output=output, log_prob=action.log_prob, reward=reward,
+                terminated=reward_msg.terminated, truncated=reward_msg.truncated,
+                episode=episode, module=action.module))
         if reason:
             skipped[reason] = skipped.get(reason, 0) + 1
             continue
@@ -226,11 +216,14 @@ def _assemble(spec, instance, robots, attrs, acted, upstream, rewards) -> Transi
                               f'(skipped: {skipped})')
     instances = spec.instances
     return Transitions(
-        instance=instance, module=rows[-1][9],
-        obs={i: np.array([r[0][i] for r in rows]) for i in instances},
-        next_obs={i: np.array([r[1][i] for r in rows]) for i in instances},
-        upstream_action=None if instance == BASE else np.array([r[2] for r in rows], float),
-        output=np.array([r[3] for r in rows], float), log_prob=np.array([r[4] for r in rows]),
-        reward=np.array([r[5] for r in rows]), terminated=np.array([r[6] for r in rows], bool),
-        truncated=np.array([r[7] for r in rows], bool),
-        episode=np.array([r[8] for r in rows]), skipped_episodes=skipped)
+        instance=instance, module=rows[-1].module,
+        obs={i: np.array([r.obs[i] for r in rows]) for i in instances},
+        next_obs={i: np.array([r.next_obs[i] for r in rows]) for i in instances},
+        upstream_action=None if instance == BASE else np.array(
+            [r.upstream_action for r in rows], float),
+        output=np.array([r.output for r in rows], float),
+        log_prob=np.array([r.log_prob for r in rows]),
+        reward=np.array([r.reward for r in rows]),
+        terminated=np.array([r.terminated for r in rows], bool),
+        truncated=np.array([r.truncated for r in rows], bool),
+        episode=np.array([r.episode for r in rows]), skipped_episodes=skipped)

@@ -36,7 +36,7 @@ import math
 from typing import Dict, List, NamedTuple, Sequence, Tuple
 
 from can_policy.model.gate import gate_values
-from can_policy.model.inference import clip_to_limits
+from can_policy.model.inference import clip_to_limits, mlp_forward, mlp_output
 from can_policy.model.spec import LOG_2PI, NORM_EPS
 from can_policy.rl.config import Sizes, TrainConfig
 from can_policy.rl.ppo import RolloutBatch, UpdateStats
@@ -87,30 +87,6 @@ def numpy_layers(net: nn.Sequential) -> Layers:
     """Return numpy views (shared memory, no copy) of the weights and biases of ``net``."""
     return [(layer.weight.detach().numpy(), layer.bias.detach().numpy())
             for layer in linear_layers(net)]
-
-
-def mlp_forward(x: np.ndarray, layers: Layers) -> List[np.ndarray]:
-    """
-    Run Linear-Tanh-...-Linear on x (B, d); return every activation, input first.
-
-    ``acts[k]`` is the input of layer k (the tanh output of layer k - 1); ``acts[-1]`` is the
-    output of the last (linear) layer.
-    """
-    acts = [x]
-    h = x
-    last = len(layers) - 1
-    for k, (w, b) in enumerate(layers):
-        h = h @ w.T
-        h += b
-        if k < last:
-            np.tanh(h, out=h)
-        acts.append(h)
-    return acts
-
-
-def mlp_output(x: np.ndarray, layers: Layers) -> np.ndarray:
-    """Return the output of Linear-Tanh-...-Linear on x (B, d)."""
-    return mlp_forward(x, layers)[-1]
 
 
 def mlp_backward(grad_out: np.ndarray, acts: Sequence[np.ndarray], layers: Layers,
@@ -232,13 +208,6 @@ def upstream_mean_action(stages: Sequence[Tuple[NumpyPolicy, str]],
         else:
             action = policy.mean(policy.normalize(state))
     return action
-
-
-def gaussian_log_prob(y: np.ndarray, mean: np.ndarray, log_std: np.ndarray,
-                      scale: float) -> np.ndarray:
-    """Return log N(y; mean, (scale exp(log_std))^2) summed over the last axis (numpy)."""
-    z = (y - mean) / (scale * np.exp(log_std))
-    return (-0.5 * z * z - log_std - (math.log(scale) + 0.5 * LOG_2PI)).sum(-1)
 
 
 class FlatParameters:

@@ -39,7 +39,7 @@ from typing import Callable, List, NamedTuple, Optional, Tuple
 from can_policy import __version__
 from can_policy.model import checkpoint as ckpt
 from can_policy.model.gate import default_gate, gate_values, shaping_potential
-from can_policy.model.inference import clip_to_limits
+from can_policy.model.inference import clip_to_limits, gaussian_log_prob
 from can_policy.model.modules import (
     AttributeModule, BaseModule, Cascade, GaussianModule, load_module, MonolithicPolicy,
     save_module, ValueNetwork, weight_schedule)
@@ -47,8 +47,8 @@ from can_policy.model.spec import BASE_KIND, instance_kind, MONOLITHIC_KIND
 from can_policy.rl.config import config_to_dict, derive_sizes, Sizes, TrainConfig
 from can_policy.rl.curriculum import make_curriculum
 from can_policy.rl.numpy_update import (
-    gaussian_log_prob, limit_blas_threads, make_fast_update, numpy_ppo_update, NumpyPolicy,
-    NumpyValue, upstream_mean_action)
+    limit_blas_threads, make_fast_update, numpy_ppo_update, NumpyPolicy, NumpyValue,
+    upstream_mean_action)
 from can_policy.rl.ppo import compute_gae, ppo_update, RolloutBatch, UpdateStats
 import numpy as np
 import torch

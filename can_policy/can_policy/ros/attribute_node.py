@@ -28,32 +28,22 @@ import dataclasses
 import time
 from typing import Any
 
-from can_msgs.msg import (Action, DoorState, ForceDisturbanceState, ObstacleState, RobotState,
-                          SpeedLimitState)
+from can_msgs.msg import Action, RobotState
 from can_policy.model import checkpoint as ckpt
 from can_policy.model.inference import load_numpy_module, NumpyModule
 from can_policy.model.shipped import resolve_module
 from can_policy.model.spec import instance_kind, ROLE_MONOLITHIC
-from can_ros.convert import message_to_dict
+from can_ros.convert import get_interface_class
 from can_ros.node_main import control_qos, run_node
 from can_ros.params import declare_config, ParameterError
 from can_ros.switchable import SwitchableSubscription
-from can_sim.observations import observation_from_records, state_fields
-from can_sim.records import (DoorRecord, ForceDisturbanceRecord, ObstacleRecord, RobotRecord,
-                             SpeedLimitRecord)
+from can_sim.interfaces import ATTRIBUTE_STATES, observation_from_messages
+from can_sim.observations import state_fields
 from can_sim.robots import robot_geometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.node import Node
-
-KIND_MESSAGES = {
-    'obstacle': (ObstacleState, ObstacleRecord),
-    'door': (DoorState, DoorRecord),
-    'speed_limit': (SpeedLimitState, SpeedLimitRecord),
-    'force': (ForceDisturbanceState, ForceDisturbanceRecord),
-}
-"""State message and record of each add-on attribute kind."""
 
 LOG_EVERY_FIRST = 10
 """The first this many malformed messages are each logged, later ones throttled."""
@@ -105,7 +95,7 @@ class AttributeNode(Node):
         self.action_pub = self.create_publisher(Action, 'action_out', qos)
         self.create_subscription(RobotState, self.config.state_topic, self.on_robot_state, qos)
         if not self.is_base:
-            msg_type, self.record_type = KIND_MESSAGES[self.kind]
+            msg_type = get_interface_class(ATTRIBUTE_STATES[self.kind].message)
             topic = self.config.attribute_topic or f'state/{self.config.instance}'
             self.create_subscription(msg_type, topic, self.on_attribute_state, qos)
         self.action_in_sub = None
@@ -196,9 +186,7 @@ class AttributeNode(Node):
             upstream = self.upstream.get(key)
             if attr is None or upstream is None:
                 return
-        robot_rec = RobotRecord.from_single(**message_to_dict(state))
-        attr_rec = None if attr is None else self.record_type.from_single(**message_to_dict(attr))
-        s_i = observation_from_records(self.kind, robot_rec, attr_rec)[0]
+        s_i = observation_from_messages(self.kind, state, attr)
         upstream_action = None if self.is_base else np.asarray(upstream.action, np.float64)
         action, comp, weight, log_prob = self.module.act(
             s_i, upstream_action, deterministic=not self.config.explore, rng=self.rng)

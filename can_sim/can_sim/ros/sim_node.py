@@ -28,14 +28,15 @@ import math
 import time
 from typing import Any
 
-from can_msgs.msg import (Action, DoorState, ForceDisturbanceState, ObstacleState, RobotState,
-                          SpeedLimitState, StepReward)
+from can_msgs.msg import Action, RobotState, StepReward
 from can_msgs.srv import Reset
+from can_ros.convert import get_interface_class
 from can_ros.node_main import control_qos, run_node
 from can_ros.params import declare_config
 from can_ros.switchable import SwitchableSubscription
 from can_sim.config import default_config
 from can_sim.env import make_env
+from can_sim.interfaces import ATTRIBUTE_STATES
 from can_sim.task import TaskSpec
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -43,13 +44,9 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
 
-STATE_MESSAGES = {
-    'obstacle': ObstacleState,
-    'door': DoorState,
-    'speed_limit': SpeedLimitState,
-    'force': ForceDisturbanceState,
-}
-"""Message type of each add-on attribute kind's state topic."""
+STATE_MESSAGES = {kind: get_interface_class(state.message)
+                  for kind, state in ATTRIBUTE_STATES.items()}
+"""Message class of each add-on attribute kind's state topic (can_sim.interfaces)."""
 
 MODES = ('lockstep', 'realtime')
 FALLBACKS = ('zero', 'hold')
