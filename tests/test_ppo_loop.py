@@ -7,7 +7,7 @@ from can_policy.model.modules import save_module
 from can_policy.offline.bag_train import train_from_bags
 from can_policy.offline.bag_transitions import load_transitions, TransitionError
 from can_policy.rl.config import TrainConfig
-from can_policy.rl.trainer import _build
+from can_policy.rl.trainer import build_learner
 from can_sim.env import make_env
 import numpy as np
 import pytest
@@ -21,7 +21,7 @@ TASK = 'point_mass:reach'
 def _fresh_base(path):
     """Write a freshly initialized base module (as the trainer makes it) with its critic."""
     torch.manual_seed(0)
-    setup = _build(TrainConfig(task=TASK, module_name='loop_base'), make_env(TASK, 1))
+    setup = build_learner(TrainConfig(task=TASK, module_name='loop_base'), make_env(TASK, 1))
     return save_module(setup.module, path, critic=setup.critic)
 
 

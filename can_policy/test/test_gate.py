@@ -4,7 +4,7 @@ from can_policy.model.gate import default_gate, DEFAULT_GATES, gate_values
 from can_policy.model.inference import NumpyModule
 from can_policy.model.modules import AttributeModule
 from can_policy.model.spec import ModuleSpec
-from can_policy.rl.trainer import training_step_reward
+from can_policy.rl.rollout import training_step_reward
 import numpy as np
 import pytest
 

@@ -7,8 +7,8 @@ transitions from the bags (:mod:`can_policy.offline.bag_transitions`), checks th
 produced by the checkpoint being trained (the log-probabilities it computes for the logged
 outputs must equal the logged ones), computes GAE with the module's critic (terminated and
 truncated kept apart; a time limit bootstraps from V of the final state, which sim_node
-publishes), and runs the same PPO update as the in-process trainer
-(:func:`can_policy.rl.ppo.ppo_update`). The result is
+publishes), and runs the same PPO update as the in-process trainer, on the same backend
+switch (:class:`can_policy.rl.trainer.PPOUpdate`, ``update_backend``). The result is
 a new checkpoint, critic included, ready to be swapped into the running graph.
 
 Console use (``ros2 run can_policy train_from_bags``)::
@@ -29,8 +29,8 @@ from can_policy.model.inference import clip_to_limits
 from can_policy.model.modules import load_critic, load_module, save_module, weight_schedule
 from can_policy.offline.bag_transitions import load_transitions, TransitionError, Transitions
 from can_policy.rl.config import Sizes, TrainConfig
-from can_policy.rl.ppo import compute_gae, ppo_update, RolloutBatch
-from can_policy.rl.trainer import _build, _make_optimizer
+from can_policy.rl.ppo import compute_gae, RolloutBatch
+from can_policy.rl.trainer import build_learner, PPOUpdate
 from can_sim.env import make_env
 import numpy as np
 import torch
@@ -85,7 +85,7 @@ def train_from_bags(bags: Sequence[str], init: str, out: str, config: TrainConfi
     CheckpointError naming what does not fit.
     """
     env = make_env(config.task, num_envs=1)
-    setup = _build(config, env)
+    setup = build_learner(config, env)
     slot = ckpt.slot_from_env(env, setup.instance)
     # The checkpoint's own spec (its name, scale and limits) is kept: it sampled the bags.
     module = load_module(init, slot)
@@ -123,8 +123,8 @@ def train_from_bags(bags: Sequence[str], init: str, out: str, config: TrainConfi
         advantages=torch.from_numpy(gae.advantages[:, 0]).float(),
         returns=torch.from_numpy(gae.returns[:, 0]).float())
     generator = torch.Generator().manual_seed(seed)
-    optimizer = _make_optimizer(list(module.parameters()) + list(critic.parameters()), config)
-    stats = ppo_update(module, critic, optimizer, batch, config, sizes, generator)
+    # The trainer's update, on the backend config.update_backend names.
+    stats = PPOUpdate(module, critic, config)(batch, sizes, generator)
     module.normalizer.update(actor_raw, config.norm_max_count, config.norm_min_var)
     critic.normalizer.update(critic_raw, config.norm_max_count, config.norm_min_var)
     returns = transitions.episode_returns()
@@ -152,11 +152,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--learning-rate', type=float, default=TrainConfig.learning_rate)
     parser.add_argument('--num-epochs', type=int, default=TrainConfig.num_epochs)
     parser.add_argument('--minibatch-size', type=int, default=TrainConfig.minibatch_size)
+    parser.add_argument('--update-backend', default=TrainConfig.update_backend,
+                        help="'numpy' (default) or 'torch', as train's")
     parser.add_argument('--seed', type=int, default=0)
     args = parser.parse_args(argv)
     config = TrainConfig(task=args.task, instance=args.instance, upstream=tuple(args.upstream),
                          learning_rate=args.learning_rate, num_epochs=args.num_epochs,
-                         minibatch_size=args.minibatch_size, progress=False,
+                         minibatch_size=args.minibatch_size,
+                         update_backend=args.update_backend, progress=False,
                          tensorboard=False, plot=False)
     try:
         result = train_from_bags(args.bags, args.init, args.out, config, args.iteration,

@@ -10,16 +10,19 @@ With ``scratch`` the trainer trains the paper's baseline instead: one monolithic
 upstream, whose input is every instance's S_i (the critic's input) and whose reward is the sum
 of all terms.
 
-One iteration:
+One iteration (:func:`train`), in the paper's order:
 
-1. roll out ``num_steps`` steps of ``num_envs`` envs (one batched env step, one policy forward
-   per step; values and old log-probs are computed afterwards in one batch each);
-2. GAE with separate terminated / truncated (truncation bootstraps from V(final obs));
-3. ``num_epochs`` epochs of minibatch PPO: by default (``update_backend='numpy'``) with the
-   hand-derived gradients and Adam of :mod:`can_policy.rl.numpy_update`, which also runs the
-   rollout's policy and critic forward in numpy; ``'torch'`` is the autograd reference
-   (:func:`~can_policy.rl.ppo.ppo_update`). Both draw the same random numbers and agree to float32
-   rounding;
+1. roll out ``num_steps`` steps of ``num_envs`` envs
+   (:func:`~can_policy.rl.rollout.collect_rollout`: one batched env step, one policy forward
+   per step);
+2. the batch (:func:`~can_policy.rl.rollout.rollout_batch`): values and old log-probs in one
+   batch each, GAE with separate terminated / truncated (truncation bootstraps from V(final
+   obs));
+3. ``num_epochs`` epochs of minibatch PPO (:class:`PPOUpdate`): by default
+   (``update_backend='numpy'``) with the hand-derived gradients and Adam of
+   :mod:`can_policy.rl.numpy_update`, which also runs the rollout's policy and critic forward
+   in numpy; ``'torch'`` is the autograd reference (:func:`~can_policy.rl.ppo.ppo_update`).
+   Both draw the same random numbers and agree to float32 rounding;
 4. update the observation normalizers with the rollout (so the rollout and the update saw the
    same normalization), step the curriculum, log a CSV row, checkpoint periodically.
 
@@ -38,8 +41,7 @@ from typing import Callable, List, NamedTuple, Optional, Tuple
 
 from can_policy import __version__
 from can_policy.model import checkpoint as ckpt
-from can_policy.model.gate import default_gate, gate_values, shaping_potential
-from can_policy.model.inference import clip_to_limits, gaussian_log_prob
+from can_policy.model.gate import default_gate
 from can_policy.model.modules import (
     AttributeModule, BaseModule, Cascade, GaussianModule, load_module, MonolithicPolicy,
     save_module, ValueNetwork, weight_schedule)
@@ -47,9 +49,11 @@ from can_policy.model.spec import BASE_KIND, instance_kind, MONOLITHIC_KIND
 from can_policy.rl.config import config_to_dict, derive_sizes, Sizes, TrainConfig
 from can_policy.rl.curriculum import make_curriculum
 from can_policy.rl.numpy_update import (
-    limit_blas_threads, make_fast_update, numpy_ppo_update, NumpyPolicy, NumpyValue,
-    upstream_mean_action)
-from can_policy.rl.ppo import compute_gae, ppo_update, RolloutBatch, UpdateStats
+    limit_blas_threads, make_fast_update, numpy_ppo_update, NumpyPolicy)
+from can_policy.rl.ppo import ppo_update, RolloutBatch, UpdateStats
+from can_policy.rl.rollout import (
+    collect_rollout, EpisodeState, Learner, NumpyRolloutPolicy, observe, rollout_batch,
+    RolloutBuffers, RolloutPolicy, TorchRolloutPolicy)
 import numpy as np
 import torch
 
@@ -111,15 +115,6 @@ class TrainResult(NamedTuple):
     history: Tuple[IterationLog, ...]
 
 
-class _Setup(NamedTuple):
-    upstream: Optional[Cascade]
-    instance: str
-    module: GaussianModule
-    critic: ValueNetwork
-    critic_instances: Tuple[str, ...]
-    reward_terms: Tuple[int, ...]
-
-
 def parse_upstream(entries, instances) -> List[Tuple[str, str]]:
     """
     Turn ``INSTANCE=PATH`` / bare ``PATH`` entries into (instance, path) pairs.
@@ -141,28 +136,6 @@ def parse_upstream(entries, instances) -> List[Tuple[str, str]]:
     return pairs
 
 
-def training_step_reward(terms: np.ndarray, reward_terms, terminated: np.ndarray,
-                         truncated: np.ndarray, timeout_penalty: float = 0.0,
-                         violation_penalty: float = 0.0):
-    """
-    Return (reward, terminated, truncated) of one step as the trainer learns from them.
-
-    The reward is the sum of the module's terms (R_0, or R_0 + R_i). ``violation_penalty``
-    (TrainConfig.violation_penalty) is added at every step where one of the attribute terms
-    (``reward_terms[1:]``) is negative. With a non-zero ``timeout_penalty``
-    (TrainConfig.timeout_penalty) an episode that hits its time limit gets that penalty added
-    and ends as terminated (not bootstrapped): the timeout is a failure the return must see,
-    not a cut of an endless task.
-    """
-    reward = terms[:, list(reward_terms)].sum(1)
-    if violation_penalty and len(reward_terms) > 1:
-        reward = reward + violation_penalty * (terms[:, list(reward_terms[1:])] < 0.0).any(1)
-    if not timeout_penalty:
-        return reward, terminated.copy(), truncated.copy()
-    return (reward + timeout_penalty * truncated, terminated | truncated,
-            np.zeros_like(truncated))
-
-
 def _log_std_init(config: TrainConfig, env):
     """Return the initial log-std: a float, or per dimension with ``log_std_per_limit``."""
     if not config.log_std_per_limit:
@@ -171,7 +144,7 @@ def _log_std_init(config: TrainConfig, env):
     return config.log_std_init + np.log(high / high.max())
 
 
-def _build_scratch(config: TrainConfig, env) -> _Setup:
+def _build_scratch(config: TrainConfig, env) -> Learner:
     """Build a monolithic policy over every instance's S_i, rewarded with all terms."""
     instances = tuple(env.instances)
     fields = ckpt.whole_state_fields(env)
@@ -181,11 +154,17 @@ def _build_scratch(config: TrainConfig, env) -> _Setup:
         log_std_init=_log_std_init(config, env), obs_clip=config.obs_clip,
         name=config.module_name)
     critic = ValueNetwork(fields, config.hidden_sizes, config.obs_clip)
-    return _Setup(None, MONOLITHIC_KIND, module, critic, instances,
-                  tuple(range(len(env.term_names))))
+    return Learner(None, MONOLITHIC_KIND, module, critic, instances,
+                   tuple(range(len(env.term_names))))
 
 
-def _build(config: TrainConfig, env) -> _Setup:
+def build_learner(config: TrainConfig, env) -> Learner:
+    """
+    Build what ``config`` trains on ``env``: the module, its critic and the frozen upstream.
+
+    The upstream checkpoints are loaded and checked against the task's slots; raises
+    ValueError or CheckpointError naming what does not fit.
+    """
     if config.scratch:
         return _build_scratch(config, env)
     instances = tuple(env.instances)
@@ -239,75 +218,11 @@ def _build(config: TrainConfig, env) -> _Setup:
     terms = list(env.term_names)
     reward_terms = (terms.index(BASE_KIND),) + (
         (terms.index(instance),) if instance != BASE_KIND else ())
-    return _Setup(upstream, instance, module, critic, instances, reward_terms)
+    return Learner(upstream, instance, module, critic, instances, reward_terms)
 
 
-class _TorchRollout:
-    """The rollout's policy and critic evaluations with the torch modules (reference path)."""
-
-    def __init__(self, setup: _Setup):
-        self.setup = setup
-        self.std = setup.module.std().detach()
-
-    @torch.no_grad()
-    def upstream_action(self, obs) -> np.ndarray:
-        return self.setup.upstream.mean_action(
-            {inst: torch.from_numpy(obs[inst]).float()
-             for inst in self.setup.upstream.instances}).numpy()
-
-    @torch.no_grad()
-    def sample(self, x_raw: np.ndarray, generator: torch.Generator):
-        module = self.setup.module
-        x_norm = module.normalizer(torch.from_numpy(x_raw).float())
-        mean = module.mean_from_normalized(x_norm)
-        y = mean + self.std * torch.randn(mean.shape, generator=generator)
-        return x_norm.numpy(), y.numpy()
-
-    @torch.no_grad()
-    def critic_inputs(self, raw: np.ndarray) -> np.ndarray:
-        return self.setup.critic.normalizer(torch.from_numpy(raw).float()).numpy()
-
-    @torch.no_grad()
-    def values(self, x_norm: np.ndarray) -> np.ndarray:
-        return self.setup.critic(torch.from_numpy(x_norm)).numpy()
-
-    @torch.no_grad()
-    def log_probs(self, x_norm: np.ndarray, y: np.ndarray) -> np.ndarray:
-        _, log_prob = self.setup.module.log_prob_from_normalized(
-            torch.from_numpy(x_norm), torch.from_numpy(y))
-        return log_prob.numpy()
-
-
-class _NumpyRollout:
-    """The same evaluations in float32 numpy (the fast backend; same expressions and noise)."""
-
-    def __init__(self, setup: _Setup, upstream):
-        self.actor = NumpyPolicy(setup.module)
-        self.critic = NumpyValue(setup.critic)
-        self.upstream = upstream
-        self.log_std = setup.module.log_std.detach().numpy()
-        self.scale = setup.module.spec.action_scale
-
-    def upstream_action(self, obs) -> np.ndarray:
-        return upstream_mean_action(self.upstream, obs)
-
-    def sample(self, x_raw: np.ndarray, generator: torch.Generator):
-        x_norm = self.actor.normalize(x_raw)
-        mean = self.actor.mean(x_norm)
-        noise = torch.randn(mean.shape, generator=generator).numpy()
-        return x_norm, mean + self.actor.std * noise
-
-    def critic_inputs(self, raw: np.ndarray) -> np.ndarray:
-        return self.critic.normalize(raw)
-
-    def values(self, x_norm: np.ndarray) -> np.ndarray:
-        return self.critic(x_norm)
-
-    def log_probs(self, x_norm: np.ndarray, y: np.ndarray) -> np.ndarray:
-        return gaussian_log_prob(y, self.actor.mean(x_norm), self.log_std, self.scale)
-
-
-def _make_optimizer(params, config: TrainConfig) -> torch.optim.Optimizer:
+def make_optimizer(params, config: TrainConfig) -> torch.optim.Optimizer:
+    """Return the torch Adam of the reference backend (fused where this torch has it)."""
     try:
         return torch.optim.Adam(params, lr=config.learning_rate, eps=config.adam_eps,
                                 fused=True)
@@ -329,7 +244,7 @@ def run_dir_for(config: TrainConfig) -> Path:
     return Path(config.out_dir) / name
 
 
-def _save_state(path: Path, setup: _Setup, optimizer, generator, rng, curriculum,
+def _save_state(path: Path, setup: Learner, optimizer, generator, rng, curriculum,
                 iteration: int, env_steps: int, wall_time: float, config: TrainConfig,
                 last_reward: float) -> None:
     tensors = {f'policy.{k}': v.detach().numpy().copy()
@@ -354,7 +269,7 @@ def _save_state(path: Path, setup: _Setup, optimizer, generator, rng, curriculum
     ckpt.write_checkpoint(path, tensors, metadata)
 
 
-def _load_state(path: Path, setup: _Setup, optimizer, generator, rng, curriculum):
+def _load_state(path: Path, setup: Learner, optimizer, generator, rng, curriculum):
     data = ckpt.read_checkpoint(path, ckpt.TRAINING_STATE_FORMAT)
     meta, tensors = data.metadata, data.tensors
     if meta['module'] != setup.module.spec.to_json():
@@ -433,8 +348,122 @@ def _open_tensorboard(config: TrainConfig, run_dir: Path):
     return SummaryWriter(str(run_dir / 'tb'))
 
 
-def _concat_obs(obs, instances):
-    return np.concatenate([obs[inst] for inst in instances], axis=1)
+class PPOUpdate:
+    """
+    Step 3 of an iteration: ``num_epochs`` epochs of minibatch PPO on the config's backend.
+
+    ``update_backend='numpy'`` (the default) runs the hand-derived gradients and flat Adam of
+    :mod:`can_policy.rl.numpy_update`; ``'torch'`` the autograd reference
+    (:func:`~can_policy.rl.ppo.ppo_update`). Both draw the same permutations from the
+    generator and agree to float32 rounding. The trainer and training from bags both update
+    through this.
+    """
+
+    def __init__(self, module: GaussianModule, critic: ValueNetwork, config: TrainConfig):
+        """Build the optimizer (and the numpy kernel) over ``module`` and ``critic``."""
+        self.module = module
+        self.critic = critic
+        self.config = config
+        self.numpy = config.update_backend == 'numpy'
+        if self.numpy:
+            self.kernel, self.optimizer = make_fast_update(module, critic, config)
+        else:
+            self.optimizer = make_optimizer(
+                list(module.parameters()) + list(critic.parameters()), config)
+
+    def set_learning_rate(self, lr: float) -> None:
+        """Set the learning rate of the next update."""
+        for group in self.optimizer.param_groups:
+            group['lr'] = lr
+
+    def __call__(self, batch: RolloutBatch, sizes: Sizes,
+                 generator: torch.Generator) -> UpdateStats:
+        """Update the module and critic on ``batch``; return the losses."""
+        if self.numpy:
+            return numpy_ppo_update(self.kernel, self.optimizer, batch, self.config, sizes,
+                                    generator)
+        return ppo_update(self.module, self.critic, self.optimizer, batch, self.config, sizes,
+                          generator)
+
+
+class _RunLog:
+    """The run directory's logs: progress.csv, the history, TensorBoard and the progress bar."""
+
+    def __init__(self, config: TrainConfig, run_dir: Path, history: List[IterationLog],
+                 env_steps: int, sizes: Sizes):
+        self.csv_path = run_dir / CSV_NAME
+        self.history = history
+        _write_history(self.csv_path, history)
+        self.tb = _open_tensorboard(config, run_dir)
+        self.bar = None
+        if config.progress:
+            from tqdm import tqdm
+            self.bar = tqdm(total=sizes.num_iterations * sizes.batch_size, initial=env_steps,
+                            unit='step', unit_scale=True, dynamic_ncols=True)
+
+    def record(self, log: IterationLog, steps: int, last_reward: float) -> None:
+        self.history.append(log)
+        with open(self.csv_path, 'a', newline='') as stream:
+            csv.writer(stream).writerow(log)
+        if self.tb is not None:
+            for name, value in log._asdict().items():
+                if name not in ('iteration', 'env_steps'):
+                    self.tb.add_scalar(f'train/{name}', float(value), log.env_steps)
+        if self.bar is not None:
+            self.bar.update(steps)
+            self.bar.set_postfix(level=f'{log.random_level:.3f}', reward=f'{last_reward:.2f}',
+                                 sps=f'{log.steps_per_second:.0f}', refresh=False)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        if self.tb is not None:
+            self.tb.close()
+
+
+def _start_episodes(env, learner: Learner, config: TrainConfig, curriculum,
+                    rng: np.random.Generator, iteration: int) -> EpisodeState:
+    """Reset every env at the curriculum's levels (seeded by the iteration, for resumes)."""
+    start_levels = curriculum.levels(config.num_envs, rng)
+    env.reset(seed=_env_seed(config.seed, iteration),
+              random_level=float(start_levels[0]) if np.ptp(start_levels) == 0 else 0.0)
+    if np.ptp(start_levels) != 0:
+        env.reset_envs(np.ones(config.num_envs, bool), start_levels)
+    return EpisodeState(observe(env, learner.critic_instances), start_levels,
+                        np.zeros(config.num_envs), np.zeros(config.num_envs))
+
+
+def _compensation_weight(module: GaussianModule, iteration: int, config: TrainConfig) -> float:
+    """Set and return w_i of this iteration (1.0 for a module without compensation)."""
+    if not module.spec.is_attribute:
+        return 1.0
+    weight = weight_schedule(iteration, config.weight_initial, config.weight_final,
+                             config.weight_ramp_iterations)
+    module.set_weight(weight)
+    return weight
+
+
+def _learning_rate(update: PPOUpdate, iteration: int, config: TrainConfig,
+                   sizes: Sizes) -> float:
+    """Set and return this iteration's learning rate (linearly annealed with anneal_lr)."""
+    lr = config.learning_rate
+    if config.anneal_lr:
+        lr *= 1.0 - iteration / sizes.num_iterations
+        update.set_learning_rate(lr)
+    return lr
+
+
+def _update_normalizers(learner: Learner, buffers: RolloutBuffers, config: TrainConfig) -> None:
+    """Fold the rollout into the running normalizers, after the update that used them."""
+    module, critic = learner.module, learner.critic
+    module.normalizer.update(buffers.actor_raw.reshape(-1, module.spec.input_dim),
+                             config.norm_max_count, config.norm_min_var)
+    critic.normalizer.update(buffers.critic_raw.reshape(-1, len(critic.fields)),
+                             config.norm_max_count, config.norm_min_var)
+
+
+def _mean(values: list) -> float:
+    return float(np.mean(values)) if values else float('nan')
 
 
 def train(config: TrainConfig, resume: bool = False,
@@ -444,6 +473,8 @@ def train(config: TrainConfig, resume: bool = False,
 
     ``env_factory(task, num_envs)`` builds the batched env (default ``can_sim.make_env``).
     With ``resume`` the run continues from ``state.*`` in the run directory when it exists.
+    Each iteration reads as the paper's: the weight w_i and learning rate, 1. the rollout,
+    2. the batch (values, GAE), 3. the PPO update, 4. normalizers, curriculum, logs.
     """
     torch.set_num_threads(config.torch_threads)
     limit_blas_threads(config.torch_threads)
@@ -453,221 +484,103 @@ def train(config: TrainConfig, resume: bool = False,
         env_factory = can_sim.make_env
     env = env_factory(config.task, config.num_envs)
     sizes: Sizes = derive_sizes(config)
-    setup = _build(config, env)
-    module, critic = setup.module, setup.critic
+    learner = build_learner(config, env)
+    module, critic = learner.module, learner.critic
     generator = torch.Generator().manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     curriculum = make_curriculum(config)
-    fast = config.update_backend == 'numpy'
-    if fast:
-        kernel, optimizer = make_fast_update(module, critic, config)
-        upstream_numpy = [(NumpyPolicy(m), inst) for m, inst in setup.upstream.stages
-                          ] if setup.upstream is not None else []
-    else:
-        optimizer = _make_optimizer(list(module.parameters()) + list(critic.parameters()),
-                                    config)
+    update = PPOUpdate(module, critic, config)
+    # The frozen upstream's numpy view is built once: its weights and normalizers never change.
+    upstream_numpy = [(NumpyPolicy(m), inst) for m, inst in learner.upstream.stages
+                      ] if update.numpy and learner.upstream is not None else []
 
     run_dir = run_dir_for(config)
     run_dir.mkdir(parents=True, exist_ok=True)
-    csv_path = run_dir / CSV_NAME
     start_iteration, env_steps, wall_offset = 0, 0, 0.0
     last_reward = float('nan')
     state_path = run_dir / STATE_NAME
     if resume and (run_dir / (STATE_NAME + ckpt.METADATA_SUFFIX)).is_file():
         start_iteration, env_steps, wall_offset, last_reward = _load_state(
-            state_path, setup, optimizer, generator, rng, curriculum)
-    history = _read_history(csv_path, start_iteration) if start_iteration else []
-    _write_history(csv_path, history)
-    tb = _open_tensorboard(config, run_dir)
+            state_path, learner, update.optimizer, generator, rng, curriculum)
+    history = _read_history(run_dir / CSV_NAME, start_iteration) if start_iteration else []
+    logs = _RunLog(config, run_dir, history, env_steps, sizes)
 
-    n, t_len = config.num_envs, config.num_steps
-    a_dim = int(env.action_dim)
-    d_in = module.spec.input_dim
-    d_c = len(critic.fields)
-    needed = setup.critic_instances
-    actor_raw = np.zeros((t_len, n, d_in))
-    actor_norm = np.zeros((t_len, n, d_in), np.float32)
-    outputs = np.zeros((t_len, n, a_dim), np.float32)
-    critic_raw = np.zeros((t_len, n, d_c))
-    next_critic_raw = np.zeros((t_len, n, d_c))
-    rewards = np.zeros((t_len, n))
-    terminated = np.zeros((t_len, n), bool)
-    truncated = np.zeros((t_len, n), bool)
-
-    start_levels = curriculum.levels(n, rng)
-    env.reset(seed=_env_seed(config.seed, start_iteration),
-              random_level=float(start_levels[0]) if np.ptp(start_levels) == 0 else 0.0)
-    if np.ptp(start_levels) != 0:
-        env.reset_envs(np.ones(n, bool), start_levels)
-    obs = {inst: env.observe(inst) for inst in needed}
-    ep_reward = np.zeros(n)
-    ep_return = np.zeros(n)
-    reward_terms = list(setup.reward_terms)
-    is_attr = module.spec.is_attribute
-    scratch = config.scratch
-    timeout_penalty = float(config.timeout_penalty)
-    violation_penalty = float(config.violation_penalty)
-    shaping = float(config.shaping) if is_attr else 0.0
+    buffers = RolloutBuffers.zeros(config.num_steps, config.num_envs, module.spec.input_dim,
+                                   int(env.action_dim), len(critic.fields))
+    episodes = _start_episodes(env, learner, config, curriculum, rng, start_iteration)
     terminal_iterations = 0
-    bar = None
-    if config.progress:
-        from tqdm import tqdm
-        bar = tqdm(total=sizes.num_iterations * sizes.batch_size, initial=env_steps,
-                   unit='step', unit_scale=True, dynamic_ncols=True)
     run_start = time.perf_counter()
     steps_this_call = 0
-    iteration = start_iteration
     for iteration in range(start_iteration, sizes.num_iterations):
         iter_start = time.perf_counter()
-        weight = weight_schedule(iteration, config.weight_initial, config.weight_final,
-                                 config.weight_ramp_iterations) if is_attr else 1.0
-        if is_attr:
-            module.set_weight(weight)
-        lr = config.learning_rate
-        if config.anneal_lr:
-            lr *= 1.0 - iteration / sizes.num_iterations
-            for group in optimizer.param_groups:
-                group['lr'] = lr
-        finished_reward, finished_return, finished_success = [], [], []
-        policy = (_NumpyRollout(setup, upstream_numpy) if fast else _TorchRollout(setup))
+        weight = _compensation_weight(module, iteration, config)
+        lr = _learning_rate(update, iteration, config, sizes)
+        policy: RolloutPolicy = (NumpyRolloutPolicy(learner, upstream_numpy) if update.numpy
+                                 else TorchRolloutPolicy(learner))
 
         # 1. Rollout.
-        for t in range(t_len):
-            critic_raw[t] = _concat_obs(obs, needed)
-            # A monolithic policy reads the whole state, which is the critic's input.
-            state = critic_raw[t] if scratch else obs[setup.instance]
-            if is_attr:
-                a_prev = clip_to_limits(module.spec, policy.upstream_action(obs))
-                actor_raw[t, :, :state.shape[1]] = state
-                actor_raw[t, :, state.shape[1]:] = a_prev
-            else:
-                actor_raw[t] = state
-            actor_norm[t], outputs[t] = policy.sample(actor_raw[t], generator)
-            if is_attr:
-                # a_i = clip(a_{i-1}) + w_i g_i(s_i) a^c_i (can_policy.model.gate).
-                gate = gate_values(module.spec, state)[:, None]
-                action = a_prev + weight * gate * outputs[t]
-            else:
-                action = outputs[t]
-            result = env.step(action.astype(np.float64))
-            # What the curriculum reads: R_0 (+ R_i) and the violation penalty, without the
-            # timeout penalty and the shaping (which sum to 0 over an episode).
-            step_reward = training_step_reward(result.terms, reward_terms, result.terminated,
-                                               result.truncated, 0.0, violation_penalty)[0]
-            rewards[t], terminated[t], truncated[t] = training_step_reward(
-                result.terms, reward_terms, result.terminated, result.truncated,
-                timeout_penalty, violation_penalty)
-            obs = {inst: env.observe(inst) for inst in needed}
-            if shaping:
-                # Potential-based shaping; the potential of a terminal state is 0.
-                phi_next = np.where(terminated[t], 0.0,
-                                    shaping_potential(module.spec, obs[setup.instance]))
-                rewards[t] += shaping * (config.gamma * phi_next
-                                         - shaping_potential(module.spec, state))
-            next_critic_raw[t] = _concat_obs(obs, needed)
-            ep_reward += step_reward
-            ep_return += result.reward
-            done = result.terminated | result.truncated
-            if done.any():
-                finished_reward.extend(ep_reward[done])
-                finished_return.extend(ep_return[done])
-                finished_success.extend(result.success[done])
-                curriculum.record(ep_reward[done], result.success[done], start_levels[done])
-                ep_reward[done] = 0.0
-                ep_return[done] = 0.0
-                start_levels[done] = curriculum.levels(int(done.sum()), rng)
-                env.reset_envs(done, start_levels)
-                obs = {inst: env.observe(inst) for inst in needed}
-
+        finished = collect_rollout(env, learner, policy, weight, buffers, episodes, generator,
+                                   curriculum, rng, config)
         # 2. Values, old log-probs, GAE.
-        both = policy.critic_inputs(
-            np.concatenate([critic_raw, next_critic_raw]).reshape(-1, d_c))
-        all_values = policy.values(both).reshape(2 * t_len, n).astype(np.float64)
-        values, next_values = all_values[:t_len], all_values[t_len:]
-        flat_x = actor_norm.reshape(-1, d_in)
-        flat_y = outputs.reshape(-1, a_dim)
-        old_log_probs = policy.log_probs(flat_x, flat_y)
-        gae = compute_gae(rewards, values, next_values, terminated, truncated,
-                          config.gamma, config.gae_lambda)
-        batch = RolloutBatch(
-            actor_inputs=torch.from_numpy(flat_x), outputs=torch.from_numpy(flat_y),
-            log_probs=torch.from_numpy(old_log_probs),
-            critic_inputs=torch.from_numpy(both[:t_len * n]),
-            values=torch.from_numpy(values.reshape(-1)).float(),
-            advantages=torch.from_numpy(gae.advantages.reshape(-1)).float(),
-            returns=torch.from_numpy(gae.returns.reshape(-1)).float())
-
+        batch = rollout_batch(policy, buffers, config)
         # 3. PPO update.
-        if fast:
-            stats: UpdateStats = numpy_ppo_update(kernel, optimizer, batch, config, sizes,
-                                                  generator)
-        else:
-            stats = ppo_update(module, critic, optimizer, batch, config, sizes, generator)
-
+        stats = update(batch, sizes, generator)
         # 4. Normalizers, curriculum, logs, checkpoints.
-        module.normalizer.update(actor_raw.reshape(-1, d_in), config.norm_max_count,
-                                 config.norm_min_var)
-        critic.normalizer.update(critic_raw.reshape(-1, d_c), config.norm_max_count,
-                                 config.norm_min_var)
+        _update_normalizers(learner, buffers, config)
         cur = curriculum.step()
         env_steps += sizes.batch_size
         steps_this_call += sizes.batch_size
         now = time.perf_counter()
-        episodes = len(finished_reward)
-        if episodes:
-            last_reward = float(np.mean(finished_reward))
+        if finished.reward:
+            last_reward = _mean(finished.reward)
         log = IterationLog(
             iteration=iteration, env_steps=env_steps, random_level=cur.random_level,
-            level_increased=cur.increased, episodes=episodes,
-            episode_reward=float(np.mean(finished_reward)) if episodes else float('nan'),
-            episode_return=float(np.mean(finished_return)) if episodes else float('nan'),
-            success_rate=float(np.mean(finished_success)) if episodes else float('nan'),
-            queue_mean=cur.queue_mean, weight=weight, learning_rate=lr,
-            policy_loss=stats.policy_loss, value_loss=stats.value_loss, entropy=stats.entropy,
-            penalty=stats.penalty, approx_kl=stats.approx_kl,
+            level_increased=cur.increased, episodes=len(finished.reward),
+            episode_reward=_mean(finished.reward), episode_return=_mean(finished.total),
+            success_rate=_mean(finished.success), queue_mean=cur.queue_mean, weight=weight,
+            learning_rate=lr, policy_loss=stats.policy_loss, value_loss=stats.value_loss,
+            entropy=stats.entropy, penalty=stats.penalty, approx_kl=stats.approx_kl,
             clip_fraction=stats.clip_fraction, explained_variance=stats.explained_variance,
             steps_per_second=sizes.batch_size / (now - iter_start),
             wall_time=wall_offset + now - run_start)
-        history.append(log)
-        with open(csv_path, 'a', newline='') as stream:
-            csv.writer(stream).writerow(log)
-        if tb is not None:
-            for name, value in log._asdict().items():
-                if name not in ('iteration', 'env_steps'):
-                    tb.add_scalar(f'train/{name}', float(value), env_steps)
-        if bar is not None:
-            bar.update(sizes.batch_size)
-            bar.set_postfix(level=f'{cur.random_level:.3f}', reward=f'{last_reward:.2f}',
-                            sps=f'{log.steps_per_second:.0f}', refresh=False)
+        logs.record(log, sizes.batch_size, last_reward)
         if cur.at_terminal:
             terminal_iterations += 1
         stop = 0 <= config.stop_after_terminal < terminal_iterations
         if (iteration + 1) % config.checkpoint_every == 0 or stop:
-            _save_state(state_path, setup, optimizer, generator, rng, curriculum,
+            _save_state(state_path, learner, update.optimizer, generator, rng, curriculum,
                         iteration + 1, env_steps, log.wall_time, config, last_reward)
         if stop:
             break
-    if bar is not None:
-        bar.close()
-    if tb is not None:
-        tb.close()
+    logs.close()
+    return _finish(config, learner, update, logs.history, run_dir, state_path, generator, rng,
+                   curriculum, start_iteration, env_steps, wall_offset, last_reward,
+                   terminal_iterations > 0, steps_this_call / max(
+                       time.perf_counter() - run_start, 1e-9))
+
+
+def _finish(config: TrainConfig, learner: Learner, update: PPOUpdate,
+            history: List[IterationLog], run_dir: Path, state_path: Path, generator, rng,
+            curriculum, start_iteration: int, env_steps: int, wall_offset: float,
+            last_reward: float, reached: bool, steps_per_second: float) -> TrainResult:
+    """Save the final training state, the module with its critic, and the plot."""
     final_iteration = history[-1].iteration + 1 if history else start_iteration
-    _save_state(state_path, setup, optimizer, generator, rng, curriculum, final_iteration,
-                env_steps, history[-1].wall_time if history else wall_offset, config,
-                last_reward)
+    _save_state(state_path, learner, update.optimizer, generator, rng, curriculum,
+                final_iteration, env_steps, history[-1].wall_time if history else wall_offset,
+                config, last_reward)
     final_level = history[-1].random_level if history else float('nan')
-    reached = terminal_iterations > 0
     summary = {
-        'task': config.task, 'instance': setup.instance, 'iterations': final_iteration,
+        'task': config.task, 'instance': learner.instance, 'iterations': final_iteration,
         'env_steps': env_steps, 'final_random_level': final_level,
         'reached_terminal_level': reached,
         'final_episode_reward': None if math.isnan(last_reward) else last_reward,
-        'upstream': [list(p) for p in parse_upstream(config.upstream, setup.critic_instances)],
+        'upstream': [list(p) for p in parse_upstream(config.upstream,
+                                                     learner.critic_instances)],
     }
-    module_path = save_module(module, run_dir / MODULE_NAME, config=config_to_dict(config),
-                              training=summary, critic=critic)
+    module_path = save_module(learner.module, run_dir / MODULE_NAME,
+                              config=config_to_dict(config), training=summary,
+                              critic=learner.critic)
     if config.plot and history:
         plot_history(history, run_dir / PLOT_NAME)
-    elapsed = time.perf_counter() - run_start
     return TrainResult(run_dir, module_path, final_iteration, env_steps, final_level, reached,
-                       last_reward, steps_this_call / max(elapsed, 1e-9), tuple(history))
+                       last_reward, steps_per_second, tuple(history))
