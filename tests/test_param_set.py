@@ -23,7 +23,9 @@ def test_param_set_moves_and_refuses(tmp_path):
         code, out, err = _param_set('node:=/ps/sim_node', 'name:=paused', 'value:=true')
         assert code == 0, out + err
         code, _, err = _param_set('node:=/ps/sim_node', 'name:=task', 'value:=x')
-        assert code == 1 and 'fixed at start' in err
+        assert code == 1 and 'read-only parameter: task' in err, err
+        code, _, err = _param_set('node:=/ps/sim_node', 'name:=random_level', 'value:=2.0')
+        assert code == 1 and 'read-only' in err, err
         code, _, err = _param_set('node:=/ps/no_such_node', 'name:=x', 'value:=1',
                                   'timeout:=2.0')
         assert code == 1 and 'no set_parameters service' in err

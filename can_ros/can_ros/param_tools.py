@@ -13,10 +13,13 @@ arrives here. Exit code 0 when the node accepted it, 1 when it
 refused (the reason is printed), 2 for a usage error.
 """
 
+import dataclasses
 import sys
 import time
+from typing import Any
 
-from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterDescriptor
+from can_ros.params import declare_config, param
+from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -29,16 +32,30 @@ def parameter_message(name: str, value) -> ParameterMsg:
     return Parameter(name, value='' if value is None else value).to_parameter_msg()
 
 
+@dataclasses.dataclass(frozen=True)
+class ParamSetConfig:
+    """Parameters of param_set."""
+
+    node: str = ''
+    """Fully qualified name of the node whose parameter is set, e.g. /can/sim_node."""
+    name: str = ''
+    """The parameter to set."""
+    value: Any = ''
+    """Its new value, typed as YAML types it (true, 5, 2.5, text)."""
+    timeout: float = param(10.0, low=0.0, high=3600.0)
+    """How long to wait for the node's set_parameters service and answer, s."""
+
+
 class ParamSetter(Node):
     """Calls ``<node>/set_parameters`` once."""
 
     def __init__(self) -> None:
         super().__init__('param_set')
-        self.target: str = self.declare_parameter('node', '').value
-        self.name: str = self.declare_parameter('name', '').value
-        self.value = self.declare_parameter(
-            'value', '', ParameterDescriptor(dynamic_typing=True)).value
-        self.timeout: float = float(self.declare_parameter('timeout', 10.0).value)
+        config = declare_config(self, ParamSetConfig)
+        self.target = config.node
+        self.name = config.name
+        self.value = config.value
+        self.timeout = config.timeout
         if not self.target or not self.name:
             raise ValueError("parameters 'node' and 'name' are required")
         self.client = self.create_client(SetParameters, f'{self.target}/set_parameters')

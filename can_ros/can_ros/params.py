@@ -6,14 +6,69 @@ default and its docstring as the description, so `ros2 param describe` explains 
 parameter file sets it. Values are checked against the field's type here, with a message that
 names the parameter, instead of rclpy's bare type error; an int given for a float field is
 accepted (YAML writes 50 for 50.0).
+
+Every field is fixed at start: its descriptor is ``read_only``, so rclpy itself refuses a later
+``ros2 param set`` with a reason. A field declared with :func:`param` ``(runtime=True)`` may be
+set while the node runs (the node's on-set callback acts on it), and ``low``/``high`` put an
+IntegerRange or FloatingPointRange in the descriptor, which rclpy checks at start and on every
+set.
 """
 
 import dataclasses
 import typing
-from typing import Any
+from typing import Any, Optional, TypeVar
 
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
+
+RUNTIME = 'can_ros.runtime'
+"""Field metadata key: the parameter may be set while the node runs."""
+RANGE = 'can_ros.range'
+"""Field metadata key: (low, high) of a numeric parameter, both included."""
+
+C = TypeVar('C')
+
+
+def param(default: Any, *, runtime: bool = False, low: Optional[float] = None,
+          high: Optional[float] = None) -> Any:
+    """
+    Return a dataclass field for a parameter: settable at runtime, and/or ranged.
+
+    ``low`` and ``high`` bound an int or float field (both included; give both).
+    """
+    metadata: dict[str, Any] = {}
+    if runtime:
+        metadata[RUNTIME] = True
+    if low is not None or high is not None:
+        if low is None or high is None:
+            raise ValueError('a parameter range needs both low and high')
+        metadata[RANGE] = (low, high)
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+def runtime_parameters(cls: type) -> frozenset[str]:
+    """Return the names of the fields of ``cls`` that may be set while the node runs."""
+    return frozenset(f.name for f in dataclasses.fields(cls) if f.metadata.get(RUNTIME))
+
+
+def descriptor_for(field: dataclasses.Field, kind: Any, description: str) -> ParameterDescriptor:
+    """Return the ParameterDescriptor of a config field: read-only unless runtime, ranged."""
+    descriptor = ParameterDescriptor(description=description, dynamic_typing=True,
+                                     read_only=not field.metadata.get(RUNTIME, False))
+    bounds = field.metadata.get(RANGE)
+    if bounds is not None:
+        low, high = bounds
+        if kind is int:
+            descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
+                                                     step=1)]
+        elif kind is float:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(low), to_value=float(high), step=0.0)]
+        else:
+            raise TypeError(f'field {field.name!r}: a range needs an int or float field')
+        descriptor.additional_constraints = f'in [{low}, {high}]'
+    return descriptor
 
 
 class ParameterError(ValueError):
@@ -57,24 +112,42 @@ def _coerce(name: str, value: Any, kind: Any) -> Any:
     return value
 
 
-def declare_config(node: Node, cls: type, overrides: dict[str, Any] | None = None) -> Any:
-    """Declare one parameter per field of ``cls`` on ``node`` and return the built dataclass."""
+def _check_range(field: dataclasses.Field, value: Any) -> Any:
+    # rclpy checks the range of a value of the field's own type; with dynamic typing an int
+    # given for a float field (YAML's 50 for 50.0) reaches here unchecked.
+    bounds = field.metadata.get(RANGE)
+    if bounds is not None and not bounds[0] <= value <= bounds[1]:
+        raise ParameterError(f'parameter {field.name!r} must be in [{bounds[0]}, {bounds[1]}], '
+                             f'got {value!r}')
+    return value
+
+
+def declare_config(node: Node, cls: type[C], overrides: dict[str, Any] | None = None) -> C:
+    """
+    Declare one parameter per field of ``cls`` on ``node`` and return the built dataclass.
+
+    Raises ParameterError naming the parameter when a value has the wrong type, is out of its
+    range, or the dataclass refuses it.
+    """
     docs = _field_docs(cls)
     hints = typing.get_type_hints(cls)
     values = {}
-    for field in dataclasses.fields(cls):
+    for field in dataclasses.fields(cls):  # type: ignore[arg-type]
         default = field.default if field.default is not dataclasses.MISSING \
-            else field.default_factory()
+            else field.default_factory()  # type: ignore[misc]
         if isinstance(default, tuple):
             default = list(default)
-        descriptor = ParameterDescriptor(description=docs.get(field.name, ''),
-                                         dynamic_typing=True)
+        descriptor = descriptor_for(field, hints[field.name], docs.get(field.name, ''))
         if overrides and field.name in overrides:
             default = overrides[field.name]
-        value = node.declare_parameter(field.name, default, descriptor).value
+        try:
+            value = node.declare_parameter(field.name, default, descriptor).value
+        except InvalidParameterValueException as exc:
+            # rclpy checked the descriptor's range: one line, as for every refused parameter.
+            raise ParameterError(f'parameter {field.name!r}: {exc}') from None
         if value is None:
             raise ParameterError(f'parameter {field.name!r} has no value')
-        values[field.name] = _coerce(field.name, value, hints[field.name])
+        values[field.name] = _check_range(field, _coerce(field.name, value, hints[field.name]))
     try:
         return cls(**values)
     except (TypeError, ValueError) as exc:

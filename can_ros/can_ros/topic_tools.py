@@ -14,12 +14,14 @@ scripts can parse it. The topic name is ``topic``, changed by remapping. The ``v
 parameter is YAML text: quote it as above, so that rcl reads it as a string, not a mapping.
 """
 
+import dataclasses
 import json
 import sys
 import time
 from typing import Any
 
 from can_ros.convert import dict_to_message, get_interface_class, message_to_dict
+from can_ros.params import declare_config, param
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -31,20 +33,52 @@ def _reliable(depth: int) -> QoSProfile:
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
 
 
+@dataclasses.dataclass(frozen=True)
+class TopicPubConfig:
+    """Parameters of topic_pub."""
+
+    type: str = ''  # noqa: A003 (the parameter's name, as ros2 topic's TYPE argument)
+    """Message type, e.g. can_msgs/msg/Action."""
+    values: str = '{}'
+    """The message's fields as YAML text (a mapping); unset fields keep their defaults."""
+    count: int = param(1, low=0, high=2**31 - 1)
+    """Copies to publish."""
+    rate: float = param(10.0, low=0.0, high=100000.0)
+    """Publishing rate, Hz (0: as fast as possible)."""
+    wait_subscribers: int = param(1, low=0, high=1000)
+    """Matched subscriptions to wait for before publishing."""
+    wait_timeout: float = param(10.0, low=0.0, high=3600.0)
+    """How long to wait for them, s."""
+    delay: float = param(0.5, low=0.0, high=3600.0)
+    """Wait this long after they matched, s: DDS discovery completes on the subscriber's side
+    a little after the publisher sees the match, and messages sent at once can be missed."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TopicEchoConfig:
+    """Parameters of topic_echo."""
+
+    type: str = ''  # noqa: A003 (the parameter's name, as ros2 topic's TYPE argument)
+    """Message type, e.g. can_msgs/msg/Action."""
+    count: int = param(0, low=0, high=2**31 - 1)
+    """Stop after this many messages (0: never)."""
+    timeout: float = param(0.0, low=0.0, high=86400.0)
+    """Fail after this many seconds without ``count`` messages (0: never)."""
+
+
 class TopicPublisher(Node):
     """Publish ``count`` copies of one message, built from YAML, at ``rate`` Hz."""
 
     def __init__(self) -> None:
         super().__init__('topic_pub')
-        self.type_name: str = self.declare_parameter('type', '').value
-        values_text: str = self.declare_parameter('values', '{}').value
-        self.count: int = self.declare_parameter('count', 1).value
-        self.rate: float = self.declare_parameter('rate', 10.0).value
-        self.wait_subscribers: int = self.declare_parameter('wait_subscribers', 1).value
-        self.wait_timeout: float = self.declare_parameter('wait_timeout', 10.0).value
-        # DDS discovery completes on the subscriber's side a little after the publisher sees
-        # the match: messages sent at once can be missed, so wait ``delay`` s first.
-        self.delay: float = float(self.declare_parameter('delay', 0.5).value)
+        config = declare_config(self, TopicPubConfig)
+        self.type_name = config.type
+        values_text = config.values
+        self.count = config.count
+        self.rate = config.rate
+        self.wait_subscribers = config.wait_subscribers
+        self.wait_timeout = config.wait_timeout
+        self.delay = config.delay
         if not self.type_name:
             raise ValueError("parameter 'type' is required, e.g. -p type:=can_msgs/msg/Action")
         values = yaml.safe_load(values_text) or {}
@@ -70,9 +104,10 @@ class TopicEcho(Node):
 
     def __init__(self) -> None:
         super().__init__('topic_echo')
-        self.type_name: str = self.declare_parameter('type', '').value
-        self.count: int = self.declare_parameter('count', 0).value
-        self.timeout: float = self.declare_parameter('timeout', 0.0).value
+        config = declare_config(self, TopicEchoConfig)
+        self.type_name = config.type
+        self.count = config.count
+        self.timeout = config.timeout
         if not self.type_name:
             raise ValueError("parameter 'type' is required, e.g. -p type:=can_msgs/msg/Action")
         msg_class = get_interface_class(self.type_name)

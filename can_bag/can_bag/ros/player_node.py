@@ -41,11 +41,11 @@ from can_bag import BagError, BagMessage, BagReader, open_bag, parse_remaps, sch
 from can_bag.qos import adapt_offer_to_recorded
 from can_bag.ros.qos import to_rclpy
 from can_ros.convert import get_interface_class, MessageTypeError
+from can_ros.params import declare_config, param
 import rclpy
 from rclpy.exceptions import InvalidTopicNameException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 
 
@@ -53,31 +53,30 @@ from rclpy.publisher import Publisher
 class PlayerConfig:
     """The player's parameters, read once at start."""
 
-    bag: str
-    """Bag directory or MCAP file."""
-    rate: float = 1.0
+    bag: str = ''
+    """Bag directory or MCAP file (required)."""
+    rate: float = param(1.0, low=0.001, high=1000.0)
     """Speed factor."""
-    start_offset_s: float = 0.0
+    start_offset: float = param(0.0, low=0.0, high=1e9)
     """Seconds of the bag to skip, from its first message."""
     topics: tuple[str, ...] = ()
     """Topics to play; empty: all."""
-    remaps: tuple[tuple[str, str], ...] = ()
-    """(bag topic, published topic) pairs."""
+    remap: tuple[str, ...] = ()
+    """'bag_topic:=published_topic' entries."""
     loop: bool = False
     """Play again and again until stopped."""
-    wait_subscribers: int = 0
+    wait_subscribers: int = param(0, low=0, high=1000)
     """Matched subscriptions each publisher waits for before playback."""
-    wait_timeout_s: float = 10.0
+    wait_timeout: float = param(10.0, low=0.0, high=86400.0)
     """How long to wait for them, s."""
-    delay_s: float = 0.0
+    delay: float = param(0.0, low=0.0, high=3600.0)
     """Wait this long after the subscribers matched before the first message, s (rosbag2's
     --delay): DDS discovery completes on the subscriber's side a little after the publisher's."""
 
-
-def _string_list(node: Node, name: str) -> tuple[str, ...]:
-    # Declared by type: an empty-list default would be typed as a byte array by rclpy.
-    value = node.declare_parameter(name, Parameter.Type.STRING_ARRAY).value
-    return () if value is None else tuple(str(v) for v in value)
+    @property
+    def remaps(self) -> dict[str, str]:
+        """Bag topic -> published topic."""
+        return parse_remaps(self.remap)
 
 
 class Player(Node):
@@ -85,28 +84,18 @@ class Player(Node):
 
     def __init__(self) -> None:
         super().__init__('player')
-        self.config = PlayerConfig(
-            bag=self.declare_parameter('bag', '').value,
-            rate=float(self.declare_parameter('rate', 1.0).value),
-            start_offset_s=float(self.declare_parameter('start_offset', 0.0).value),
-            topics=tuple(t if t.startswith('/') else '/' + t
-                         for t in _string_list(self, 'topics')),
-            remaps=tuple(parse_remaps(_string_list(self, 'remap')).items()),
-            loop=self.declare_parameter('loop', False).value,
-            wait_subscribers=self.declare_parameter('wait_subscribers', 0).value,
-            wait_timeout_s=float(self.declare_parameter('wait_timeout', 10.0).value),
-            delay_s=float(self.declare_parameter('delay', 0.0).value))
+        config = declare_config(self, PlayerConfig)
+        self.config = dataclasses.replace(
+            config, topics=tuple(t if t.startswith('/') else '/' + t for t in config.topics))
         if not self.config.bag:
             raise ValueError("parameter 'bag' is required, e.g. -p bag:=bags/run1")
-        if self.config.rate <= 0:
-            raise ValueError(f"parameter 'rate' must be positive, got {self.config.rate}")
         with warnings.catch_warnings():
             warnings.simplefilter('ignore')  # the reader's warnings go to the node's log
             self.reader: BagReader = open_bag(self.config.bag)
         for line in self.reader.warnings:
             self.get_logger().warning(line)
         self.publishers_by_topic: dict[str, Publisher] = {}
-        remaps = dict(self.config.remaps)
+        remaps = self.config.remaps
         counts = self.reader.message_counts
         for name, topic in self.reader.topics.items():
             if self.config.topics and name not in self.config.topics:
@@ -126,7 +115,7 @@ class Player(Node):
 
     def wait_for_subscribers(self) -> bool:
         """Spin until each publisher has ``wait_subscribers`` matches, or the timeout passes."""
-        deadline = time.monotonic() + self.config.wait_timeout_s
+        deadline = time.monotonic() + self.config.wait_timeout
         while any(p.get_subscription_count() < self.config.wait_subscribers
                   for p in self.publishers_by_topic.values()):
             if time.monotonic() > deadline:
@@ -143,7 +132,7 @@ class Player(Node):
         """Play the bag once, each message at its scaled original time after the start."""
         start = time.monotonic()
         for due_s, message in schedule(self.reader, tuple(self.publishers_by_topic),
-                                       self.config.start_offset_s, self.config.rate):
+                                       self.config.start_offset, self.config.rate):
             while True:
                 remaining = start + due_s - time.monotonic()
                 if remaining <= 0:
@@ -168,9 +157,9 @@ def main(args: Optional[list[str]] = None) -> int:
             return 1
         if not node.wait_for_subscribers():
             node.get_logger().error(f'not every topic had {node.config.wait_subscribers} '
-                                    f'subscriber(s) within {node.config.wait_timeout_s} s')
+                                    f'subscriber(s) within {node.config.wait_timeout} s')
             return 1
-        end = time.monotonic() + node.config.delay_s
+        end = time.monotonic() + node.config.delay
         while time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
         node.play_once()

@@ -50,10 +50,10 @@ from can_bag import (
 from can_bag.qos import adapt_request_to_offers
 from can_bag.ros.qos import from_rclpy, to_rclpy
 from can_ros.convert import get_interface_class, MessageTypeError
+from can_ros.params import declare_config, param
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
 
 
@@ -61,18 +61,28 @@ from rclpy.subscription import Subscription
 class RecorderConfig:
     """The recorder's parameters, read once at start."""
 
-    output: str
-    """Bag directory."""
+    output: str = ''
+    """Bag directory; '': rosbag2_<date>-<time> in the working directory."""
     topics: tuple[str, ...] = ()
     """Topics to record; empty: every topic of a type in ``type_packages``."""
     type_packages: tuple[str, ...] = ('can_msgs',)
     """Packages whose message types are recorded when ``topics`` is empty."""
-    discovery_interval_s: float = 0.5
+    discovery_interval: float = param(0.5, low=0.01, high=3600.0)
     """Period of the search for new topics, s."""
-    writer: WriterOptions = WriterOptions(chunk_size=64 * 1024, flush_interval_s=0.5)
-    """Chunk size, compression and flush interval of the bag file."""
-    max_duration_s: float = 0.0
+    chunk_size: int = param(64 * 1024, low=1, high=2**31 - 1)
+    """Bytes of messages per MCAP chunk (a crash loses at most the open chunk)."""
+    compression: str = 'zstd'
+    """Chunk compression: 'zstd' (rosbag2's default), 'lz4' or 'none'."""
+    flush_interval: float = param(0.5, low=0.0, high=3600.0)
+    """Close the open chunk at least this often, s (0: only when full)."""
+    max_duration: float = param(0.0, low=0.0, high=1e9)
     """Stop after this many seconds; 0: run until stopped."""
+
+    @property
+    def writer(self) -> WriterOptions:
+        """Chunk size, compression and flush interval of the bag file."""
+        return WriterOptions(chunk_size=self.chunk_size, compression=self.compression,
+                             flush_interval_s=self.flush_interval)
 
 
 @dataclasses.dataclass
@@ -91,40 +101,25 @@ class TopicCounts:
         return self.recorded + self.lost
 
 
-def _string_list(node: Node, name: str, default: tuple[str, ...]) -> tuple[str, ...]:
-    # An empty list default cannot be typed by rclpy (it would become a byte array), so the
-    # parameter is declared by type and left unset when no value is given.
-    value = node.declare_parameter(name, Parameter.Type.STRING_ARRAY).value
-    return default if value is None else tuple(str(v) for v in value)
-
-
 class Recorder(Node):
     """Subscribe to the selected topics as they appear and write every message to a bag."""
 
     def __init__(self) -> None:
         super().__init__('recorder')
         default_output = datetime.datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
-        chunk_size: int = self.declare_parameter('chunk_size', 64 * 1024).value
-        compression: str = self.declare_parameter('compression', 'zstd').value
-        flush_interval: float = self.declare_parameter('flush_interval', 0.5).value
-        self.config = RecorderConfig(
-            output=self.declare_parameter('output', '').value or default_output,
-            topics=tuple(t if t.startswith('/') else '/' + t
-                         for t in _string_list(self, 'topics', ())),
-            type_packages=_string_list(self, 'type_packages', ('can_msgs',)),
-            discovery_interval_s=self.declare_parameter('discovery_interval', 0.5).value,
-            writer=WriterOptions(chunk_size=chunk_size, compression=compression,
-                                 flush_interval_s=flush_interval),
-            max_duration_s=self.declare_parameter('max_duration', 0.0).value)
+        config = declare_config(self, RecorderConfig)
+        self.config = dataclasses.replace(
+            config, output=config.output or default_output,
+            topics=tuple(t if t.startswith('/') else '/' + t for t in config.topics))
         self.writer = BagWriter(self.config.output, self.config.writer)
         self.counts: dict[str, TopicCounts] = {}
         self.subscriptions_by_topic: dict[str, Subscription] = {}
         self._refused: set[str] = set()
         self._started = time.monotonic()
-        self.discovery_timer = self.create_timer(self.config.discovery_interval_s,
+        self.discovery_timer = self.create_timer(self.config.discovery_interval,
                                                  self.on_discovery_timer)
-        if flush_interval > 0:
-            self.flush_timer = self.create_timer(flush_interval, self.on_flush_timer)
+        if self.config.flush_interval > 0:
+            self.flush_timer = self.create_timer(self.config.flush_interval, self.on_flush_timer)
         self.get_logger().info(
             f'recording to {self.writer.path / self.writer.file_name}: '
             + (', '.join(self.config.topics) if self.config.topics else
@@ -181,7 +176,7 @@ class Recorder(Node):
 
     def done(self) -> bool:
         """Return True once ``max_duration`` passed (never when it is 0)."""
-        limit = self.config.max_duration_s
+        limit = self.config.max_duration
         return limit > 0 and time.monotonic() - self._started >= limit
 
     def custom_data(self) -> dict[str, str]:

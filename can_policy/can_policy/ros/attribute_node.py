@@ -35,7 +35,7 @@ from can_policy.model.shipped import resolve_module
 from can_policy.model.spec import instance_kind, ROLE_MONOLITHIC
 from can_ros.convert import get_interface_class
 from can_ros.node_main import control_qos, run_node
-from can_ros.params import declare_config, ParameterError
+from can_ros.params import declare_config, param, ParameterError
 from can_ros.switchable import SwitchableSubscription
 from can_sim.interfaces import ATTRIBUTE_STATES, observation_from_messages
 from can_sim.observations import state_fields
@@ -66,11 +66,11 @@ class AttributeNodeConfig:
     """Topic of the robot state."""
     attribute_topic: str = ''
     """Topic of the attribute's state; '' means state/<instance>."""
-    action_in: str = 'action_in'
+    action_in: str = param('action_in', runtime=True)
     """Topic of the upstream action a_{i-1} (unused by the base); settable at runtime."""
     explore: bool = False
     """Sample from the Gaussian and publish the log-probability, instead of the mean."""
-    seed: int = 0
+    seed: int = param(0, low=0, high=2**63 - 1)
     """Seed of the sampling generator (explore)."""
 
 
@@ -118,17 +118,19 @@ class AttributeNode(Node):
             self.action_in_sub.switch(topic)
 
     def on_set_parameters(self, params: list) -> SetParametersResult:
-        """Re-subscribe when ``action_in`` changes; the other parameters are fixed at start."""
-        for param in params:
-            if param.name == 'action_in':
-                if not isinstance(param.value, str) or not param.value:
+        """
+        Re-subscribe when ``action_in`` changes.
+
+        The other parameters are read-only (fixed at start): rclpy refuses them before this,
+        with the reason 'Trying to set a read-only parameter'.
+        """
+        for parameter in params:
+            if parameter.name == 'action_in':
+                if not isinstance(parameter.value, str) or not parameter.value:
                     return SetParametersResult(successful=False,
                                                reason='action_in must be a topic name')
-                self._subscribe_upstream(param.value)
-                self.get_logger().info(f'upstream moves to {param.value}')
-            elif param.name in ('module', 'instance', 'robot', 'explore'):
-                return SetParametersResult(
-                    successful=False, reason=f'{param.name} is fixed at start: start a new node')
+                self._subscribe_upstream(parameter.value)
+                self.get_logger().info(f'upstream moves to {parameter.value}')
         return SetParametersResult(successful=True)
 
     def on_robot_state(self, msg: RobotState) -> None:

@@ -32,7 +32,7 @@ from can_msgs.msg import Action, RobotState, StepReward
 from can_msgs.srv import Reset
 from can_ros.convert import get_interface_class
 from can_ros.node_main import control_qos, run_node
-from can_ros.params import declare_config
+from can_ros.params import declare_config, param
 from can_ros.switchable import SwitchableSubscription
 from can_sim.config import default_config
 from can_sim.env import make_env
@@ -60,32 +60,34 @@ class SimNodeConfig:
     """Task string, ROBOT:reach[+KIND]* (docs/core_api.md)."""
     mode: str = 'lockstep'
     """'lockstep' (wait for each action) or 'realtime' (fixed-rate timer)."""
-    rate_hz: float = 50.0
+    rate_hz: float = param(50.0, low=0.1, high=10000.0)
     """Control rate in realtime mode, Hz."""
-    action_timeout: float = 5.0
+    action_timeout: float = param(5.0, low=0.001, high=3600.0)
     """Lockstep: how long to wait for the action of a step before the fallback, s."""
     fallback: str = 'zero'
     """Fallback action: 'zero' (no force) or 'hold' (repeat the last applied action)."""
-    seed: int = 0
+    seed: int = param(0, low=0, high=2**63 - 1)
     """Seed of the environment's random generator."""
-    random_level: float = 1.0
-    """Curriculum random level of every episode's initial state, in [0, 1]."""
-    max_episodes: int = 0
+    random_level: float = param(1.0, low=0.0, high=1.0)
+    """Curriculum random level of the episodes' initial states, until a reset request sets
+    another."""
+    max_episodes: int = param(0, low=0, high=2**31 - 1)
     """Stop after this many episodes (0: run until shut down)."""
-    min_subscribers: int = 1
+    min_subscribers: int = param(1, low=0, high=1000)
     """Start the first episode once state/robot has this many subscribers and action a
     publisher (0: start at once)."""
-    start_timeout: float = 0.0
+    start_timeout: float = param(0.0, low=0.0, high=86400.0)
     """Give up waiting for subscribers after this long and start anyway, s (0: wait forever)."""
-    start_delay: float = 0.5
+    start_delay: float = param(0.5, low=0.0, high=3600.0)
     """After the subscribers appeared, wait this long for discovery to settle, s."""
-    episode_steps: int = 0
+    episode_steps: int = param(0, low=0, high=2**31 - 1)
     """Time limit in control steps (0: the robot's default)."""
-    action_topic: str = 'action'
+    action_topic: str = param('action', runtime=True)
     """Topic of the cascade's final action; settable at runtime (the node re-subscribes)."""
-    paused: bool = False
-    """Hold the simulation between two steps; settable at runtime (e.g. while modules are
-    swapped or retrained). An action that arrives while paused is applied on resume."""
+    paused: bool = param(False, runtime=True)
+    """Hold the simulation between two steps from the start; settable at runtime (e.g. while
+    modules are swapped or retrained). An action that arrives while paused is applied on
+    resume."""
 
     def __post_init__(self) -> None:
         TaskSpec.parse(self.task)
@@ -93,14 +95,6 @@ class SimNodeConfig:
             raise ValueError(f'mode {self.mode!r} is not one of {MODES}')
         if self.fallback not in FALLBACKS:
             raise ValueError(f'fallback {self.fallback!r} is not one of {FALLBACKS}')
-        if not self.rate_hz > 0:
-            raise ValueError(f'rate_hz must be > 0, got {self.rate_hz}')
-        if not self.action_timeout > 0:
-            raise ValueError(f'action_timeout must be > 0, got {self.action_timeout}')
-        if not 0.0 <= self.random_level <= 1.0:
-            raise ValueError(f'random_level must be in [0, 1], got {self.random_level}')
-        if self.max_episodes < 0 or self.episode_steps < 0 or self.min_subscribers < 0:
-            raise ValueError('max_episodes, episode_steps and min_subscribers must be >= 0')
 
 
 class ActionRejected(ValueError):
@@ -133,6 +127,9 @@ class SimNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('sim_node', **kwargs)
         self.config: SimNodeConfig = declare_config(self, SimNodeConfig)
+        # Runtime state: the parameters' start values, then what set requests and resets make.
+        self.paused: bool = self.config.paused
+        self.random_level: float = self.config.random_level
         self.env = self._make_env(self.config.task)
         self.action_dim: int = self.env.action_dim
         self.counters: dict[str, int] = {'steps': 0, 'fallbacks': 0, 'rejected': 0,
@@ -158,7 +155,7 @@ class SimNode(Node):
                                                  self.on_action, qos)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.reset_srv = self.create_service(Reset, 'reset', self.on_reset)
-        self.env.reset(seed=self.config.seed, random_level=self.config.random_level)
+        self.env.reset(seed=self.config.seed, random_level=self.random_level)
         self.start_timer = self.create_timer(0.05, self.on_start_timer)
         if self.config.mode == 'realtime':
             self.tick_timer = self.create_timer(1.0 / self.config.rate_hz, self.on_tick)
@@ -170,24 +167,25 @@ class SimNode(Node):
             f'{self.action_sub.topic_name}, state on {self.robot_pub.topic_name}')
 
     def on_set_parameters(self, params: list) -> SetParametersResult:
-        """Move the action subscription when ``action_topic`` changes; the rest is fixed."""
-        for param in params:
-            if param.name == 'paused':
-                if not isinstance(param.value, bool):
+        """
+        Pause or resume, or move the action subscription.
+
+        The other parameters are read-only (fixed at start): rclpy refuses them before this.
+        """
+        for parameter in params:
+            if parameter.name == 'paused':
+                if not isinstance(parameter.value, bool):
                     return SetParametersResult(successful=False, reason='paused is a bool')
-                self.config = dataclasses.replace(self.config, paused=param.value)
-                if not param.value:
+                self.paused = parameter.value
+                if not parameter.value:
                     self._resume()
-                self.get_logger().info('paused' if param.value else 'resumed')
-            elif param.name == 'action_topic':
-                if not isinstance(param.value, str) or not param.value:
+                self.get_logger().info('paused' if parameter.value else 'resumed')
+            elif parameter.name == 'action_topic':
+                if not isinstance(parameter.value, str) or not parameter.value:
                     return SetParametersResult(successful=False,
                                                reason='action_topic must be a topic name')
-                self.action_sub.switch(param.value)
-                self.get_logger().info(f'action subscription moves to {param.value}')
-            elif param.name in {f.name for f in dataclasses.fields(SimNodeConfig)}:
-                return SetParametersResult(
-                    successful=False, reason=f'{param.name} is fixed at start')
+                self.action_sub.switch(parameter.value)
+                self.get_logger().info(f'action subscription moves to {parameter.value}')
         return SetParametersResult(successful=True)
 
     # -- environment -------------------------------------------------------------------------
@@ -274,7 +272,7 @@ class SimNode(Node):
         except ActionRejected as exc:
             self._reject(exc)
             return
-        if self.config.mode == 'lockstep' and not self.config.paused:
+        if self.config.mode == 'lockstep' and not self.paused:
             self.advance(action, '')
         else:
             self.pending = action
@@ -292,7 +290,7 @@ class SimNode(Node):
 
     def on_deadline_check(self) -> None:
         """Lockstep: apply the fallback when the awaited action is late."""
-        if self.config.paused:
+        if self.paused:
             return
         if self.awaiting is not None and not self.finished and time.monotonic() > self.deadline:
             self.advance(None, self._fallback_reason())
@@ -306,7 +304,7 @@ class SimNode(Node):
 
     def on_tick(self) -> None:
         """Realtime: step with the action that arrived for this step, or the fallback."""
-        if self.awaiting is None or self.finished or self.config.paused:
+        if self.awaiting is None or self.finished or self.paused:
             return
         self.advance(self.pending, '' if self.pending is not None else self._fallback_reason())
 
@@ -344,14 +342,14 @@ class SimNode(Node):
             if self.config.max_episodes and self.counters['episodes'] >= self.config.max_episodes:
                 self.finished = True
                 return
-            self.env.reset_envs(np.ones(1, bool), self.config.random_level)
+            self.env.reset_envs(np.ones(1, bool), self.random_level)
             self.episode_index += 1
         self.publish_state()
 
     # -- reset service -------------------------------------------------------------------------
     def on_reset(self, request: Reset.Request, response: Reset.Response) -> Reset.Response:
         """Start a new episode, optionally reseeded, at another level or with other attributes."""
-        level = self.config.random_level if request.random_level < 0 else request.random_level
+        level = self.random_level if request.random_level < 0 else request.random_level
         if not 0.0 <= level <= 1.0 or not math.isfinite(level):
             response.success = False
             response.message = f'random_level must be in [0, 1], got {request.random_level}'
@@ -375,7 +373,7 @@ class SimNode(Node):
         else:
             self.env.reset_envs(np.ones(1, bool), level)
         self.episode_index += 1
-        self.config = dataclasses.replace(self.config, random_level=level)
+        self.random_level = level
         response.success = True
         response.episode = self.episode
         response.task = str(self.env.spec)
