@@ -21,6 +21,7 @@ setup(
     entry_points={
         'console_scripts': [
             'compose_up = can_bringup.compose_launcher:main',
+            'composed = can_bringup.composed:main',
             'demo = can_bringup.demo:main',
             'ppo_loop = can_bringup.ppo_loop:main',
         ],

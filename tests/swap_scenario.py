@@ -20,6 +20,7 @@ import signal
 import subprocess
 import time
 
+from can_bringup.graph import cascade, NodeSpec
 from can_msgs.msg import Action, StepReward
 from modules_fixture import random_module
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -48,12 +49,9 @@ class SwapReport:
     recovery_steps: int = 0
 
 
-def _module(path, instance, name, action_in, action_out):
-    remaps = ['-r', f'action_in:={action_in}'] if action_in else []
-    return rosproc.start('can_policy', 'attribute_node', '-r', f'__ns:={NS}',
-                         '-r', f'__node:={name}', '-p', f'module:={path}',
-                         '-p', f'instance:={instance}', '-r', f'action_out:={action_out}',
-                         *remaps, log=str(path.parent / f'{name}.log'))
+def _start(node: NodeSpec, workdir: pathlib.Path) -> subprocess.Popen:
+    return rosproc.start(node.package, node.executable, *node.ros_args(NS),
+                         log=str(workdir / f'{node.name}.log'))
 
 
 def _param_set(graph, probe, node, name, value):
@@ -75,6 +73,13 @@ def run(workdir: pathlib.Path, rate_hz: float = 50.0, window: float = 1.5) -> Sw
     obstacle_a = random_module(workdir, 'point_mass', 'obstacle', 2, name='obstacle_a')
     obstacle_b = random_module(workdir, 'point_mass', 'obstacle', 3, name='obstacle_b')
     door = random_module(workdir, 'point_mass', 'door', 4, name='door_a')
+    # The whole chain's wiring comes from the graph description; the scenario starts with the
+    # door stage left out (sim_node on obstacle_0's output) and inserts it later.
+    layout = cascade(TASK, {'reach': base, 'obstacle_0': obstacle_a, 'door_0': door}, NS,
+                     recorder=False, sim={'mode': 'realtime', 'rate_hz': rate_hz,
+                                          'min_subscribers': 2, 'episode_steps': 100000})
+    obstacle_out = layout.action_topic('obstacle_0')
+    door_out = layout.action_topic('door_0')
     procs: dict[str, subprocess.Popen] = {}
     graph = PrivateGraph()
     try:
@@ -82,14 +87,10 @@ def run(workdir: pathlib.Path, rate_hz: float = 50.0, window: float = 1.5) -> Sw
         rewards: list[StepReward] = []
         finals: list[Action] = []
         probe.create_subscription(StepReward, f'{NS}/reward', rewards.append, QOS)
-        probe.create_subscription(Action, f'{NS}/action', finals.append, QOS)
-        procs['base'] = _module(base, 'reach', 'base', '', f'{NS}/base/action')
-        procs['obstacle_a'] = _module(obstacle_a, 'obstacle_0', 'obstacle_a',
-                                      f'{NS}/base/action', f'{NS}/action')
-        procs['sim'] = rosproc.start(
-            'can_sim', 'sim_node', '-r', f'__ns:={NS}', '-p', f'task:={TASK}',
-            '-p', 'mode:=realtime', '-p', f'rate_hz:={rate_hz}', '-p', 'min_subscribers:=2',
-            '-p', 'episode_steps:=100000', log=str(workdir / 'sim.log'))
+        probe.create_subscription(Action, obstacle_out, finals.append, QOS)
+        procs['base'] = _start(layout['base'], workdir)
+        procs['obstacle_a'] = _start(layout['obstacle_0'].renamed('obstacle_a'), workdir)
+        procs['sim'] = _start(layout['sim_node'].with_remaps(action=obstacle_out), workdir)
 
         def fallbacks_during(action, settle=window):
             start = len(rewards)
@@ -115,23 +116,21 @@ def run(workdir: pathlib.Path, rate_hz: float = 50.0, window: float = 1.5) -> Sw
 
         # Starting a node is preparation, outside the measured windows: on a 2-core machine a
         # Python process starting up takes a core for a second, whatever the graph does.
-        procs['obstacle_b'] = _module(obstacle_b, 'obstacle_0', 'obstacle_b',
-                                      f'{NS}/base/action', f'{NS}/action')
+        procs['obstacle_b'] = _start(layout['obstacle_0'].renamed('obstacle_b').with_parameters(
+            module=str(obstacle_b)), workdir)
         assert graph.spin_until(lambda: any(m.module == 'obstacle_b' for m in finals[-5:]),
                                 timeout=30), _logs(workdir)
         graph.spin_until(lambda: False, timeout=1.0)
         report.replace = fallbacks_during(lambda: _stop(procs.pop('obstacle_a')))
 
-        procs['door'] = _module(door, 'door_0', 'door', f'{NS}/action', f'{NS}/door/action')
-        assert graph.spin_until(lambda: probe.count_publishers(f'{NS}/door/action') == 1,
-                                timeout=30)
+        procs['door'] = _start(layout['door_0'].renamed('door'), workdir)
+        assert graph.spin_until(lambda: probe.count_publishers(door_out) == 1, timeout=30)
         graph.spin_until(lambda: False, timeout=1.0)
         report.insert = fallbacks_during(
-            lambda: _param_set(graph, probe, f'{NS}/sim_node', 'action_topic',
-                               f'{NS}/door/action'))
+            lambda: _param_set(graph, probe, f'{NS}/sim_node', 'action_topic', door_out))
 
         def remove():
-            _param_set(graph, probe, f'{NS}/sim_node', 'action_topic', f'{NS}/action')
+            _param_set(graph, probe, f'{NS}/sim_node', 'action_topic', obstacle_out)
             _stop(procs.pop('door'))
         report.remove = fallbacks_during(remove)
 
@@ -141,8 +140,7 @@ def run(workdir: pathlib.Path, rate_hz: float = 50.0, window: float = 1.5) -> Sw
         report.kill_steps, report.kill_fallbacks = steps_and_fallbacks_after(
             kill, steps=int(rate_hz))
 
-        procs['obstacle_c'] = _module(obstacle_a, 'obstacle_0', 'obstacle_c',
-                                      f'{NS}/base/action', f'{NS}/action')
+        procs['obstacle_c'] = _start(layout['obstacle_0'].renamed('obstacle_c'), workdir)
         assert graph.spin_until(lambda: any(not r.fallback for r in rewards[-3:]), timeout=30)
         graph.spin_until(lambda: False, timeout=0.5)
         report.recovery_steps, report.after_recovery = steps_and_fallbacks_after(

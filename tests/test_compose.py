@@ -19,9 +19,11 @@ import textwrap
 import time
 
 from can_bringup import compose_launcher as cl
+from can_bringup.graph import cascade, module_node_name, NAMESPACE, parameter_text
 from can_bringup.demo import read_episodes
 from can_policy.model.inference import load_numpy_module, NumpyCascade
 from can_sim.env import make_env
+from can_sim.task import TaskSpec
 import jsonschema
 from modules_fixture import random_module
 import pytest
@@ -159,6 +161,32 @@ def test_each_variant_is_one_connected_chain(env_file):
     assert sorted(chain[:-1]) == sorted(instances), task
     # The modules and the recorder subscribe to state/robot before sim starts.
     assert int(sim_params['min_subscribers']) == len(chain) + ('recorder' in plans)
+
+
+@pytest.mark.parametrize('env_file', VARIANTS, ids=_variant_id)
+def test_compose_is_the_graph_description(env_file):
+    # compose.yaml with its own defaults (no CAN_* variable from the caller's environment).
+    plans = _plans(env_file, {k: v for k, v in os.environ.items() if not k.startswith('CAN_')})
+    task = _ros_args(plans['sim'].argv)[1]['task']
+    modules = {inst: _ros_args(plans[module_node_name(inst)].argv)[1]['module']
+               for inst in TaskSpec.parse(task).instances}
+    graph = cascade(task, modules, NAMESPACE, recorder='recorder' in plans)
+    services = {'sim' if node.name == 'sim_node' else node.name: node for node in graph.nodes}
+    assert set(plans) - {'trainer'} == set(services)
+    for service, node in services.items():
+        plan = plans[service]
+        assert tuple(plan.command[2:4]) == (node.package, node.executable), service
+        remaps, params, files = _ros_args(plan.argv)
+        assert remaps.pop('__ns') == graph.namespace, service
+        assert remaps.pop('__node', node.executable) == node.name, service
+        assert remaps == dict(node.remaps), service
+        effective = {}
+        for path in files:
+            sections = yaml.safe_load((plan.cwd / path).read_text())
+            effective.update(sections[f'{graph.namespace}/{node.name}']['ros__parameters'])
+        effective = {k: parameter_text(v) for k, v in effective.items()} | params
+        for key, value in node.parameters:
+            assert effective.get(key) == parameter_text(value), (service, key)
 
 
 # -- the launcher, on plain processes ---------------------------------------------------------

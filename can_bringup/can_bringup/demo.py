@@ -26,6 +26,7 @@ import sys
 import time
 from typing import Dict, List, Optional, Sequence
 
+from can_bringup.graph import cascade
 from can_bringup.supervise import start_node, stop_node
 from can_policy.offline.bag_transitions import decoded_messages
 from can_sim.env import make_env
@@ -43,34 +44,23 @@ NAMESPACE = '/can_demo'
 def run_phase(name: str, task: str, out: Path, episodes: int, seed: int, level: float,
               base: str, obstacle: str) -> Path:
     """Run one graph until sim_node has finished ``episodes`` episodes; return the bag."""
-    spec = TaskSpec.parse(task)
     logs = out / 'logs'
     logs.mkdir(parents=True, exist_ok=True)
     bag = out / name
     if bag.exists():
         shutil.rmtree(bag)
-    ns = f'{NAMESPACE}/{name}'
-    chain = list(spec.instances)
-    topics = {inst: f'{ns}/{inst}/action' for inst in chain}
-    topics[chain[-1]] = f'{ns}/action'
-    procs = [start_node('can_bag', 'recorder', [
-        '-r', f'__ns:={ns}', '-p', f'output:={bag}', '-p', 'discovery_interval:=0.1'],
-        logs / f'{name}_recorder.log')]
-    for k, inst in enumerate(chain):
-        args = ['-r', f'__ns:={ns}', '-r', f'__node:={inst}_module',
-                '-p', f'module:={base if k == 0 else obstacle}', '-p', f'instance:={inst}',
-                '-r', f'action_out:={topics[inst]}']
-        if k:
-            args += ['-r', f'action_in:={topics[chain[k - 1]]}']
-        procs.append(start_node('can_policy', 'attribute_node', args,
-                                logs / f'{name}_{inst}.log'))
+    chain = TaskSpec.parse(task).instances
+    graph = cascade(
+        task, {inst: base if k == 0 else obstacle for k, inst in enumerate(chain)},
+        f'{NAMESPACE}/{name}',
+        sim={'mode': 'lockstep', 'seed': seed, 'random_level': level,
+             'max_episodes': episodes, 'start_delay': 1.5},
+        recorder_parameters={'output': str(bag), 'discovery_interval': 0.1})
     # The recorder subscribes to every topic it discovers; sim_node starts once the modules
     # and the recorder subscribe to its state (min_subscribers), so the bag misses no step.
-    sim = start_node('can_sim', 'sim_node', [
-        '-r', f'__ns:={ns}', '-p', f'task:={task}', '-p', 'mode:=lockstep', '-p', f'seed:={seed}',
-        '-p', f'random_level:={level}', '-p', f'max_episodes:={episodes}',
-        '-p', f'min_subscribers:={len(chain) + 1}', '-p', 'start_delay:=1.5'],
-        logs / f'{name}_sim.log')
+    procs = [start_node(node.package, node.executable, node.ros_args(graph.namespace),
+                        logs / f'{name}_{node.name}.log') for node in graph.nodes]
+    sim = procs.pop()
     try:
         code = sim.wait(timeout=600)
         if code != 0:

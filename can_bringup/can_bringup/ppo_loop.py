@@ -26,6 +26,7 @@ import sys
 import time
 from typing import List, Optional, Sequence
 
+from can_bringup.graph import cascade, module_node_name, NodeSpec
 from can_bringup.supervise import start_node, stop_node
 from can_msgs.msg import StepReward
 from can_msgs.srv import Reset
@@ -104,50 +105,43 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
                             'tensorboard': False, 'plot': False})
     workdir.mkdir(parents=True, exist_ok=True)
     (workdir / 'logs').mkdir(exist_ok=True)
-    order = [inst for inst in spec.instances if inst in served or inst == instance]
-    topics = {inst: f'{namespace}/{inst}/action' for inst in order}
-    topics[order[-1]] = f'{namespace}/action'
-    paths = dict(pairs)
+    paths = {**dict(pairs), instance: str(init)}
+    # The recorders come and go with the iterations: sim_node waits for the modules alone.
+    graph = cascade(task, paths, namespace, recorder=False,
+                    sim={'mode': 'lockstep', 'seed': seed, 'random_level': random_level,
+                         'paused': True, 'start_delay': 1.0},
+                    module_parameters={inst: {'explore': False, 'seed': 0}
+                                       for inst in spec.instances})
+    topics = {inst: graph.action_topic(inst) for inst in spec.instances}
+
+    def trained(k: int, checkpoint: str) -> NodeSpec:
+        """Return the trained module's node of iteration ``k``: exploring, own seed."""
+        return graph[module_node_name(instance)].renamed(f'trained_{k}').with_parameters(
+            module=checkpoint, explore=True, seed=seed + k)
+
+    def start(spec: NodeSpec):
+        return start_node(spec.package, spec.executable, spec.ros_args(namespace),
+                          workdir / 'logs' / f'{spec.name}.log')
+
     procs: dict = {}
     rclpy.init()
     node = Supervisor(namespace)
     results: List[dict] = []
-
-    def module_args(inst: str, checkpoint: str, explore: bool, name: str, rng_seed: int):
-        k = order.index(inst)
-        args = ['-r', f'__ns:={namespace}', '-r', f'__node:={name}',
-                '-p', f'module:={checkpoint}', '-p', f'instance:={inst}',
-                '-p', f'explore:={str(explore).lower()}', '-p', f'seed:={rng_seed}',
-                '-r', f'action_out:={topics[inst]}']
-        if k:
-            args += ['-r', f'action_in:={topics[order[k - 1]]}']
-        return args
-
     try:
-        for inst in order:
-            if inst != instance:
-                procs[inst] = start_node('can_policy', 'attribute_node',
-                                         module_args(inst, paths[inst], False, inst, 0),
-                                         workdir / 'logs' / f'{inst}.log')
+        for spec_node in graph.modules:
+            if spec_node.parameter('instance') != instance:
+                procs[spec_node.name] = start(spec_node)
         current = str(init)
-        procs['trained'] = start_node('can_policy', 'attribute_node',
-                                      module_args(instance, current, True, 'trained_0', seed),
-                                      workdir / 'logs' / 'trained_0.log')
-        procs['sim'] = start_node('can_sim', 'sim_node', [
-            '-r', f'__ns:={namespace}', '-p', f'task:={task}', '-p', 'mode:=lockstep',
-            '-p', f'seed:={seed}', '-p', f'random_level:={random_level}', '-p', 'paused:=true',
-            '-p', f'min_subscribers:={len(order)}', '-p', 'start_delay:=1.0'],
-            workdir / 'logs' / 'sim.log')
+        procs['trained'] = start(trained(0, current))
+        procs['sim'] = start(graph['sim_node'])
         for k in range(iterations):
             bag = workdir / 'bags' / f'iter_{k}'
             recorded = [f'{namespace}/state/robot', f'{namespace}/reward',
                         *(f'{namespace}/state/{inst}' for inst in spec.instances[1:]),
                         *topics.values()]
             name = f'recorder_{k}'
-            recorder = start_node('can_bag', 'recorder', [
-                '-r', f'__ns:={namespace}', '-r', f'__node:={name}', '-p', f'output:={bag}',
-                '-p', f'topics:=[{", ".join(recorded)}]', '-p', 'discovery_interval:=0.1'],
-                workdir / 'logs' / f'{name}.log')
+            recorder = start(NodeSpec(name, 'can_bag', 'recorder', (
+                ('output', str(bag)), ('topics', recorded), ('discovery_interval', 0.1))))
             node.spin_until(lambda: all(
                 any(info.node_name == name for info in node.get_subscriptions_info_by_topic(t))
                 for t in recorded), 60, 'the recorder to subscribe to every topic')
@@ -182,11 +176,7 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
             results.append(summary)
             log(json.dumps(summary))
             # Swap: the new module up first (same remappings), then the old one stopped.
-            name = f'trained_{k + 1}'
-            new = start_node(
-                'can_policy', 'attribute_node',
-                module_args(instance, str(update.checkpoint), True, name, seed + k + 1),
-                workdir / 'logs' / f'{name}.log')
+            new = start(trained(k + 1, str(update.checkpoint)))
             node.spin_until(lambda: node.count_publishers(topics[instance]) >= 2, 60,
                             'the new module to come up')
             stop_node(procs['trained'])

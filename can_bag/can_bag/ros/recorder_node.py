@@ -104,8 +104,8 @@ class TopicCounts:
 class Recorder(Node):
     """Subscribe to the selected topics as they appear and write every message to a bag."""
 
-    def __init__(self) -> None:
-        super().__init__('recorder')
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('recorder', **kwargs)
         default_output = datetime.datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
         config = declare_config(self, RecorderConfig)
         self.config = dataclasses.replace(

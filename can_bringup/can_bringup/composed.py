@@ -1,0 +1,136 @@
+r"""
+The graph in one process: sim_node, the modules and the recorder on one executor.
+
+The ros2/examples ``composed`` pattern: every node of a :class:`~can_bringup.graph.Graph` is
+built in this process, with the same node name, namespace, parameters and remaps as
+``ros2 run`` would give it (node-local ``--ros-args``), and added to one executor; topics
+still go through the RMW, so nothing else changes. It serves tests and anyone who wants one
+process instead of one per node::
+
+    ./can-env ros2 run can_bringup composed --task point_mass:reach+obstacle \
+        --modules reach=point_mass_base obstacle_0=point_mass_obstacle --episodes 2
+
+In lockstep mode a composed run gives the same actions as the processes of the same graph (and
+as the in-process cascade). The run ends when sim_node has finished ``max_episodes``.
+"""
+
+import argparse
+import sys
+import time
+from typing import Any, Callable, Optional, Sequence
+
+from can_bag.ros.recorder_node import Recorder
+from can_bringup.graph import cascade, Graph, NodeSpec
+from can_policy.ros.attribute_node import AttributeNode
+from can_sim.ros.sim_node import SimNode
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+NODE_CLASSES: dict[tuple[str, str], Callable[..., Node]] = {
+    ('can_sim', 'sim_node'): SimNode,
+    ('can_policy', 'attribute_node'): AttributeNode,
+    ('can_bag', 'recorder'): Recorder,
+}
+"""The class behind each executable a graph can hold."""
+
+
+class ComposedGraph:
+    """Every node of a graph on one executor, in a context of its own."""
+
+    def __init__(self, graph: Graph, context: Optional[Context] = None):
+        """Build the nodes (modules first, sim_node last, as the graph lists them)."""
+        self.graph = graph
+        self.owns_context = context is None
+        self.context = context or Context()
+        if self.owns_context:
+            rclpy.init(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.nodes: dict[str, Node] = {}
+        try:
+            for spec in graph.nodes:
+                self.add(spec)
+        except BaseException:
+            self.close()
+            raise
+
+    def add(self, spec: NodeSpec) -> Node:
+        """Build the node of ``spec`` and put it on the executor."""
+        cls = NODE_CLASSES[(spec.package, spec.executable)]
+        node = cls(context=self.context,
+                   cli_args=['--ros-args', *spec.ros_args(self.graph.namespace)])
+        self.nodes[spec.name] = node
+        self.executor.add_node(node)
+        return node
+
+    def add_probe(self, name: str) -> Node:
+        """Add a plain node (a test's probe) to the executor; closed with the graph."""
+        node = rclpy.create_node(name, context=self.context)
+        self.nodes[name] = node
+        self.executor.add_node(node)
+        return node
+
+    @property
+    def sim(self) -> Any:
+        """Return the graph's sim_node."""
+        return self.nodes['sim_node']
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        """Spin until ``condition()`` or ``timeout`` s; return whether it held."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline or not self.context.ok():
+                return False
+            self.executor.spin_once(timeout_sec=0.05)
+        return True
+
+    def run(self, timeout: float = 3600.0) -> bool:
+        """Spin until sim_node has finished its episodes; return whether it did in time."""
+        return self.spin_until(lambda: self.sim.finished, timeout)
+
+    def close(self) -> None:
+        """Destroy the nodes (the recorder closes its bag) and shut the context down."""
+        for node in reversed(list(self.nodes.values())):
+            self.executor.remove_node(node)
+            if isinstance(node, Recorder):
+                node.close()
+            node.destroy_node()
+        self.nodes.clear()
+        self.executor.shutdown()
+        if self.owns_context:
+            rclpy.try_shutdown(context=self.context)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of ``composed``."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
+    parser.add_argument('--task', default='point_mass:reach+obstacle')
+    parser.add_argument('--modules', nargs='+', required=True,
+                        help='INSTANCE=MODULE for every instance of the task')
+    parser.add_argument('--namespace', default='/can')
+    parser.add_argument('--episodes', type=int, default=1)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--record', default='', help='bag directory (default: no recorder)')
+    args = parser.parse_args(argv)
+    modules = dict(entry.split('=', 1) for entry in args.modules)
+    graph = cascade(args.task, modules, args.namespace, recorder=bool(args.record),
+                    sim={'mode': 'lockstep', 'seed': args.seed, 'max_episodes': args.episodes},
+                    recorder_parameters={'output': args.record} if args.record else {})
+    try:
+        composed = ComposedGraph(graph)
+    except ValueError as exc:
+        print(f'composed: {exc}', file=sys.stderr)
+        return 2
+    try:
+        done = composed.run()
+        print(f'composed: {composed.sim.summary()}', file=sys.stderr)
+        return 0 if done else 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        composed.close()
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,49 @@
+"""The graph in one process (can_bringup.composed) equals the in-process cascade, step for step."""
+
+from can_bringup.composed import ComposedGraph
+from can_bringup.graph import cascade
+from can_msgs.msg import Action, RobotState
+from can_policy.model.inference import load_numpy_module, NumpyCascade
+from can_policy.model.shipped import resolve_module
+from can_sim.env import make_env
+import numpy as np
+import pytest
+from scripted import QOS
+
+pytestmark = pytest.mark.ros
+
+TASK = 'point_mass:reach+obstacle+obstacle'
+MODULES = {'reach': 'point_mass_base', 'obstacle_0': 'point_mass_obstacle',
+           'obstacle_1': 'point_mass_obstacle'}
+
+
+def test_one_process_lockstep_run_equals_the_in_process_cascade(tmp_path):
+    steps, seed = 30, 4
+    # min_subscribers: the three modules, the recorder and the probe below.
+    graph = cascade(TASK, MODULES, '/composed', recorder=True,
+                    sim={'mode': 'lockstep', 'seed': seed, 'max_episodes': 1,
+                         'episode_steps': steps, 'start_delay': 0.5, 'min_subscribers': 5},
+                    recorder_parameters={'output': str(tmp_path / 'bag'),
+                                         'discovery_interval': 0.05})
+    composed = ComposedGraph(graph)
+    try:
+        probe = composed.add_probe('composed_probe')
+        finals: list[Action] = []
+        probe.create_subscription(Action, graph.action_topic('obstacle_1'), finals.append, QOS)
+        # Subscribed to the state too, so sim_node waits for the probe before step 0.
+        probe.create_subscription(RobotState, '/composed/state/robot', lambda _: None, QOS)
+        assert composed.run(timeout=120), composed.sim.summary()
+        composed.spin_until(lambda: len(finals) >= steps, timeout=10)
+        assert 'fallbacks=0 rejected=0' in composed.sim.summary()
+    finally:
+        composed.close()
+    assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
+    env = make_env(TASK, num_envs=1)
+    env.reset(seed=seed, random_level=1.0)
+    reference = NumpyCascade([(load_numpy_module(str(resolve_module(MODULES[inst]))), inst)
+                              for inst in env.instances])
+    assert [m.step for m in finals] == list(range(steps))
+    for msg in finals:
+        out = reference.act({inst: env.observe(inst)[0] for inst in env.instances})
+        np.testing.assert_array_equal(msg.action, out.action)
+        env.step(out.action[None, :])
