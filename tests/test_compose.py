@@ -19,8 +19,8 @@ import textwrap
 import time
 
 from can_bringup import compose_launcher as cl
-from can_bringup.graph import cascade, module_node_name, NAMESPACE, parameter_text
 from can_bringup.demo import read_episodes
+from can_bringup.graph import cascade, module_node_name, NAMESPACE, parameter_text
 from can_policy.model.inference import load_numpy_module, NumpyCascade
 from can_sim.env import make_env
 from can_sim.task import TaskSpec

@@ -29,6 +29,8 @@ messages (``Record.from_single``) gets S_i bit for bit.
 from typing import Optional, Tuple
 
 from can_sim import geometry
+from can_sim.records import (AttributeRecord, DoorRecord, ForceDisturbanceRecord, ObstacleRecord,
+                             RobotRecord, SpeedLimitRecord)
 from can_sim.robots import capsules, robot_geometry
 from can_sim.task import BASE
 import numpy as np
@@ -67,7 +69,7 @@ def state_fields(kind: str, robot: str) -> Tuple[str, ...]:
     return robot_fields(robot) + extra
 
 
-def robot_features(robot_rec) -> np.ndarray:
+def robot_features(robot_rec: RobotRecord) -> np.ndarray:
     """(N, d_robot) robot part of S_i."""
     parts = [robot_rec.joint_positions, robot_rec.joint_velocities]
     if robot_geometry(robot_rec.robot).has_base:
@@ -76,8 +78,8 @@ def robot_features(robot_rec) -> np.ndarray:
     return np.concatenate(parts, axis=1).astype(np.float64)
 
 
-def observation_from_records(kind: str, robot_rec, attr_rec: Optional[object] = None
-                             ) -> np.ndarray:
+def observation_from_records(kind: str, robot_rec: RobotRecord,
+                             attr_rec: Optional[AttributeRecord] = None) -> np.ndarray:
     """
     S_i (N, d_i) of an attribute of ``kind`` from the robot record and its own record.
 
@@ -95,6 +97,7 @@ def observation_from_records(kind: str, robot_rec, attr_rec: Optional[object] = 
     a, b = capsules(geom, robot_rec.joint_positions, robot_rec.base_position)
     radii = np.asarray(geom.capsule_radii)
     if kind == 'obstacle':
+        assert isinstance(attr_rec, ObstacleRecord)
         c = attr_rec.center
         d = geometry.point_segment_distance(c[:, None, :], a, b) - radii
         per_capsule = d - attr_rec.radius[:, None]
@@ -103,6 +106,7 @@ def observation_from_records(kind: str, robot_rec, attr_rec: Optional[object] = 
         if len(radii) > 1:
             extra.append(per_capsule)
     elif kind == 'door':
+        assert isinstance(attr_rec, DoorRecord)
         d = geometry.door_distance(a, b, attr_rec.wall_x, attr_rec.thickness,
                                    attr_rec.opening_low, attr_rec.opening_high, attr_rec.open)
         per_capsule = d - radii
@@ -114,9 +118,11 @@ def observation_from_records(kind: str, robot_rec, attr_rec: Optional[object] = 
         if len(radii) > 1:
             extra.append(per_capsule)
     elif kind == 'speed_limit':
+        assert isinstance(attr_rec, SpeedLimitRecord)
         cols = [attr_rec.limit, attr_rec.v_max, attr_rec.limit - attr_rec.v_max]
         extra = [np.stack(cols, axis=1)]
     elif kind == 'force':
+        assert isinstance(attr_rec, ForceDisturbanceRecord)
         onehot = np.zeros((len(attr_rec.force), geom.action_dim))
         onehot[np.arange(len(attr_rec.force)), attr_rec.joint_index] = 1.0
         extra = [onehot, attr_rec.force[:, None]]

@@ -13,15 +13,17 @@ with ``Record.from_single(**fields)``; float64 values survive both ways bit for 
 """
 
 import dataclasses
-from typing import Any, Dict, Tuple
+from typing import Any, Dict, Tuple, TypeVar, Union
 
 import numpy as np
 
 _SHARED = {'shared': True}
 
+R = TypeVar('R', bound='_Record')
 
-def _shared():
-    return dataclasses.field(metadata=_SHARED)
+
+# Shared fields are declared with dataclasses.field(metadata=_SHARED) inline (no helper), so
+# that type checkers see them as fields without a default.
 
 
 class _Record:
@@ -30,7 +32,7 @@ class _Record:
     def to_single(self, i: int = 0) -> Dict[str, Any]:
         """Fields of env ``i`` as plain Python values (lists for vectors), ready for a message."""
         out = {}
-        for f in dataclasses.fields(self):
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]  # every subclass is one
             value = getattr(self, f.name)
             if f.metadata.get('shared'):
                 out[f.name] = list(value) if isinstance(value, tuple) else value
@@ -42,10 +44,10 @@ class _Record:
         return out
 
     @classmethod
-    def from_single(cls, **fields: Any) -> '_Record':
+    def from_single(cls: type[R], **fields: Any) -> R:
         """Build an N = 1 record from one message's fields (extra keys, e.g. stamp_ns, ignored)."""
-        kwargs = {}
-        for f in dataclasses.fields(cls):
+        kwargs: Dict[str, Any] = {}
+        for f in dataclasses.fields(cls):  # type: ignore[arg-type]
             value = fields[f.name]
             if f.metadata.get('shared'):
                 kwargs[f.name] = tuple(value) if isinstance(value, (list, tuple)) else str(value)
@@ -72,9 +74,9 @@ _DTYPES = {
 class RobotRecord(_Record):
     """can_msgs/RobotState: robot state of each env at one control step (m, rad, s)."""
 
-    robot: str = _shared()
+    robot: str = dataclasses.field(metadata=_SHARED)
     """'point_mass' or 'articulated'."""
-    joint_names: Tuple[str, ...] = _shared()
+    joint_names: Tuple[str, ...] = dataclasses.field(metadata=_SHARED)
     """('root_x', 'root_y') or ('joint_1', ..., 'joint_4')."""
     episode: np.ndarray
     """(N,) int64: episode index of each env, from 0."""
@@ -102,7 +104,7 @@ class RobotRecord(_Record):
 class ObstacleRecord(_Record):
     """can_msgs/ObstacleState of one obstacle instance."""
 
-    instance: str = _shared()
+    instance: str = dataclasses.field(metadata=_SHARED)
     episode: np.ndarray
     step: np.ndarray
     center: np.ndarray
@@ -119,7 +121,7 @@ class ObstacleRecord(_Record):
 class DoorRecord(_Record):
     """can_msgs/DoorState of one door instance (m, s)."""
 
-    instance: str = _shared()
+    instance: str = dataclasses.field(metadata=_SHARED)
     episode: np.ndarray
     step: np.ndarray
     wall_x: np.ndarray
@@ -140,7 +142,7 @@ class DoorRecord(_Record):
 class SpeedLimitRecord(_Record):
     """can_msgs/SpeedLimitState of one speed limit instance."""
 
-    instance: str = _shared()
+    instance: str = dataclasses.field(metadata=_SHARED)
     episode: np.ndarray
     step: np.ndarray
     limit: np.ndarray
@@ -153,7 +155,7 @@ class SpeedLimitRecord(_Record):
 class ForceDisturbanceRecord(_Record):
     """can_msgs/ForceDisturbanceState of one force disturbance instance."""
 
-    instance: str = _shared()
+    instance: str = dataclasses.field(metadata=_SHARED)
     episode: np.ndarray
     step: np.ndarray
     joint: Tuple[str, ...]
@@ -162,3 +164,7 @@ class ForceDisturbanceRecord(_Record):
     """(N,) int64: index of that joint in the action vector."""
     force: np.ndarray
     """(N,) N or N*m."""
+
+
+AttributeRecord = Union[ObstacleRecord, DoorRecord, SpeedLimitRecord, ForceDisturbanceRecord]
+"""The record of an add-on attribute instance."""

@@ -64,7 +64,7 @@ class TaskSpec:
 
 def instance_names(kinds: Tuple[str, ...]) -> Tuple[str, ...]:
     """('reach', 'obstacle_0', 'obstacle_1', 'door_0', ...) for ``kinds`` in task order."""
-    counts = {}
+    counts: dict[str, int] = {}
     names = [BASE]
     for kind in kinds:
         k = counts.get(kind, 0)

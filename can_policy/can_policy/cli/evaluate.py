@@ -18,7 +18,7 @@ A policy trained from scratch (``can_train --scratch``) is evaluated alone:
 import argparse
 import json
 import sys
-from typing import Callable, Dict, List, NamedTuple, Optional
+from typing import Any, Callable, Dict, List, NamedTuple, Optional
 
 from can_policy.model.checkpoint import CheckpointError
 from can_policy.model.spec import MONOLITHIC_KIND
@@ -64,11 +64,16 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
     generator = torch.Generator().manual_seed(seed)
     from can_policy.model.gate import inactive_mask
     from can_policy.model.inference import clip_to_limits
-    returns, lengths, successes, cleans = [], [], [], []
+    returns: list[float] = []
+    lengths: list[int] = []
+    successes: list[bool] = []
+    cleans: list[bool] = []
     changes: Dict[str, List[np.ndarray]] = {}
     active_changes: Dict[str, List[np.ndarray]] = {}
-    term_sums, viol_steps, viol_eps = None, None, None
-    names = None
+    term_sums: Any = None
+    viol_steps: Any = None
+    viol_eps: Any = None
+    names: Any = None
     done_so_far = 0
     chunk = 0
     while done_so_far < episodes:

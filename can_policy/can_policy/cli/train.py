@@ -14,7 +14,7 @@ import argparse
 import dataclasses
 import sys
 import typing
-from typing import List, Optional
+from typing import Any, List, Optional
 
 from can_policy.model.checkpoint import CheckpointError
 from can_policy.rl.config import TrainConfig
@@ -71,7 +71,7 @@ def _field_docs():
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """Build the config from parsed arguments."""
-    values = {}
+    values: dict[str, Any] = {}
     for field in dataclasses.fields(TrainConfig):
         value = getattr(args, field.name)
         values[field.name] = tuple(value) if isinstance(value, list) else value

@@ -257,7 +257,7 @@ def module_metadata(spec: ModuleSpec, tensors: Mapping[str, np.ndarray],
                     training: Optional[Mapping[str, Any]] = None,
                     critic: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
     """Build the JSON metadata of a module checkpoint."""
-    data = {'format': FORMAT, 'version': __version__}
+    data: Dict[str, Any] = {'format': FORMAT, 'version': __version__}
     data.update(spec.to_json())
     data['weight'] = float(tensors['weight']) if 'weight' in tensors else 1.0
     data['normalization'] = {

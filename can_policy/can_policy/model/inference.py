@@ -14,7 +14,7 @@ bit-identical, because BLAS may pick a different kernel for a different batch si
 """
 
 import math
-from typing import Mapping, NamedTuple, Optional, Sequence, Tuple
+from typing import Any, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 from can_policy.model import checkpoint as ckpt
 from can_policy.model.gate import gate_values
@@ -179,6 +179,7 @@ class NumpyModule:
             out = mean + self.spec.action_scale * np.exp(self.log_std) * noise
             log_prob = gaussian_log_prob(out, mean, self.log_std, self.spec.action_scale)
         if self.spec.is_attribute:
+            assert upstream_action is not None
             gate = gate_values(self.spec, state)[..., None]
             return upstream_action + self.weight * gate * out, out, self.weight, log_prob
         return out, np.zeros(out.shape[:-1] + (0,)), 1.0, log_prob
@@ -206,7 +207,7 @@ class NumpyCascade:
             rng: Optional[np.random.Generator] = None) -> CascadeOutput:
         """Run every stage on its S_i (``obs_by_instance[instance]``) and chain the actions."""
         records = []
-        action = None
+        action: Any = None  # the base module's a_0 first
         for depth, (module, instance) in enumerate(self.stages):
             action, comp, weight, log_prob = module.act(
                 stage_state(module.spec, instance, obs_by_instance), action, deterministic, rng)

@@ -21,7 +21,7 @@ Design choices (documented in the module contract, ``can_policy.model.spec``):
 
 import math
 from pathlib import Path
-from typing import Dict, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
 from can_policy.model import checkpoint as ckpt
 from can_policy.model.gate import gate_values
@@ -51,6 +51,10 @@ def weight_schedule(iteration: int, initial: float = 0.1, final: float = 1.0,
 
 class RunningNormalizer(nn.Module):
     """Running mean and variance of the inputs (float64 buffers) and the normalization."""
+
+    mean: torch.Tensor
+    var: torch.Tensor
+    count: torch.Tensor
 
     def __init__(self, dim: int, clip: float = 10.0):
         """Start at mean 0, variance 1, count 0."""
@@ -99,7 +103,7 @@ class RunningNormalizer(nn.Module):
 
 def mlp(sizes: Sequence[int], output_gain: float) -> nn.Sequential:
     """Return Linear-Tanh-...-Linear over ``sizes`` with orthogonal init (CleanRL's)."""
-    layers = []
+    layers: list[nn.Module] = []
     for k, (fan_in, fan_out) in enumerate(zip(sizes[:-1], sizes[1:])):
         last = k == len(sizes) - 2
         layer = nn.Linear(fan_in, fan_out)
@@ -113,6 +117,13 @@ def mlp(sizes: Sequence[int], output_gain: float) -> nn.Sequential:
 
 class GaussianModule(nn.Module):
     """A CAN module: a Gaussian policy over y (a_0 or a^c_i) given the network input x."""
+
+    spec: ModuleSpec
+    normalizer: RunningNormalizer
+    net: nn.Sequential
+    log_std: nn.Parameter
+    weight: torch.Tensor
+    """w_i, a float64 buffer (attribute modules only)."""
 
     def __init__(self, spec: ModuleSpec, log_std_init: float = 0.0):
         """Build the networks of ``spec`` (random init from torch's global generator)."""
@@ -265,7 +276,8 @@ class MonolithicPolicy(GaussianModule):
 
 def module_from_spec(spec: ModuleSpec, log_std_init: float = 0.0) -> GaussianModule:
     """Build the (untrained) BaseModule or AttributeModule described by ``spec``."""
-    cls = {ROLE_MONOLITHIC: MonolithicPolicy, ROLE_ATTRIBUTE: AttributeModule}.get(
+    cls: type[GaussianModule] = {
+        ROLE_MONOLITHIC: MonolithicPolicy, ROLE_ATTRIBUTE: AttributeModule}.get(
         spec.role, BaseModule)
     module = cls.__new__(cls)
     GaussianModule.__init__(module, spec, log_std_init)
@@ -293,7 +305,7 @@ class ValueNetwork(nn.Module):
         """Return V for an already-normalized batch (B, d) as (B,)."""
         return self.net(x_norm).squeeze(-1)
 
-    def description(self) -> Dict[str, list]:
+    def description(self) -> Dict[str, Any]:
         """Return the critic's JSON description for checkpoints."""
         return {'fields': list(self.fields), 'hidden_sizes': list(self.hidden_sizes),
                 'obs_clip': self.normalizer.clip}
@@ -308,7 +320,7 @@ class Cascade(nn.Module):
         stages = [(module, str(instance)) for module, instance in stages]
         _check_stages([(module.spec, instance) for module, instance in stages])
         # A ModuleList of the distinct modules keeps .parameters() free of duplicates.
-        distinct = []
+        distinct: list[GaussianModule] = []
         for module, _ in stages:
             if not any(module is other for other in distinct):
                 distinct.append(module)
@@ -358,7 +370,7 @@ class Cascade(nn.Module):
     @torch.no_grad()
     def mean_action(self, obs_by_instance: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """Return the final mean action in float32 (the trainer's fast upstream path)."""
-        action = None
+        action: Any = None  # set by the base module, the first stage
         for module, instance in self._stages:
             state = obs_by_instance[instance]
             if module.spec.is_attribute:

@@ -30,7 +30,7 @@ def model_dirs() -> List[Path]:
 
 def shipped_names() -> List[str]:
     """Names of every shipped module."""
-    names = set()
+    names: set[str] = set()
     for folder in model_dirs():
         names.update(p.stem for p in folder.glob('*' + METADATA_SUFFIX))
     return sorted(names)

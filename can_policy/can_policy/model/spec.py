@@ -167,7 +167,7 @@ class ModuleSpec:
 
     def tensor_shapes(self) -> Dict[str, Tuple[int, ...]]:
         """Return the name and shape of every tensor of the module's state dict."""
-        shapes = {}
+        shapes: dict[str, tuple[int, ...]] = {}
         sizes = (self.input_dim,) + tuple(self.hidden_sizes) + (self.action_dim,)
         for layer, (fan_in, fan_out) in enumerate(zip(sizes[:-1], sizes[1:])):
             # nn.Sequential numbering: Linear at even indices, Tanh between.

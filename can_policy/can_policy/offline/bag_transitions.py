@@ -21,7 +21,7 @@ Messages are decoded without rclpy, from the ``ros2msg`` schema the bag itself s
 
 import dataclasses
 import os
-from typing import Dict, NamedTuple, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, NamedTuple, Optional, Sequence, Tuple, Union
 
 from can_bag import open_bag
 from can_sim.interfaces import KIND_OF_MESSAGE, observation_from_messages, ROBOT_STATE
@@ -96,7 +96,7 @@ class Transitions:
 def decoded_messages(paths: Sequence[Union[str, os.PathLike]]):
     """Yield (topic, type name, log time, decoded message) of every message of the bags."""
     factory = DecoderFactory()
-    decoders = {}
+    decoders: dict[tuple[str, str], Any] = {}
     for path in paths:
         reader = open_bag(path)
         definitions = reader.definitions

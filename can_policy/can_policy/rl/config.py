@@ -253,7 +253,7 @@ def config_from_dict(data: Mapping[str, Any]) -> TrainConfig:
     unknown = sorted(set(data) - fields)
     if unknown:
         raise ValueError(f'unknown TrainConfig fields: {unknown}')
-    kwargs = {
+    kwargs: dict[str, Any] = {
         key: tuple(value) if isinstance(value, list) else value for key, value in data.items()
     }
     return TrainConfig(**kwargs)

@@ -51,7 +51,7 @@ class RandomLevelCurriculum:
         self.threshold = float(threshold)
         self.terminal_level = float(terminal_level)
         self.level = float(initial_level)
-        self.queue = collections.deque(maxlen=int(queue_size))
+        self.queue: collections.deque[float] = collections.deque(maxlen=int(queue_size))
 
     def levels(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Start levels for ``n`` resets: all at the current random level."""

@@ -33,10 +33,11 @@ midway between V and V_clip (value), which this kernel treats as 'unclipped is l
 
 import ctypes
 import math
-from typing import Dict, List, NamedTuple, Sequence, Tuple
+from typing import Any, Dict, List, NamedTuple, Sequence, Tuple
 
 from can_policy.model.gate import gate_values
 from can_policy.model.inference import clip_to_limits, mlp_forward, mlp_output
+from can_policy.model.modules import GaussianModule, RunningNormalizer, ValueNetwork
 from can_policy.model.spec import LOG_2PI, NORM_EPS
 from can_policy.rl.config import Sizes, TrainConfig
 from can_policy.rl.ppo import RolloutBatch, UpdateStats
@@ -144,7 +145,7 @@ class Normalization(NamedTuple):
         return np.clip(h, -self.clip, self.clip, out=h)
 
 
-def normalization(normalizer: nn.Module, dtype=np.float32) -> Normalization:
+def normalization(normalizer: RunningNormalizer, dtype=np.float32) -> Normalization:
     """
     Snapshot a :class:`~can_policy.model.modules.RunningNormalizer` for numpy use.
 
@@ -164,7 +165,7 @@ class NumpyPolicy:
     weights are shared with the torch module, so it always sees the current parameters.
     """
 
-    def __init__(self, module: nn.Module, dtype=np.float32):
+    def __init__(self, module: GaussianModule, dtype=np.float32):
         """Snapshot the normalizer of ``module`` (a GaussianModule) and view its weights."""
         self.spec = module.spec
         self.normalize = normalization(module.normalizer, dtype)
@@ -184,7 +185,7 @@ class NumpyPolicy:
 class NumpyValue:
     """The numpy view of a :class:`~can_policy.model.modules.ValueNetwork` (as NumpyPolicy)."""
 
-    def __init__(self, critic: nn.Module, dtype=np.float32):
+    def __init__(self, critic: ValueNetwork, dtype=np.float32):
         """Snapshot the critic's normalizer and view its weights."""
         self.normalize = normalization(critic.normalizer, dtype)
         self.layers = numpy_layers(critic.net)
@@ -197,7 +198,7 @@ class NumpyValue:
 def upstream_mean_action(stages: Sequence[Tuple[NumpyPolicy, str]],
                          obs_by_instance) -> np.ndarray:
     """Return a frozen cascade's mean action in float32, as ``Cascade.mean_action`` does."""
-    action = None
+    action: Any = None  # set by the base module, the first stage
     for policy, instance in stages:
         state = np.asarray(obs_by_instance[instance], dtype=np.float32)
         if policy.spec.is_attribute:
@@ -264,7 +265,7 @@ class FlatAdam:
         self.exp_avg = np.zeros_like(flat.data)
         self.exp_avg_sq = np.zeros_like(flat.data)
         self.steps = 0
-        self.param_groups = [{
+        self.param_groups: list[dict[str, Any]] = [{
             'lr': float(lr), 'betas': tuple(betas), 'eps': float(eps), 'weight_decay': 0,
             'amsgrad': False, 'maximize': False, 'foreach': None, 'capturable': False,
             'differentiable': False, 'fused': None, 'decoupled_weight_decay': False,
@@ -297,7 +298,7 @@ class FlatAdam:
 
     def state_dict(self) -> Dict:
         """Return the state in the layout of torch Adam's state dict (tensors are copies)."""
-        state = {}
+        state: dict[int, dict[str, torch.Tensor]] = {}
         if self.steps:
             moments = zip(self.flat.split(self.exp_avg), self.flat.split(self.exp_avg_sq))
             for index, (m, v) in enumerate(moments):
@@ -363,7 +364,7 @@ class SampleTerms(NamedTuple):
     @classmethod
     def zeros(cls, rows: int, size: int, action_dim: int, dtype) -> 'SampleTerms':
         """Allocate ``rows`` minibatches of ``size`` samples."""
-        return cls(*(np.zeros((rows, size), dtype) for _ in range(4)),
+        return cls(*(np.zeros((rows, size), dtype) for _ in range(4)),  # type: ignore[misc]
                    log_std=np.zeros((rows, action_dim), dtype))
 
     def loss_terms(self, clip_coef: float, entropy_const: float) -> np.ndarray:
@@ -401,7 +402,8 @@ class PPOKernel:
     which the trainer hands them to the optimizer, so the optimizer state's indices agree.
     """
 
-    def __init__(self, policy: nn.Module, critic: nn.Module, config: TrainConfig, dtype=None):
+    def __init__(self, policy: GaussianModule, critic: ValueNetwork, config: TrainConfig,
+                 dtype=None):
         """Lay out the parameters of ``policy`` (a GaussianModule) and ``critic``."""
         self.policy = policy
         self.critic = critic
@@ -553,7 +555,8 @@ def numpy_ppo_update(kernel: PPOKernel, optimizer: FlatAdam, batch: RolloutBatch
         args = [columns[index] for index in order_of_args]
         for k in range(k_count):
             rows = slice(k * m, (k + 1) * m)
-            kernel.gradient(*(arg[rows] for arg in args), terms=terms, row=steps)
+            minibatch = [arg[rows] for arg in args]
+            kernel.gradient(*minibatch, terms=terms, row=steps)  # type: ignore[misc, arg-type]
             kernel.clip_grad_norm(config.max_grad_norm)
             optimizer.step()
             steps += 1
@@ -568,10 +571,11 @@ def numpy_ppo_update(kernel: PPOKernel, optimizer: FlatAdam, batch: RolloutBatch
     values = fields[RolloutBatch._fields.index('values')].astype(np.float64)
     var = float(returns.var(ddof=1))
     explained = float('nan') if var == 0.0 else 1.0 - float((returns - values).var(ddof=1)) / var
-    return UpdateStats(*means, explained_variance=explained, epochs=epochs)
+    return UpdateStats(*means, explained_variance=explained,  # type: ignore[misc]
+                       epochs=epochs)
 
 
-def make_fast_update(policy: nn.Module, critic: nn.Module, config: TrainConfig,
+def make_fast_update(policy: GaussianModule, critic: ValueNetwork, config: TrainConfig,
                      dtype=None) -> Tuple[PPOKernel, FlatAdam]:
     """Return the kernel and its Adam for ``policy`` and ``critic`` (config's lr and eps)."""
     kernel = PPOKernel(policy, critic, config, dtype)

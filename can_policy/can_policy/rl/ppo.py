@@ -14,6 +14,7 @@ same update with hand-derived gradients (:mod:`can_policy.rl.numpy_update`).
 
 from typing import NamedTuple, Optional
 
+from can_policy.model.modules import GaussianModule, ValueNetwork
 from can_policy.rl.config import Sizes, TrainConfig
 import numpy as np
 import torch
@@ -122,7 +123,7 @@ class UpdateStats(NamedTuple):
     """Epochs actually run (fewer than num_epochs when target_kl stopped them)."""
 
 
-def ppo_update(policy: nn.Module, critic: nn.Module, optimizer: torch.optim.Optimizer,
+def ppo_update(policy: GaussianModule, critic: ValueNetwork, optimizer: torch.optim.Optimizer,
                batch: RolloutBatch, config: TrainConfig, sizes: Sizes,
                generator: torch.Generator) -> UpdateStats:
     """
@@ -179,4 +180,5 @@ def ppo_update(policy: nn.Module, critic: nn.Module, optimizer: torch.optim.Opti
     returns = batch.returns
     var = float(returns.var())
     explained = float('nan') if var == 0.0 else 1.0 - float((returns - batch.values).var()) / var
-    return UpdateStats(*means, explained_variance=explained, epochs=epochs)
+    return UpdateStats(*means, explained_variance=explained,  # type: ignore[misc]
+                       epochs=epochs)

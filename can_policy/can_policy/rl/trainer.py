@@ -37,7 +37,7 @@ import csv
 import math
 from pathlib import Path
 import time
-from typing import Callable, List, NamedTuple, Optional, Tuple
+from typing import Any, Callable, List, NamedTuple, Optional, Tuple
 
 from can_policy import __version__
 from can_policy.model import checkpoint as ckpt
@@ -199,14 +199,16 @@ def build_learner(config: TrainConfig, env) -> Learner:
             param.requires_grad_(False)
     robot = env.spec.robot
     kind = instance_kind(instance)
-    common = {'robot': robot, 'state_fields': tuple(env.state_fields(instance)),
-              'action_dim': int(env.action_dim), 'hidden_sizes': config.hidden_sizes,
-              'action_scale': config.action_scale, 'log_std_init': _log_std_init(config, env),
-              'obs_clip': config.obs_clip, 'name': config.module_name}
+    common: dict[str, Any] = {
+        'robot': robot, 'state_fields': tuple(env.state_fields(instance)),
+        'action_dim': int(env.action_dim), 'hidden_sizes': config.hidden_sizes,
+        'action_scale': config.action_scale, 'log_std_init': _log_std_init(config, env),
+        'obs_clip': config.obs_clip, 'name': config.module_name}
+    module: GaussianModule
     if instance == BASE_KIND:
         module = BaseModule(**common)
     else:
-        limits = {}
+        limits: dict[str, Any] = {}
         if config.clip_upstream:
             limits = {'action_low': tuple(float(v) for v in env.action_low),
                       'action_high': tuple(float(v) for v in env.action_high)}
@@ -283,7 +285,7 @@ def _load_state(path: Path, setup: Learner, optimizer, generator, rng, curriculu
 
     setup.module.load_state_dict(state_of('policy.', setup.module))
     setup.critic.load_state_dict(state_of('critic.', setup.critic))
-    opt_state = {}
+    opt_state: dict[int, dict[str, torch.Tensor]] = {}
     for name, value in tensors.items():
         if name.startswith('optim.'):
             _, index, key = name.split('.', 2)
@@ -365,6 +367,7 @@ class PPOUpdate:
         self.critic = critic
         self.config = config
         self.numpy = config.update_backend == 'numpy'
+        self.optimizer: Any  # FlatAdam (numpy) or torch.optim.Adam (torch): the same interface
         if self.numpy:
             self.kernel, self.optimizer = make_fast_update(module, critic, config)
         else:
@@ -467,7 +470,7 @@ def _mean(values: list) -> float:
 
 
 def train(config: TrainConfig, resume: bool = False,
-          env_factory: Optional[Callable[[str, int], object]] = None) -> TrainResult:
+          env_factory: Optional[Callable[[str, int], Any]] = None) -> TrainResult:
     """
     Train the module that ``config`` describes; return a :class:`TrainResult`.
 
