@@ -30,7 +30,7 @@ from pathlib import Path
 import platform
 import subprocess
 import sys
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Optional, Sequence
 
 from can_policy.cli import evaluate as can_evaluate
 from can_policy.model.modules import load_cascade
@@ -91,7 +91,7 @@ def shipped(name: str) -> bool:
     return (ROOT / MODELS / f'{name}.json').is_file()
 
 
-def machine() -> Dict[str, str]:
+def machine() -> dict[str, str]:
     """Return nproc, the CPU model and the date of this run."""
     model = platform.processor() or 'unknown'
     try:
@@ -114,9 +114,9 @@ def task_of(robot: str, kinds: Sequence[str]) -> str:
     return f'{robot}:reach' + ''.join(f'+{k}' for k in kinds)
 
 
-def instances_of(kinds: Sequence[str]) -> List[str]:
+def instances_of(kinds: Sequence[str]) -> list[str]:
     """Return the instance names of an attribute list, in task order."""
-    counts: Dict[str, int] = {}
+    counts: dict[str, int] = {}
     names = []
     for kind in kinds:
         names.append(f'{kind}_{counts.get(kind, 0)}')
@@ -130,7 +130,7 @@ def module_name(robot: str, kind: str, variant: str = '') -> str:
 
 
 def module_args(robot: str, kinds: Sequence[str], base_only: bool,
-                variant: str = '') -> List[str]:
+                variant: str = '') -> list[str]:
     """Return the ``--modules`` entries: the base, then one attribute module per instance."""
     args = [f'reach={MODELS}/{robot}_base']
     if not base_only:
@@ -139,7 +139,7 @@ def module_args(robot: str, kinds: Sequence[str], base_only: bool,
     return args
 
 
-def evaluate_cached(argv: List[str], out: Path, skip: bool) -> dict:
+def evaluate_cached(argv: list[str], out: Path, skip: bool) -> dict:
     """Run can_evaluate with ``argv`` (which writes ``out``) unless ``skip`` and out exists."""
     if not (skip and out.is_file()):
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -153,7 +153,7 @@ def evaluate_cached(argv: List[str], out: Path, skip: bool) -> dict:
 
 
 def run_eval(robot: str, kinds: Sequence[str], base_only: bool, episodes: int,
-             skip: bool, variant: str = '') -> Tuple[Optional[dict], str]:
+             skip: bool, variant: str = '') -> tuple[Optional[dict], str]:
     """Evaluate one cascade with can_evaluate; return (result dict or None, command)."""
     slug = robot + ''.join(f'_{k}' for k in kinds) + ('__base' if base_only else '__can')
     slug += f'_{variant}' if variant else ''
@@ -220,7 +220,7 @@ def run_eval_trial(run: Path, kind: str, episodes: int, skip: bool) -> Optional[
     return evaluate_cached(argv, out, skip)
 
 
-def run_eval_scratch(run: Path, episodes: int, skip: bool) -> Tuple[Optional[dict], str]:
+def run_eval_scratch(run: Path, episodes: int, skip: bool) -> tuple[Optional[dict], str]:
     """Evaluate a comparison run's final policy (CAN cascade or scratch) at level 1.0."""
     task = 'point_mass:reach+obstacle'
     if run.name.startswith('can_'):
@@ -236,7 +236,7 @@ def run_eval_scratch(run: Path, episodes: int, skip: bool) -> Tuple[Optional[dic
     return evaluate_cached(argv, out, skip), command
 
 
-def speed_limit_infeasible(episodes: int) -> Tuple[int, int]:
+def speed_limit_infeasible(episodes: int) -> tuple[int, int]:
     """
     Count point-mass episodes that cannot end at the target without exceeding L(t).
 
@@ -274,7 +274,7 @@ def fmt(value: Optional[float], digits: int = 2) -> str:
 
 # --- training logs --------------------------------------------------------------------------
 
-def read_progress(path: Path) -> Optional[Dict[str, np.ndarray]]:
+def read_progress(path: Path) -> Optional[dict[str, np.ndarray]]:
     """Read a progress.csv into float columns, or None when missing or empty."""
     if not path.is_file():
         return None
@@ -289,7 +289,7 @@ def read_progress(path: Path) -> Optional[Dict[str, np.ndarray]]:
     return columns
 
 
-def read_runs(folder: Path) -> Dict[str, Dict[str, np.ndarray]]:
+def read_runs(folder: Path) -> dict[str, dict[str, np.ndarray]]:
     """Read the progress.csv of every run directory under ``folder``, by run name."""
     runs = {}
     if folder.is_dir():
@@ -300,7 +300,7 @@ def read_runs(folder: Path) -> Dict[str, Dict[str, np.ndarray]]:
     return runs
 
 
-def steps_to_terminal(log: Dict[str, np.ndarray], terminal: float = 1.0) -> Optional[int]:
+def steps_to_terminal(log: dict[str, np.ndarray], terminal: float = 1.0) -> Optional[int]:
     """Return the env steps of the first iteration at the terminal random level."""
     hit = np.nonzero(log['random_level'] >= terminal - 1e-9)[0]
     return int(log['env_steps'][hit[0]]) if hit.size else None
@@ -323,14 +323,14 @@ def terminal_of(run: Path) -> float:
     return 1.0
 
 
-def plot_runs(runs: Dict[str, Dict[str, np.ndarray]], path: Path, title: str,
+def plot_runs(runs: dict[str, dict[str, np.ndarray]], path: Path, title: str,
               group_colors: bool = False, log_steps: bool = False) -> None:
     """Plot random level and episode reward against env steps for several runs."""
     import matplotlib
     matplotlib.use('Agg')
     from matplotlib import pyplot as plt
     fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
-    colors: Dict[str, str] = {}
+    colors: dict[str, str] = {}
     for name, log in runs.items():
         group = name.rsplit('_seed', 1)[0] if group_colors else name
         label = None
@@ -367,7 +367,7 @@ def train_command(name: str) -> str:
 
 # --- the document ---------------------------------------------------------------------------
 
-def rejection_rates(draws: int = 4000) -> Dict[str, float]:
+def rejection_rates(draws: int = 4000) -> dict[str, float]:
     """Return the share of level-1 draws each single-attribute task redraws as infeasible."""
     rates = {}
     for robot in ROBOTS:
@@ -449,7 +449,7 @@ def met(ok: Optional[bool]) -> str:
     return 'n/a' if ok is None else ('yes' if ok else '**no**')
 
 
-def summary(single, zero_shot, sparse) -> List[str]:
+def summary(single, zero_shot, sparse) -> list[str]:
     """Return the opening paragraph: what each module achieves and where it fails."""
     good, bad = [], []
     for (robot, kind), (can, base) in single.items():
@@ -517,8 +517,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     n = args.episodes
 
     # Evaluations first: the summary paragraph opens the document.
-    single: Dict[Tuple[str, str], Tuple[Optional[dict], Optional[dict]]] = {}
-    old: Dict[Tuple[str, str], Optional[dict]] = {}
+    single: dict[tuple[str, str], tuple[Optional[dict], Optional[dict]]] = {}
+    old: dict[tuple[str, str], Optional[dict]] = {}
     eval_commands = []
     for robot in ROBOTS:
         for kind in KINDS:
@@ -736,8 +736,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                   'level | '
                   'wall time (s) | final policy at level 1.0: success | contact steps / '
                   'episodes |', '|---|---|---|---|---|---|---|']
-        by_method: Dict[str, List[Optional[int]]] = {}
-        final_success: Dict[str, List[float]] = {}
+        by_method: dict[str, list[Optional[int]]] = {}
+        final_success: dict[str, list[float]] = {}
         cmp_commands = []
         for name, log in runs.items():
             reach = steps_to_terminal(log, terminal_of(COMPARISON_DIR / name))

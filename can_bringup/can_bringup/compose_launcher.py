@@ -62,7 +62,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, TextIO, Tuple
+from typing import Any, Callable, Iterable, Mapping, Optional, TextIO
 
 from can_ros.run import ExecutableNotFound, find_executable
 import yaml
@@ -165,7 +165,7 @@ def _interpolate_tree(node: Any, env: Mapping[str, str]) -> Any:
     return node
 
 
-def read_env_file(path: Path) -> Dict[str, str]:
+def read_env_file(path: Path) -> dict[str, str]:
     """Read a dotenv file: ``KEY=VALUE`` lines, ``#`` comments, optional quotes and export."""
     values = {}
     for number, raw in enumerate(path.read_text().splitlines(), 1):
@@ -188,13 +188,13 @@ def read_env_file(path: Path) -> Dict[str, str]:
 
 
 # -- loading and merging ----------------------------------------------------------------------
-def _as_dict(value: Any, sep: str = '=') -> Dict[str, Any]:
+def _as_dict(value: Any, sep: str = '=') -> dict[str, Any]:
     """Normalize a compose list-or-dict (``environment``, ``depends_on``) to a dict."""
     if value is None:
         return {}
     if isinstance(value, dict):
         return dict(value)
-    out: Dict[str, Any] = {}
+    out: dict[str, Any] = {}
     for item in value:
         key, found, rest = str(item).partition(sep)
         out[key] = rest if found else None
@@ -208,7 +208,7 @@ def _volume_target(entry: Any) -> str:
     return parts[1] if len(parts) > 1 else parts[0]
 
 
-def _merge_service(base: Dict[str, Any], over: Dict[str, Any]) -> Dict[str, Any]:
+def _merge_service(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     merged = dict(base)
     for key, value in over.items():
         if key not in merged:
@@ -232,9 +232,9 @@ def _merge_service(base: Dict[str, Any], over: Dict[str, Any]) -> Dict[str, Any]
     return merged
 
 
-def merge_documents(documents: Iterable[Dict[str, Any]]) -> Dict[str, Any]:
+def merge_documents(documents: Iterable[dict[str, Any]]) -> dict[str, Any]:
     """Merge compose documents as ``docker compose -f a -f b`` does (the subset used here)."""
-    merged: Dict[str, Any] = {}
+    merged: dict[str, Any] = {}
     for doc in documents:
         for key, value in doc.items():
             if key == 'services':
@@ -255,15 +255,15 @@ class Project:
 
     directory: Path
     """The project directory: relative paths of the files resolve against it."""
-    files: Tuple[Path, ...]
+    files: tuple[Path, ...]
     """The compose files, in merge order."""
-    model: Dict[str, Any]
+    model: dict[str, Any]
     """The merged model after interpolation (what ``docker compose config`` prints)."""
-    variables: Dict[str, str]
+    variables: dict[str, str]
     """The interpolation variables: the environment over the env file."""
 
     @property
-    def services(self) -> Dict[str, Dict[str, Any]]:
+    def services(self) -> dict[str, dict[str, Any]]:
         """Return the services by name, in file order."""
         return self.model.get('services') or {}
 
@@ -274,7 +274,7 @@ class Project:
         return str(settings.get('container_root', DEFAULT_CONTAINER_ROOT)).rstrip('/') or '/'
 
 
-def load_documents(files: Iterable[Path]) -> List[Dict[str, Any]]:
+def load_documents(files: Iterable[Path]) -> list[dict[str, Any]]:
     """Read each compose file as YAML (anchors and ``<<`` merge keys resolved)."""
     documents = []
     for path in files:
@@ -299,7 +299,7 @@ def load_project(files: Iterable[os.PathLike] = (),
         if not path.is_file():
             raise ComposeError(f'no compose file {path}')
     directory = Path(project_directory).resolve() if project_directory else paths[0].parent
-    variables: Dict[str, str] = {}
+    variables: dict[str, str] = {}
     if env_file is not None:
         env_path = Path(env_file).resolve()
         if not env_path.is_file():
@@ -321,17 +321,17 @@ class ServicePlan:
 
     name: str
     """Service name."""
-    argv: Tuple[str, ...]
+    argv: tuple[str, ...]
     """The command with ``ros2 run PKG EXE`` resolved to the executable's path."""
-    command: Tuple[str, ...]
+    command: tuple[str, ...]
     """The command as the compose file gives it (after interpolation)."""
     cwd: Path
     """Working directory: ``working_dir`` mapped onto this machine."""
-    env: Dict[str, str]
+    env: dict[str, str]
     """The full environment of the child."""
-    depends_on: Dict[str, str]
+    depends_on: dict[str, str]
     """Services this one waits for, and the condition of each."""
-    mounts: Tuple[Tuple[str, Path], ...]
+    mounts: tuple[tuple[str, Path], ...]
     """Bind mounts as (container path, local path), longest container path first."""
     stop_signal: int
     """Signal that asks the service to stop."""
@@ -348,7 +348,7 @@ class ServicePlan:
         return _map_path(container_path, self.mounts)
 
 
-def _map_path(container_path: str, mounts: Iterable[Tuple[str, Path]]) -> Path:
+def _map_path(container_path: str, mounts: Iterable[tuple[str, Path]]) -> Path:
     path = '/' + container_path.strip('/')
     for target, source in mounts:
         if path == target or path.startswith(target.rstrip('/') + '/'):
@@ -358,7 +358,7 @@ def _map_path(container_path: str, mounts: Iterable[Tuple[str, Path]]) -> Path:
                        'every bind mount')
 
 
-def _map_argument(arg: str, mounts: Iterable[Tuple[str, Path]]) -> str:
+def _map_argument(arg: str, mounts: Iterable[tuple[str, Path]]) -> str:
     """Map an argument that is a path in the container root or a mount; keep any other."""
     for target, _ in mounts:
         if arg == target or arg.startswith(target.rstrip('/') + '/'):
@@ -386,7 +386,7 @@ def _signal_number(name: Any) -> int:
         raise ComposeError(f'unknown stop_signal {name!r}') from None
 
 
-def _split_command(value: Any, what: str, name: str) -> List[str]:
+def _split_command(value: Any, what: str, name: str) -> list[str]:
     if value is None:
         return []
     if isinstance(value, str):
@@ -396,8 +396,8 @@ def _split_command(value: Any, what: str, name: str) -> List[str]:
     raise ComposeError(f'service {name}: {what} must be a string or a list')
 
 
-def resolve_argv(command: List[str], env: Mapping[str, str],
-                 find: Callable[[str, str], str] = find_executable) -> List[str]:
+def resolve_argv(command: list[str], env: Mapping[str, str],
+                 find: Callable[[str, str], str] = find_executable) -> list[str]:
     """Resolve ``ros2 run PKG EXE ARGS`` to the executable ros2run runs, else look on PATH."""
     if command[:2] == ['ros2', 'run']:
         if len(command) < 4:
@@ -480,7 +480,7 @@ def plan_service(project: Project, name: str, environ: Optional[Mapping[str, str
         stop_grace_s=default_grace_s if grace is None else _parse_duration(grace))
 
 
-def active_profiles(project: Project, profiles: Iterable[str] = ()) -> Tuple[str, ...]:
+def active_profiles(project: Project, profiles: Iterable[str] = ()) -> tuple[str, ...]:
     """Return the given profiles, else those of COMPOSE_PROFILES (environment or env file)."""
     chosen = [p for p in profiles if p]
     if not chosen:
@@ -489,7 +489,7 @@ def active_profiles(project: Project, profiles: Iterable[str] = ()) -> Tuple[str
 
 
 def select_services(project: Project, profiles: Iterable[str] = (),
-                    names: Iterable[str] = ()) -> List[str]:
+                    names: Iterable[str] = ()) -> list[str]:
     """Return the services to run in start order (dependencies first); raise ComposeError."""
     services = project.services
     profiles = set(profiles)
@@ -502,7 +502,7 @@ def select_services(project: Project, profiles: Iterable[str] = (),
         own = services[name].get('profiles') or []
         return not own or bool(profiles & set(own))
 
-    def deps(name: str) -> List[str]:
+    def deps(name: str) -> list[str]:
         return list(_as_dict(services[name].get('depends_on'), sep='\0'))
 
     if names:
@@ -526,7 +526,7 @@ def select_services(project: Project, profiles: Iterable[str] = (),
                                        f'(profiles {services[dep].get("profiles")})')
     # Kahn's algorithm in layers: first every service without dependencies (in file order),
     # then those whose dependencies all came before, and so on.
-    order: List[str] = []
+    order: list[str] = []
     left = [name for name in services if name in wanted]
     while left:
         layer = [name for name in left if all(dep in order for dep in deps(name))]
@@ -575,7 +575,7 @@ def _status(returncode: int) -> int:
 class Launcher:
     """Start the planned services in order, print their output, stop them all together."""
 
-    def __init__(self, plans: List[ServicePlan], abort_on_exit: bool = False,
+    def __init__(self, plans: list[ServicePlan], abort_on_exit: bool = False,
                  exit_code_from: str = '', out: TextIO = sys.stdout) -> None:
         if not plans:
             raise ComposeError('no service to run (every service is in an inactive profile)')
@@ -587,14 +587,14 @@ class Launcher:
             raise ComposeError(f'--exit-code-from {exit_code_from}: not a selected service')
         self.out = out
         self.width = max(len(p.label) for p in plans)
-        self.procs: Dict[str, subprocess.Popen] = {}
-        self.pumps: Dict[str, threading.Thread] = {}
-        self.codes: Dict[str, int] = {}
-        self.failure: Optional[Tuple[str, int]] = None
-        self.signals: List[int] = []
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.pumps: dict[str, threading.Thread] = {}
+        self.codes: dict[str, int] = {}
+        self.failure: Optional[tuple[str, int]] = None
+        self.signals: list[int] = []
         self.stopping = False
-        self.stop_sent: Dict[str, float] = {}
-        self.term_sent: Dict[str, float] = {}
+        self.stop_sent: dict[str, float] = {}
+        self.term_sent: dict[str, float] = {}
         self.wake = threading.Event()
         self.lock = threading.Lock()
 
@@ -767,7 +767,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def make_plans(args: argparse.Namespace,
-               environ: Optional[Mapping[str, str]] = None) -> List[ServicePlan]:
+               environ: Optional[Mapping[str, str]] = None) -> list[ServicePlan]:
     """Load the project of the parsed arguments and plan its selected services."""
     environ = dict(os.environ if environ is None else environ)
     project = load_project(args.files, args.project_directory, args.env_file, environ)
@@ -775,7 +775,7 @@ def make_plans(args: argparse.Namespace,
     return [plan_service(project, name, environ, args.timeout) for name in names]
 
 
-def _dry_run(plans: List[ServicePlan], environ: Mapping[str, str]) -> str:
+def _dry_run(plans: list[ServicePlan], environ: Mapping[str, str]) -> str:
     return json.dumps([{
         'service': p.name, 'argv': list(p.argv), 'cwd': str(p.cwd),
         'depends_on': p.depends_on,
@@ -783,7 +783,7 @@ def _dry_run(plans: List[ServicePlan], environ: Mapping[str, str]) -> str:
     } for p in plans], indent=2)
 
 
-def main(argv: Optional[List[str]] = None) -> int:
+def main(argv: Optional[list[str]] = None) -> int:
     """Entry point of ``compose_up``."""
     args = build_parser().parse_args(argv)
     try:

@@ -24,7 +24,7 @@ from pathlib import Path
 import shutil
 import sys
 import time
-from typing import Dict, List, Optional, Sequence
+from typing import Optional, Sequence
 
 from can_bringup.graph import cascade
 from can_bringup.supervise import start_node, stop_node
@@ -73,9 +73,9 @@ def run_phase(name: str, task: str, out: Path, episodes: int, seed: int, level: 
     return bag
 
 
-def read_episodes(bag: Path) -> Dict[int, dict]:
+def read_episodes(bag: Path) -> dict[int, dict]:
     """Per episode: steps, success, obstacle contact steps, recorded actions and positions."""
-    episodes: Dict[int, dict] = {}
+    episodes: dict[int, dict] = {}
     for _, type_name, _, msg in decoded_messages([bag]):
         if type_name == 'can_msgs/msg/StepReward':
             ep = episodes.setdefault(msg.episode, {'rewards': [], 'states': {}})
@@ -136,7 +136,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 2
     start = time.monotonic()
     args.out.mkdir(parents=True, exist_ok=True)
-    summary: List[dict] = []
+    summary: list[dict] = []
     ok = True
     for name, task in PHASES:
         t0 = time.monotonic()

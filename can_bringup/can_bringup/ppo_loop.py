@@ -24,7 +24,7 @@ import os
 from pathlib import Path
 import sys
 import time
-from typing import List, Optional, Sequence
+from typing import Optional, Sequence
 
 from can_bringup.graph import cascade, module_node_name, NodeSpec
 from can_bringup.supervise import start_node, stop_node
@@ -51,7 +51,7 @@ class Supervisor(Node):
     def __init__(self, namespace: str) -> None:
         super().__init__('ppo_loop', namespace=namespace)
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        self.rewards: List[StepReward] = []
+        self.rewards: list[StepReward] = []
         self.create_subscription(StepReward, 'reward', self.rewards.append, qos)
         self.params = self.create_client(SetParameters, 'sim_node/set_parameters')
         self.reset = self.create_client(Reset, 'reset')
@@ -93,7 +93,7 @@ class Supervisor(Node):
 def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int,
              random_level: float, upstream: Sequence[str] = (), instance: str = '',
              seed: int = 0, config: Optional[TrainConfig] = None,
-             namespace: str = '/ppo_loop', log=print) -> List[dict]:
+             namespace: str = '/ppo_loop', log=print) -> list[dict]:
     """Run the loop; return one summary dict per iteration (also passed to ``log``)."""
     spec = TaskSpec.parse(task)
     pairs = parse_upstream(upstream, spec.instances)
@@ -126,7 +126,7 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
     procs: dict = {}
     rclpy.init()
     node = Supervisor(namespace)
-    results: List[dict] = []
+    results: list[dict] = []
     try:
         for spec_node in graph.modules:
             if spec_node.parameter('instance') != instance:

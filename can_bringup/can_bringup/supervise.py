@@ -9,12 +9,12 @@ must never block on a full pipe), and stop them with SIGINT, as Ctrl-C would.
 from pathlib import Path
 import signal
 import subprocess
-from typing import List, Optional
+from typing import Optional
 
 from can_ros.run import find_executable
 
 
-def start_node(package: str, executable: str, ros_args: List[str],
+def start_node(package: str, executable: str, ros_args: list[str],
                log: Path) -> subprocess.Popen:
     """Start ``ros2 run package executable --ros-args ros_args...`` with output in ``log``."""
     stream = open(log, 'w')

@@ -17,7 +17,7 @@ import dataclasses
 import importlib
 import os
 import sys
-from typing import NamedTuple, Tuple
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -36,8 +36,8 @@ class FakeSpec:
     """Parsed task, as can_sim.TaskSpec."""
 
     robot: str
-    kinds: Tuple[str, ...]
-    instances: Tuple[str, ...]
+    kinds: tuple[str, ...]
+    instances: tuple[str, ...]
 
     def __str__(self):
         """Task string."""

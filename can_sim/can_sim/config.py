@@ -19,9 +19,9 @@ Units: metres, seconds, radians, newtons (N*m on hinges).
 """
 
 import dataclasses
-from typing import Tuple
 
-Pair = Tuple[float, float]
+
+Pair = tuple[float, float]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,7 +137,7 @@ class SpeedLimitConfig:
 class ForceConfig:
     """Constant generalized force on one joint (indexed as the action vector); no reward."""
 
-    force_max: Tuple[float, ...] = (0.5, 0.5)
+    force_max: tuple[float, ...] = (0.5, 0.5)
     """Largest |force| per action index, N or N*m."""
     nominal_index: int = 0
     """Joint (action index) at random level 0."""
@@ -164,13 +164,13 @@ class EnvConfig:
     """Radius of the target zone, m (reach succeeds when the end effector is inside)."""
     min_start_distance: float = 0.15
     """Initial end effector and target are at least this far apart, m (resampled otherwise)."""
-    qpos_nominal: Tuple[float, ...] = (-0.1, 0.0)
+    qpos_nominal: tuple[float, ...] = (-0.1, 0.0)
     """Initial joint positions at level 0."""
-    qpos_low: Tuple[float, ...] = (-0.9, -0.9)
+    qpos_low: tuple[float, ...] = (-0.9, -0.9)
     """Lower bound of the initial joint positions at level 1."""
-    qpos_high: Tuple[float, ...] = (0.9, 0.9)
+    qpos_high: tuple[float, ...] = (0.9, 0.9)
     """Upper bound of the initial joint positions at level 1."""
-    qvel_max: Tuple[float, ...] = (0.5, 0.5)
+    qvel_max: tuple[float, ...] = (0.5, 0.5)
     """Initial joint velocities are drawn from [-qvel_max, qvel_max] (nominal 0)."""
     target_nominal: Pair = (0.1, 0.0)
     """Target centre at level 0, m."""

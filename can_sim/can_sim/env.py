@@ -15,7 +15,7 @@ both). There is no auto-reset: read ``observe()`` for the final state, then ``re
 Stepping an ended env continues its episode.
 """
 
-from typing import Dict, NamedTuple, Optional, Union
+from typing import NamedTuple, Optional, Union
 
 from can_sim import attributes as attrs
 from can_sim.config import default_config, EnvConfig
@@ -108,7 +108,7 @@ class BatchedEnv:
 
         self.attributes = []
         counts = {k: spec.kinds.count(k) for k in spec.kinds}
-        seen: Dict[str, int] = {}
+        seen: dict[str, int] = {}
         for kind, instance in zip(spec.kinds, spec.instances[1:]):
             k = seen.get(kind, 0)
             seen[kind] = k + 1
@@ -209,7 +209,7 @@ class BatchedEnv:
         attr_rec = None if kind == BASE else self.attribute_record(instance)
         return observation_from_records(kind, self.robot_record(), attr_rec)
 
-    def observe_all(self) -> Dict[str, np.ndarray]:
+    def observe_all(self) -> dict[str, np.ndarray]:
         """{instance: S_i} for every instance of the task."""
         robot_rec = self.robot_record()
         return {i: observation_from_records(self.spec.kind_of(i), robot_rec,

@@ -26,7 +26,7 @@ value of each env does not depend on the batch size: a ROS node that rebuilds re
 messages (``Record.from_single``) gets S_i bit for bit.
 """
 
-from typing import Optional, Tuple
+from typing import Optional
 
 from can_sim import geometry
 from can_sim.records import (AttributeRecord, DoorRecord, ForceDisturbanceRecord, ObstacleRecord,
@@ -45,7 +45,7 @@ _KIND_FIELDS = {
 }
 
 
-def robot_fields(robot: str) -> Tuple[str, ...]:
+def robot_fields(robot: str) -> tuple[str, ...]:
     """Column names of the robot part of every S_i."""
     geom = robot_geometry(robot)
     names = geom.joint_names + tuple(f'{j}_vel' for j in geom.joint_names)
@@ -54,7 +54,7 @@ def robot_fields(robot: str) -> Tuple[str, ...]:
     return names
 
 
-def state_fields(kind: str, robot: str) -> Tuple[str, ...]:
+def state_fields(kind: str, robot: str) -> tuple[str, ...]:
     """Column names of S_i for an attribute of ``kind`` ('reach' for S_0) on ``robot``."""
     if kind == 'force':
         extra = tuple(f'force_joint_{j}' for j in robot_geometry(robot).action_joints)

@@ -13,13 +13,16 @@ with ``Record.from_single(**fields)``; float64 values survive both ways bit for 
 """
 
 import dataclasses
-from typing import Any, Dict, Tuple, TypeVar, Union
+from typing import Any, Tuple, TypeVar, Union
 
 import numpy as np
 
 _SHARED = {'shared': True}
 
 R = TypeVar('R', bound='_Record')
+
+# A per-env string field is annotated tuple[str, ...]; the older typing spelling still counts.
+_STRING_TUPLES = ('tuple[str, ...]', tuple[str, ...], 'Tuple[str, ...]', Tuple[str, ...])
 
 
 # Shared fields are declared with dataclasses.field(metadata=_SHARED) inline (no helper), so
@@ -29,7 +32,7 @@ R = TypeVar('R', bound='_Record')
 class _Record:
     """Conversions between a batched record and the fields of one env's message."""
 
-    def to_single(self, i: int = 0) -> Dict[str, Any]:
+    def to_single(self, i: int = 0) -> dict[str, Any]:
         """Fields of env ``i`` as plain Python values (lists for vectors), ready for a message."""
         out = {}
         for f in dataclasses.fields(self):  # type: ignore[arg-type]  # every subclass is one
@@ -46,12 +49,12 @@ class _Record:
     @classmethod
     def from_single(cls: type[R], **fields: Any) -> R:
         """Build an N = 1 record from one message's fields (extra keys, e.g. stamp_ns, ignored)."""
-        kwargs: Dict[str, Any] = {}
+        kwargs: dict[str, Any] = {}
         for f in dataclasses.fields(cls):  # type: ignore[arg-type]
             value = fields[f.name]
             if f.metadata.get('shared'):
                 kwargs[f.name] = tuple(value) if isinstance(value, (list, tuple)) else str(value)
-            elif f.type in ('Tuple[str, ...]', Tuple[str, ...]):
+            elif f.type in _STRING_TUPLES:
                 kwargs[f.name] = (str(value),)
             else:
                 dtype = _DTYPES.get(f.name, np.float64)
@@ -76,7 +79,7 @@ class RobotRecord(_Record):
 
     robot: str = dataclasses.field(metadata=_SHARED)
     """'point_mass' or 'articulated'."""
-    joint_names: Tuple[str, ...] = dataclasses.field(metadata=_SHARED)
+    joint_names: tuple[str, ...] = dataclasses.field(metadata=_SHARED)
     """('root_x', 'root_y') or ('joint_1', ..., 'joint_4')."""
     episode: np.ndarray
     """(N,) int64: episode index of each env, from 0."""
@@ -158,7 +161,7 @@ class ForceDisturbanceRecord(_Record):
     instance: str = dataclasses.field(metadata=_SHARED)
     episode: np.ndarray
     step: np.ndarray
-    joint: Tuple[str, ...]
+    joint: tuple[str, ...]
     """Name of the joint the force acts on, per env."""
     joint_index: np.ndarray
     """(N,) int64: index of that joint in the action vector."""

@@ -14,7 +14,7 @@ Command line (scripted reach controller)::
 
 import argparse
 import os
-from typing import Callable, List, Optional
+from typing import Callable, Optional
 
 from can_sim.controllers import reach_controller
 from can_sim.env import BatchedEnv, make_env
@@ -129,7 +129,7 @@ def run_episode(env: BatchedEnv, policy: Optional[Callable] = None, seed: Option
     policy = policy or (lambda e: reach_controller(e.spec.robot)(e.robot_record()))
     env.reset(seed=seed, random_level=random_level)
     i = env_index
-    frames: List[np.ndarray] = []
+    frames: list[np.ndarray] = []
     ee, obstacles, rewards = [env.robot_record().end_effector[i]], [], []
 
     def snapshot():
@@ -151,7 +151,7 @@ def run_episode(env: BatchedEnv, policy: Optional[Callable] = None, seed: Option
     return trajectory, frames
 
 
-def save_video(frames: List[np.ndarray], path: str, fps: int = 50) -> str:
+def save_video(frames: list[np.ndarray], path: str, fps: int = 50) -> str:
     """Write frames to ``path`` (.mp4 through imageio-ffmpeg, or .gif)."""
     import imageio.v2 as imageio
     if path.endswith('.gif'):

@@ -36,7 +36,7 @@ below the floor (z = -1), out of the robot's plane.
 import dataclasses
 import functools
 import os
-from typing import Tuple
+
 
 from can_sim.config import EnvConfig
 from can_sim.geometry import DOOR_HALF_LENGTH
@@ -57,25 +57,25 @@ class RobotGeometry:
 
     name: str
     """'point_mass' or 'articulated'."""
-    joint_names: Tuple[str, ...]
+    joint_names: tuple[str, ...]
     """RobotState.joint_names."""
     has_base: bool
     """True for the articulated robot (a base slide after the joints in the state)."""
-    state_joints: Tuple[str, ...]
+    state_joints: tuple[str, ...]
     """Joints in robot-state order: joint_names, then 'base_slide' when has_base."""
-    action_names: Tuple[str, ...]
+    action_names: tuple[str, ...]
     """Actuator names in action order."""
-    action_joints: Tuple[str, ...]
+    action_joints: tuple[str, ...]
     """Joint each actuator drives, in action order."""
-    action_low: Tuple[float, ...]
+    action_low: tuple[float, ...]
     """Lower actuator limits (ctrlrange)."""
-    action_high: Tuple[float, ...]
+    action_high: tuple[float, ...]
     """Upper actuator limits (ctrlrange)."""
-    link_lengths: Tuple[float, ...]
+    link_lengths: tuple[float, ...]
     """Articulated: length of each link, m; point mass: ()."""
-    capsule_names: Tuple[str, ...]
+    capsule_names: tuple[str, ...]
     """Robot geoms used for contacts, as capsules: ('pointmass',) or base and links."""
-    capsule_radii: Tuple[float, ...]
+    capsule_radii: tuple[float, ...]
     """Radius of each capsule, m."""
     base_half_length: float
     """Articulated: half-length of the base capsule along x, m; point mass: 0."""
@@ -118,7 +118,7 @@ def robot_geometry(robot: str) -> RobotGeometry:
 
 
 def capsules(geom: RobotGeometry, joint_positions: np.ndarray,
-             base_position: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+             base_position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     Return the end points ``(a, b)``, each (N, S, 2), of the robot's capsules.
 

@@ -1,6 +1,6 @@
 """One environment behind plain-vector calls, for a ROS node that holds a single env."""
 
-from typing import Dict, NamedTuple, Optional
+from typing import NamedTuple, Optional
 
 from can_sim.config import EnvConfig
 from can_sim.env import make_env
@@ -12,7 +12,7 @@ class SingleStepResult(NamedTuple):
 
     reward: float
     """Total reward, == sum(terms.values())."""
-    terms: Dict[str, float]
+    terms: dict[str, float]
     """Reward term of each instance, in ``env.term_names`` order."""
     terminated: bool
     truncated: bool
@@ -36,7 +36,7 @@ class SingleEnv:
         self.action_dim = self.batched.action_dim
 
     def reset(self, seed: Optional[int] = None, random_level: float = 1.0
-              ) -> Dict[str, np.ndarray]:
+              ) -> dict[str, np.ndarray]:
         """Start a new episode; return {instance: S_i (d_i,)}."""
         self.batched.reset(seed=seed, random_level=random_level)
         return self.observe_all()
@@ -57,7 +57,7 @@ class SingleEnv:
         """S_i (d_i,) of ``instance``."""
         return self.batched.observe(instance)[0]
 
-    def observe_all(self) -> Dict[str, np.ndarray]:
+    def observe_all(self) -> dict[str, np.ndarray]:
         """{instance: S_i (d_i,)}."""
         return {k: v[0] for k, v in self.batched.observe_all().items()}
 

@@ -1,7 +1,7 @@
 """Task strings ``ROBOT:reach[+KIND]*`` and their parsed form (docs/core_api.md, "Tasks")."""
 
 import dataclasses
-from typing import Tuple
+
 
 ROBOTS = ('point_mass', 'articulated')
 """Robots the simulator knows."""
@@ -24,9 +24,9 @@ class TaskSpec:
 
     robot: str
     """'point_mass' or 'articulated'."""
-    kinds: Tuple[str, ...]
+    kinds: tuple[str, ...]
     """Add-on attribute kinds in task order (without 'reach')."""
-    instances: Tuple[str, ...] = ()
+    instances: tuple[str, ...] = ()
     """('reach', '<kind>_<k>', ...): filled from ``kinds`` when left empty."""
 
     def __post_init__(self) -> None:
@@ -62,7 +62,7 @@ class TaskSpec:
         return f'{self.robot}:' + '+'.join((BASE,) + tuple(self.kinds))
 
 
-def instance_names(kinds: Tuple[str, ...]) -> Tuple[str, ...]:
+def instance_names(kinds: tuple[str, ...]) -> tuple[str, ...]:
     """('reach', 'obstacle_0', 'obstacle_1', 'door_0', ...) for ``kinds`` in task order."""
     counts: dict[str, int] = {}
     names = [BASE]

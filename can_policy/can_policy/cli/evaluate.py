@@ -18,7 +18,7 @@ A policy trained from scratch (``can_train --scratch``) is evaluated alone:
 import argparse
 import json
 import sys
-from typing import Any, Callable, Dict, List, NamedTuple, Optional
+from typing import Any, Callable, NamedTuple, Optional
 
 from can_policy.model.checkpoint import CheckpointError
 from can_policy.model.spec import MONOLITHIC_KIND
@@ -40,19 +40,19 @@ class EvalResult(NamedTuple):
     """Mean over episodes of the summed total reward."""
     mean_length: float
     """Mean episode length in control steps."""
-    term_returns: Dict[str, float]
+    term_returns: dict[str, float]
     """Mean over episodes of each term's summed reward."""
-    violation_steps: Dict[str, int]
+    violation_steps: dict[str, int]
     """Per term: steps (over all episodes) at which the term was negative."""
-    violation_episodes: Dict[str, int]
+    violation_episodes: dict[str, int]
     """Per term: episodes with at least one such step."""
-    inactive_change: Dict[str, float]
+    inactive_change: dict[str, float]
     """Per attribute stage (instance) whose attribute can be inactive: the median over the
     steps where it is (can_policy.model.gate.INACTIVE) of the applied change
     ||a_i - clip(a_{i-1})|| / ||action_high - action_low|| (the sparsity of issue 12)."""
-    active_change: Dict[str, float]
+    active_change: dict[str, float]
     """The same median over the steps where the attribute is active."""
-    inactive_steps: Dict[str, int]
+    inactive_steps: dict[str, int]
     """Per such stage: how many steps the medians above are taken over (inactive)."""
 
 
@@ -68,8 +68,8 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
     lengths: list[int] = []
     successes: list[bool] = []
     cleans: list[bool] = []
-    changes: Dict[str, List[np.ndarray]] = {}
-    active_changes: Dict[str, List[np.ndarray]] = {}
+    changes: dict[str, list[np.ndarray]] = {}
+    active_changes: dict[str, list[np.ndarray]] = {}
     term_sums: Any = None
     viol_steps: Any = None
     viol_eps: Any = None
@@ -164,7 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Optional[List[str]] = None) -> int:
+def main(argv: Optional[list[str]] = None) -> int:
     """Evaluate and print the result; return the exit code."""
     args = build_parser().parse_args(argv)
     import can_sim

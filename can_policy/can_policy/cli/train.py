@@ -14,7 +14,7 @@ import argparse
 import dataclasses
 import sys
 import typing
-from typing import Any, List, Optional
+from typing import Any, Optional
 
 from can_policy.model.checkpoint import CheckpointError
 from can_policy.rl.config import TrainConfig
@@ -78,7 +78,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     return TrainConfig(**values)
 
 
-def main(argv: Optional[List[str]] = None) -> int:
+def main(argv: Optional[list[str]] = None) -> int:
     """Parse arguments, train, print a summary; return the exit code."""
     args = build_parser().parse_args(argv)
     try:

@@ -21,7 +21,7 @@ This module imports numpy and safetensors only (no torch), so ROS nodes can use 
 import json
 import os
 from pathlib import Path
-from typing import Any, Dict, Mapping, NamedTuple, Optional, Tuple, Union
+from typing import Any, Mapping, NamedTuple, Optional, Union
 
 from can_policy import __version__
 from can_policy.model.spec import instance_kind, ModuleSpec, MONOLITHIC_KIND
@@ -69,7 +69,7 @@ class Mismatch(NamedTuple):
 class CheckpointMismatch(CheckpointError, ValueError):
     """A valid checkpoint that does not fit the task slot it is put into."""
 
-    def __init__(self, message: str, mismatches: Tuple[Mismatch, ...]):
+    def __init__(self, message: str, mismatches: tuple[Mismatch, ...]):
         """Keep the message and the list of mismatching fields."""
         super().__init__(message)
         self.mismatches = mismatches
@@ -82,7 +82,7 @@ class TaskSlot(NamedTuple):
     """Robot of the task."""
     kind: str
     """Attribute kind of the instance ('reach' for the base)."""
-    state_fields: Tuple[str, ...]
+    state_fields: tuple[str, ...]
     """``env.state_fields(instance)``."""
     action_dim: int
     """``env.action_dim``."""
@@ -92,7 +92,7 @@ class TaskSlot(NamedTuple):
     """Task string, for messages."""
 
 
-def whole_state_fields(env) -> Tuple[str, ...]:
+def whole_state_fields(env) -> tuple[str, ...]:
     """Return every instance's S_i columns as ``INSTANCE/FIELD``, in task order."""
     return tuple(f'{inst}/{field}' for inst in env.instances
                  for field in env.state_fields(inst))
@@ -118,9 +118,9 @@ class Checkpoint(NamedTuple):
 
     path: Path
     """Stem of the checkpoint (without suffix)."""
-    metadata: Dict[str, Any]
+    metadata: dict[str, Any]
     """Parsed JSON metadata."""
-    tensors: Dict[str, np.ndarray]
+    tensors: dict[str, np.ndarray]
     """Every tensor of the safetensors file."""
 
 
@@ -213,7 +213,7 @@ def shape_fits(found, expected) -> bool:
     return found == expected or (expected == () and found == (1,))
 
 
-def find_mismatches(spec: ModuleSpec, slot: TaskSlot) -> Tuple[Mismatch, ...]:
+def find_mismatches(spec: ModuleSpec, slot: TaskSlot) -> tuple[Mismatch, ...]:
     """List the fields in which ``spec`` does not fit ``slot``."""
     found = []
     for name, mine, theirs in (
@@ -255,9 +255,9 @@ def check_fits(spec: ModuleSpec, slot: TaskSlot, path: Optional[PathLike] = None
 def module_metadata(spec: ModuleSpec, tensors: Mapping[str, np.ndarray],
                     config: Optional[Mapping[str, Any]] = None,
                     training: Optional[Mapping[str, Any]] = None,
-                    critic: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
+                    critic: Optional[Mapping[str, Any]] = None) -> dict[str, Any]:
     """Build the JSON metadata of a module checkpoint."""
-    data: Dict[str, Any] = {'format': FORMAT, 'version': __version__}
+    data: dict[str, Any] = {'format': FORMAT, 'version': __version__}
     data.update(spec.to_json())
     data['weight'] = float(tensors['weight']) if 'weight' in tensors else 1.0
     data['normalization'] = {

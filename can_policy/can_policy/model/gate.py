@@ -32,7 +32,7 @@ function of the sample, so the likelihood ratio is unchanged). A spec without a 
 module trained before 0.3) has g = 1.
 """
 
-from typing import Sequence, Tuple
+from typing import Sequence
 
 from can_policy.model.spec import GATE_COLUMNS, missing_gate_columns, ModuleSpec
 import numpy as np
@@ -186,7 +186,7 @@ def inactive_mask(kind: str, fields: Sequence[str], state: np.ndarray) -> np.nda
 
 
 def default_gate(kind: str, fields: Sequence[str],
-                 override: Sequence[float] = ()) -> Tuple[float, ...]:
+                 override: Sequence[float] = ()) -> tuple[float, ...]:
     """
     Return the gate a new module of ``kind`` reading ``fields`` is built with.
 

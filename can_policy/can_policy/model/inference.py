@@ -14,7 +14,7 @@ bit-identical, because BLAS may pick a different kernel for a different batch si
 """
 
 import math
-from typing import Any, Mapping, NamedTuple, Optional, Sequence, Tuple
+from typing import Any, Mapping, NamedTuple, Optional, Sequence
 
 from can_policy.model import checkpoint as ckpt
 from can_policy.model.gate import gate_values
@@ -49,7 +49,7 @@ class CascadeOutput(NamedTuple):
 
     action: np.ndarray
     """a_n of the last stage, (N, A)."""
-    stages: Tuple[StageOutput, ...]
+    stages: tuple[StageOutput, ...]
     """One record per stage, in cascade order."""
 
 
@@ -188,18 +188,18 @@ class NumpyModule:
 class NumpyCascade:
     """An ordered list of (module, instance) stages, evaluated in float64 numpy."""
 
-    def __init__(self, stages: Sequence[Tuple[NumpyModule, str]]):
+    def __init__(self, stages: Sequence[tuple[NumpyModule, str]]):
         """Take the stages in cascade order; the first must be a base module."""
         self.stages = tuple(stages)
         _check_stages([(m.spec, inst) for m, inst in self.stages])
 
     @property
-    def instances(self) -> Tuple[str, ...]:
+    def instances(self) -> tuple[str, ...]:
         """Instances served, in cascade order."""
         return tuple(instance for _, instance in self.stages)
 
     @property
-    def observed_instances(self) -> Tuple[str, ...]:
+    def observed_instances(self) -> tuple[str, ...]:
         """Instances whose S_i :meth:`act` reads (a monolithic policy's sources)."""
         return observed_instances([m.spec for m, _ in self.stages], self.instances)
 
@@ -224,7 +224,7 @@ def stage_state(spec: ModuleSpec, instance: str, obs_by_instance: Mapping[str, n
     return obs_by_instance[instance]
 
 
-def observed_instances(specs, instances) -> Tuple[str, ...]:
+def observed_instances(specs, instances) -> tuple[str, ...]:
     """Return the instances a cascade of ``specs`` serving ``instances`` observes."""
     seen = []
     for spec, instance in zip(specs, instances):

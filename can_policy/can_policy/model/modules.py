@@ -21,7 +21,7 @@ Design choices (documented in the module contract, ``can_policy.model.spec``):
 
 import math
 from pathlib import Path
-from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
+from typing import Any, Mapping, Optional, Sequence
 
 from can_policy.model import checkpoint as ckpt
 from can_policy.model.gate import gate_values
@@ -170,7 +170,7 @@ class GaussianModule(nn.Module):
         return self.spec.action_scale * self.net(x_norm)
 
     def log_prob_from_normalized(self, x_norm: torch.Tensor, y: torch.Tensor
-                                 ) -> Tuple[torch.Tensor, torch.Tensor]:
+                                 ) -> tuple[torch.Tensor, torch.Tensor]:
         """Return (mean, log pi(y | x)) for a batch; log-prob summed over action dims."""
         mean = self.mean_from_normalized(x_norm)
         return mean, gaussian_log_prob(y, mean, self.log_std, self.spec.action_scale)
@@ -211,7 +211,7 @@ class GaussianModule(nn.Module):
             return upstream_action + w * gate * out, out, w, log_prob
         return out, torch.zeros(out.shape[:-1] + (0,), dtype=torch.float64), 1.0, log_prob
 
-    def tensors(self) -> Dict[str, np.ndarray]:
+    def tensors(self) -> dict[str, np.ndarray]:
         """Return the state dict as numpy arrays (float32 weights, float64 statistics)."""
         return {name: value.detach().cpu().numpy().copy()
                 for name, value in self.state_dict().items()}
@@ -305,7 +305,7 @@ class ValueNetwork(nn.Module):
         """Return V for an already-normalized batch (B, d) as (B,)."""
         return self.net(x_norm).squeeze(-1)
 
-    def description(self) -> Dict[str, Any]:
+    def description(self) -> dict[str, Any]:
         """Return the critic's JSON description for checkpoints."""
         return {'fields': list(self.fields), 'hidden_sizes': list(self.hidden_sizes),
                 'obs_clip': self.normalizer.clip}
@@ -314,7 +314,7 @@ class ValueNetwork(nn.Module):
 class Cascade(nn.Module):
     """An ordered list of (module, instance) stages; a module may serve several instances."""
 
-    def __init__(self, stages: Sequence[Tuple[GaussianModule, str]]):
+    def __init__(self, stages: Sequence[tuple[GaussianModule, str]]):
         """Take the stages in cascade order (base module first)."""
         super().__init__()
         stages = [(module, str(instance)) for module, instance in stages]
@@ -328,17 +328,17 @@ class Cascade(nn.Module):
         self._stages = tuple(stages)
 
     @property
-    def stages(self) -> Tuple[Tuple[GaussianModule, str], ...]:
+    def stages(self) -> tuple[tuple[GaussianModule, str], ...]:
         """Return the (module, instance) pairs in cascade order."""
         return self._stages
 
     @property
-    def instances(self) -> Tuple[str, ...]:
+    def instances(self) -> tuple[str, ...]:
         """Instances served, in cascade order."""
         return tuple(instance for _, instance in self._stages)
 
     @property
-    def observed_instances(self) -> Tuple[str, ...]:
+    def observed_instances(self) -> tuple[str, ...]:
         """Instances whose S_i :meth:`act` reads (a monolithic policy's sources)."""
         return observed_instances([m.spec for m, _ in self._stages], self.instances)
 
@@ -452,7 +452,7 @@ def load_critic(path) -> Optional[ValueNetwork]:
     return critic
 
 
-def load_cascade(pairs: Sequence[Tuple[str, str]], env=None) -> Cascade:
+def load_cascade(pairs: Sequence[tuple[str, str]], env=None) -> Cascade:
     """
     Build a cascade from (instance, checkpoint path or shipped name) pairs, in cascade order.
 

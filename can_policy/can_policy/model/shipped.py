@@ -8,7 +8,7 @@ installed copy is looked up through the ament index when it is available.
 """
 
 from pathlib import Path
-from typing import List
+
 
 from can_policy.model.checkpoint import checkpoint_stem, CheckpointNotFound, METADATA_SUFFIX
 
@@ -16,7 +16,7 @@ SOURCE_MODELS = Path(__file__).resolve().parents[1] / 'models'
 """can_policy/models of the source tree (also what a symlink install points at)."""
 
 
-def model_dirs() -> List[Path]:
+def model_dirs() -> list[Path]:
     """Folders that hold shipped modules, installed share first."""
     dirs = []
     try:
@@ -28,7 +28,7 @@ def model_dirs() -> List[Path]:
     return [d for d in dirs if d.is_dir()]
 
 
-def shipped_names() -> List[str]:
+def shipped_names() -> list[str]:
     """Names of every shipped module."""
     names: set[str] = set()
     for folder in model_dirs():

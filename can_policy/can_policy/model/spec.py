@@ -22,7 +22,7 @@ The network is three linear layers (two tanh hidden layers) on the normalized in
 
 import dataclasses
 import math
-from typing import Any, Dict, Mapping, Tuple
+from typing import Any, Mapping
 
 ROLE_BASE = 'base'
 ROLE_ATTRIBUTE = 'attribute'
@@ -50,7 +50,7 @@ LOOKAHEAD_COLUMNS = ('obstacle_dx', 'obstacle_dy', 'obstacle_vx', 'obstacle_vy',
 """What an obstacle gate with a horizon also reads (the point mass's S_i has them)."""
 
 
-def missing_gate_columns(kind: str, fields, lookahead: bool = False) -> Tuple[str, ...]:
+def missing_gate_columns(kind: str, fields, lookahead: bool = False) -> tuple[str, ...]:
     """Return the columns a gate of ``kind`` (lookahead: with a horizon) needs, not in fields."""
     need = GATE_COLUMNS.get(kind, ()) + (LOOKAHEAD_COLUMNS if lookahead else ())
     return tuple(c for c in need if c not in fields)
@@ -78,22 +78,22 @@ class ModuleSpec:
     """Robot the module was trained on: 'point_mass' or 'articulated'."""
     kind: str
     """Attribute kind it serves: 'reach' for the base, else e.g. 'obstacle'."""
-    state_fields: Tuple[str, ...]
+    state_fields: tuple[str, ...]
     """Names of the columns of S_i it reads, in order (``env.state_fields(instance)``)."""
     action_dim: int
     """Size of the robot's action vector."""
-    hidden_sizes: Tuple[int, ...] = (64, 64)
+    hidden_sizes: tuple[int, ...] = (64, 64)
     """Hidden widths of the MLP."""
     action_scale: float = 1.0
     """Output scale of the Gaussian's mean and std."""
     obs_clip: float = 10.0
     """Clip of the normalized input."""
-    action_low: Tuple[float, ...] = ()
+    action_low: tuple[float, ...] = ()
     """Lower actuator limits of the robot; with ``action_high``, an attribute module clips its
     upstream action to them (empty: no clip, as the modules trained before 0.2)."""
-    action_high: Tuple[float, ...] = ()
+    action_high: tuple[float, ...] = ()
     """Upper actuator limits of the robot (see ``action_low``)."""
-    gate: Tuple[float, ...] = ()
+    gate: tuple[float, ...] = ()
     """The compensation gate g_i(s_i) (:mod:`can_policy.model.gate`): (off, on); an obstacle gate
     may add a horizon (s) it looks ahead, a door gate has (off, on, wall_off, wall_on). The
     cascade adds w_i g_i a^c_i; empty: g_i = 1 (modules trained before 0.3, force modules)."""
@@ -144,7 +144,7 @@ class ModuleSpec:
         return self.is_attribute and bool(self.action_low)
 
     @property
-    def source_instances(self) -> Tuple[str, ...]:
+    def source_instances(self) -> tuple[str, ...]:
         """Instances whose S_i the network reads (every one, in task order, if monolithic)."""
         if self.role != ROLE_MONOLITHIC:
             return ()
@@ -165,7 +165,7 @@ class ModuleSpec:
         """Size of the network input: |S_i|, plus the upstream action for attribute modules."""
         return len(self.state_fields) + (self.action_dim if self.is_attribute else 0)
 
-    def tensor_shapes(self) -> Dict[str, Tuple[int, ...]]:
+    def tensor_shapes(self) -> dict[str, tuple[int, ...]]:
         """Return the name and shape of every tensor of the module's state dict."""
         shapes: dict[str, tuple[int, ...]] = {}
         sizes = (self.input_dim,) + tuple(self.hidden_sizes) + (self.action_dim,)
@@ -181,7 +181,7 @@ class ModuleSpec:
             shapes['weight'] = ()
         return shapes
 
-    def to_json(self) -> Dict[str, Any]:
+    def to_json(self) -> dict[str, Any]:
         """Return the spec as JSON-ready values."""
         data = dataclasses.asdict(self)
         data['state_fields'] = list(self.state_fields)

@@ -21,7 +21,7 @@ Messages are decoded without rclpy, from the ``ros2msg`` schema the bag itself s
 
 import dataclasses
 import os
-from typing import Any, Dict, NamedTuple, Optional, Sequence, Tuple, Union
+from typing import Any, NamedTuple, Optional, Sequence, Union
 
 from can_bag import open_bag
 from can_sim.interfaces import KIND_OF_MESSAGE, observation_from_messages, ROBOT_STATE
@@ -30,7 +30,7 @@ from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 
-Key = Tuple[int, int]
+Key = tuple[int, int]
 """(episode, step)."""
 
 
@@ -61,9 +61,9 @@ class Transitions:
     """Instance the module serves ('reach' for the base)."""
     module: str
     """Name of the module that acted (Action.module)."""
-    obs: Dict[str, np.ndarray]
+    obs: dict[str, np.ndarray]
     """S_j of every instance j at the step, (T, d_j)."""
-    next_obs: Dict[str, np.ndarray]
+    next_obs: dict[str, np.ndarray]
     """S_j of the state each step reached (before any reset), (T, d_j)."""
     upstream_action: Optional[np.ndarray]
     """a_{i-1}, (T, A); None for the base module."""
@@ -79,7 +79,7 @@ class Transitions:
     """(T,) bool."""
     episode: np.ndarray
     """(T,) episode index of each step."""
-    skipped_episodes: Dict[str, int]
+    skipped_episodes: dict[str, int]
     """Episodes left out, by reason."""
 
     @property
@@ -127,11 +127,11 @@ def load_transitions(paths: Sequence[Union[str, os.PathLike]], task: str, instan
     spec = TaskSpec.parse(task)
     if instance not in spec.instances:
         raise TransitionError(f'instance {instance!r} is not in task {task} ({spec.instances})')
-    robots: Dict[Key, object] = {}
-    attrs: Dict[str, Dict[Key, object]] = {inst: {} for inst in spec.instances[1:]}
-    acted: Dict[Key, object] = {}
-    upstream: Dict[Key, object] = {}
-    rewards: Dict[Key, object] = {}
+    robots: dict[Key, object] = {}
+    attrs: dict[str, dict[Key, object]] = {inst: {} for inst in spec.instances[1:]}
+    acted: dict[Key, object] = {}
+    upstream: dict[Key, object] = {}
+    rewards: dict[Key, object] = {}
     depth = spec.instances.index(instance)
     for _topic, type_name, _t, msg in decoded_messages(paths):
         if type_name == ROBOT_STATE.message:
@@ -154,7 +154,7 @@ def load_transitions(paths: Sequence[Union[str, os.PathLike]], task: str, instan
     return _assemble(spec, instance, robots, attrs, acted, upstream, rewards)
 
 
-def _observations(spec: TaskSpec, robot_msg, attrs, key: Key) -> Optional[Dict[str, np.ndarray]]:
+def _observations(spec: TaskSpec, robot_msg, attrs, key: Key) -> Optional[dict[str, np.ndarray]]:
     obs = {BASE: observation_from_messages(BASE, robot_msg)}
     for inst in spec.instances[1:]:
         msg = attrs[inst].get(key)
@@ -165,7 +165,7 @@ def _observations(spec: TaskSpec, robot_msg, attrs, key: Key) -> Optional[Dict[s
 
 
 def _assemble(spec, instance, robots, attrs, acted, upstream, rewards) -> Transitions:
-    skipped: Dict[str, int] = {}
+    skipped: dict[str, int] = {}
     rows: list[_Row] = []
     episodes = sorted({key[0] for key in acted})
     for episode in episodes:

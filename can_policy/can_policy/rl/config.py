@@ -9,7 +9,7 @@ follow from the fields (batch size, minibatches, iterations) are computed once, 
 """
 
 import dataclasses
-from typing import Any, Mapping, NamedTuple, Optional, Tuple
+from typing import Any, Mapping, NamedTuple, Optional
 
 CURRICULUM_MODES = ('random_level', 'reverse', 'none')
 """Curriculum modes: the paper's Algorithm 1, the reverse-curriculum baseline, none."""
@@ -28,7 +28,7 @@ class TrainConfig:
     instance: str = ''
     """Attribute instance the trained module serves ('reach' for the base module). Empty: the
     first instance of the task that no upstream module serves."""
-    upstream: Tuple[str, ...] = ()
+    upstream: tuple[str, ...] = ()
     """Frozen upstream modules, each ``INSTANCE=CHECKPOINT`` or a bare ``CHECKPOINT`` (then it
     serves the next instance of the task, in task order). Checkpoint paths without suffix."""
     module_name: str = ''
@@ -89,7 +89,7 @@ class TrainConfig:
     same random numbers; checkpoints and training states are interchangeable."""
 
     # --- networks ---------------------------------------------------------------------------
-    hidden_sizes: Tuple[int, ...] = (64, 64)
+    hidden_sizes: tuple[int, ...] = (64, 64)
     """Hidden widths of the policy and critic MLPs (two hidden layers: three linear layers)."""
     log_std_init: float = 0.0
     """Initial log standard deviation of the Gaussian, in units of ``action_scale`` (0: std =
@@ -126,7 +126,7 @@ class TrainConfig:
     """Gate the compensation by g_i(s_i) (:mod:`can_policy.model.gate`, the kind's default (off,
     on), stored in the module's spec): a_i = clip(a_{i-1}) + w_i g_i a^c_i. --no-gate gives
     the 0.2 behaviour (g_i = 1). Force modules have no gate."""
-    gate_range: Tuple[float, ...] = ()
+    gate_range: tuple[float, ...] = ()
     """(off, on) of the gate instead of the kind's default (can_policy.model.gate.DEFAULT_GATES);
     an obstacle gate may add a horizon: (off, on, horizon s) gates on the least clearance
     predicted over the next horizon at constant velocities (point mass)."""

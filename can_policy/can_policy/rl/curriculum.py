@@ -18,7 +18,7 @@ iteration and returns a :class:`CurriculumLog` for the training log.
 """
 
 import collections
-from typing import Any, Dict, NamedTuple
+from typing import Any, NamedTuple
 
 from can_policy.rl.config import TrainConfig
 import numpy as np
@@ -78,11 +78,11 @@ class RandomLevelCurriculum:
         return CurriculumLog(self.level, queue_mean, len(self.queue), increased,
                              self.level >= self.terminal_level)
 
-    def state_dict(self) -> Dict[str, Any]:
+    def state_dict(self) -> dict[str, Any]:
         """JSON-ready state for resuming."""
         return {'level': self.level, 'queue': list(self.queue)}
 
-    def load_state_dict(self, state: Dict[str, Any]) -> None:
+    def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore :meth:`state_dict` output."""
         self.level = float(state['level'])
         self.queue.clear()
@@ -150,12 +150,12 @@ class ReverseCurriculum:
                              self.frontier > old_frontier,
                              self.frontier >= self.terminal_level - width)
 
-    def state_dict(self) -> Dict[str, Any]:
+    def state_dict(self) -> dict[str, Any]:
         """JSON-ready state for resuming."""
         return {'starts': list(self.starts), 'visited': list(self.visited),
                 'frontier': self.frontier}
 
-    def load_state_dict(self, state: Dict[str, Any]) -> None:
+    def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore :meth:`state_dict` output."""
         self.starts = [float(s) for s in state['starts']]
         self.visited = [float(s) for s in state['visited']]
@@ -180,11 +180,11 @@ class NoCurriculum:
         """Nothing changes."""
         return CurriculumLog(self.level, float('nan'), 0, False, True)
 
-    def state_dict(self) -> Dict[str, Any]:
+    def state_dict(self) -> dict[str, Any]:
         """JSON-ready state for resuming."""
         return {'level': self.level}
 
-    def load_state_dict(self, state: Dict[str, Any]) -> None:
+    def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore :meth:`state_dict` output."""
         self.level = float(state['level'])
 

@@ -33,7 +33,7 @@ midway between V and V_clip (value), which this kernel treats as 'unclipped is l
 
 import ctypes
 import math
-from typing import Any, Dict, List, NamedTuple, Sequence, Tuple
+from typing import Any, NamedTuple, Sequence
 
 from can_policy.model.gate import gate_values
 from can_policy.model.inference import clip_to_limits, mlp_forward, mlp_output
@@ -45,7 +45,7 @@ import numpy as np
 import torch
 from torch import nn
 
-Layers = List[Tuple[np.ndarray, np.ndarray]]
+Layers = list[tuple[np.ndarray, np.ndarray]]
 """(weight (out, in), bias (out,)) per linear layer, as torch's ``nn.Linear`` stores them."""
 
 
@@ -79,7 +79,7 @@ def limit_blas_threads(threads: int) -> bool:
     return done
 
 
-def linear_layers(net: nn.Sequential) -> List[nn.Linear]:
+def linear_layers(net: nn.Sequential) -> list[nn.Linear]:
     """Return the linear layers of an :func:`~can_policy.model.modules.mlp`, in order."""
     return [layer for layer in net if isinstance(layer, nn.Linear)]
 
@@ -113,7 +113,7 @@ def mlp_backward(grad_out: np.ndarray, acts: Sequence[np.ndarray], layers: Layer
             g -= through_tanh  # g * (1 - h^2)
 
 
-_CONSTANTS: Dict[Tuple[int, float, np.dtype], np.ndarray] = {}
+_CONSTANTS: dict[tuple[int, float, np.dtype], np.ndarray] = {}
 
 
 def _full(size: int, value: float, dtype) -> np.ndarray:
@@ -195,7 +195,7 @@ class NumpyValue:
         return mlp_output(x_norm, self.layers)[:, 0]
 
 
-def upstream_mean_action(stages: Sequence[Tuple[NumpyPolicy, str]],
+def upstream_mean_action(stages: Sequence[tuple[NumpyPolicy, str]],
                          obs_by_instance) -> np.ndarray:
     """Return a frozen cascade's mean action in float32, as ``Cascade.mean_action`` does."""
     action: Any = None  # set by the base module, the first stage
@@ -228,7 +228,7 @@ class FlatParameters:
         self.grad_views = self.split(self.grad)
         self._index = {id(p): k for k, p in enumerate(self.params)}
 
-    def split(self, flat: np.ndarray) -> List[np.ndarray]:
+    def split(self, flat: np.ndarray) -> list[np.ndarray]:
         """Return per-parameter views of a flat array laid out like this one."""
         return [flat[start:stop].reshape(shape) for start, stop, shape in
                 zip(self.offsets[:-1], self.offsets[1:], self.shapes)]
@@ -259,7 +259,7 @@ class FlatAdam:
     """
 
     def __init__(self, flat: FlatParameters, lr: float, eps: float = 1e-8,
-                 betas: Tuple[float, float] = (0.9, 0.999)):
+                 betas: tuple[float, float] = (0.9, 0.999)):
         """Start with zero moments at step 0."""
         self.flat = flat
         self.exp_avg = np.zeros_like(flat.data)
@@ -296,7 +296,7 @@ class FlatAdam:
         tmp *= group['lr'] / bias1
         self.flat.data -= tmp
 
-    def state_dict(self) -> Dict:
+    def state_dict(self) -> dict[str, Any]:
         """Return the state in the layout of torch Adam's state dict (tensors are copies)."""
         state: dict[int, dict[str, torch.Tensor]] = {}
         if self.steps:
@@ -309,7 +309,7 @@ class FlatAdam:
                    for key, value in group.items()} for group in self.param_groups]
         return {'state': state, 'param_groups': groups}
 
-    def load_state_dict(self, state_dict: Dict) -> None:
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         """Load a state written by :meth:`state_dict` or by ``torch.optim.Adam``."""
         groups = state_dict['param_groups']
         if len(groups) != 1 or len(groups[0]['params']) != len(self.flat.params):
@@ -576,7 +576,7 @@ def numpy_ppo_update(kernel: PPOKernel, optimizer: FlatAdam, batch: RolloutBatch
 
 
 def make_fast_update(policy: GaussianModule, critic: ValueNetwork, config: TrainConfig,
-                     dtype=None) -> Tuple[PPOKernel, FlatAdam]:
+                     dtype=None) -> tuple[PPOKernel, FlatAdam]:
     """Return the kernel and its Adam for ``policy`` and ``critic`` (config's lr and eps)."""
     kernel = PPOKernel(policy, critic, config, dtype)
     return kernel, FlatAdam(kernel.flat, config.learning_rate, config.adam_eps)

@@ -37,7 +37,7 @@ import csv
 import math
 from pathlib import Path
 import time
-from typing import Any, Callable, List, NamedTuple, Optional, Tuple
+from typing import Any, Callable, NamedTuple, Optional
 
 from can_policy import __version__
 from can_policy.model import checkpoint as ckpt
@@ -112,10 +112,10 @@ class TrainResult(NamedTuple):
     """Mean training reward of the episodes finished in the last iteration with any."""
     steps_per_second: float
     """Env steps per second over this call's wall time."""
-    history: Tuple[IterationLog, ...]
+    history: tuple[IterationLog, ...]
 
 
-def parse_upstream(entries, instances) -> List[Tuple[str, str]]:
+def parse_upstream(entries, instances) -> list[tuple[str, str]]:
     """
     Turn ``INSTANCE=PATH`` / bare ``PATH`` entries into (instance, path) pairs.
 
@@ -299,7 +299,7 @@ def _load_state(path: Path, setup: Learner, optimizer, generator, rng, curriculu
             float('nan') if last is None else float(last))
 
 
-def _read_history(csv_path: Path, upto_iteration: int) -> List[IterationLog]:
+def _read_history(csv_path: Path, upto_iteration: int) -> list[IterationLog]:
     if not csv_path.is_file():
         return []
     rows = []
@@ -315,7 +315,7 @@ def _read_history(csv_path: Path, upto_iteration: int) -> List[IterationLog]:
     return rows
 
 
-def _write_history(csv_path: Path, rows: List[IterationLog]) -> None:
+def _write_history(csv_path: Path, rows: list[IterationLog]) -> None:
     with open(csv_path, 'w', newline='') as stream:
         writer = csv.writer(stream)
         writer.writerow(IterationLog._fields)
@@ -392,7 +392,7 @@ class PPOUpdate:
 class _RunLog:
     """The run directory's logs: progress.csv, the history, TensorBoard and the progress bar."""
 
-    def __init__(self, config: TrainConfig, run_dir: Path, history: List[IterationLog],
+    def __init__(self, config: TrainConfig, run_dir: Path, history: list[IterationLog],
                  env_steps: int, sizes: Sizes):
         self.csv_path = run_dir / CSV_NAME
         self.history = history
@@ -563,7 +563,7 @@ def train(config: TrainConfig, resume: bool = False,
 
 
 def _finish(config: TrainConfig, learner: Learner, update: PPOUpdate,
-            history: List[IterationLog], run_dir: Path, state_path: Path, generator, rng,
+            history: list[IterationLog], run_dir: Path, state_path: Path, generator, rng,
             curriculum, start_iteration: int, env_steps: int, wall_offset: float,
             last_reward: float, reached: bool, steps_per_second: float) -> TrainResult:
     """Save the final training state, the module with its critic, and the plot."""
