@@ -6,8 +6,9 @@ alone on ``ROBOT:reach``, each attribute module on top of its robot's shipped ba
 ``ROBOT:reach+KIND``, judged by clean success (the target reached with the attribute
 satisfied) and, for the gated modules, by the sparsity of their compensation. The episodes
 are batched and deterministic (the policy mean, one fixed seed), so a run gives the same
-numbers every time and a drop shows a changed module, simulator or cascade. A module that is not shipped is skipped. The full 100-episode figures are in
-docs/results.md (tools/make_results.py).
+numbers every time and a drop shows a changed module, simulator or cascade. A module that is
+not shipped is skipped. The full 100-episode figures are in docs/results.md
+(tools/make_results.py).
 """
 
 import json
