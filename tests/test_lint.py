@@ -7,7 +7,7 @@ from ament_pep257.main import main as pep257_main
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-PATHS = [str(ROOT / 'tests'), str(ROOT / 'tools')]
+PATHS = [str(ROOT / 'tests'), str(ROOT / 'tools'), str(ROOT / 'conftest.py')]
 
 
 @pytest.mark.linter

@@ -5,30 +5,15 @@ The stand-in follows docs/core_api.md.
 
 A 2-D point mass (velocity-damped, force-driven) reaching a target, optionally with static
 circular obstacles. It lets the trainer's tests run fast and without MuJoCo; the tests that use
-the real simulator live beside them and skip while ``can_sim`` is not importable.
-
-With ``--import-mode=importlib`` (pytest.ini) pytest names this file ``can_policy.test.conftest``
-and, to import it, creates a parent module ``can_policy`` from the folder can_policy/ (a
-namespace package without the code); as can_sim/test/conftest.py does, put the real package
-first and drop that stand-in.
+the real simulator live beside them and skip while ``can_sim`` is not importable. (The
+repository's conftest.py makes ``import can_policy`` give the real package.)
 """
 
 import dataclasses
-import importlib
-import os
-import sys
 from typing import NamedTuple
 
 import numpy as np
 import pytest
-
-_PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if _PACKAGE_ROOT not in sys.path:
-    sys.path.insert(0, _PACKAGE_ROOT)
-_stand_in = sys.modules.get('can_policy')
-if _stand_in is not None and getattr(_stand_in, '__file__', None) is None:
-    del sys.modules['can_policy']
-    importlib.import_module('can_policy').test = sys.modules.get('can_policy.test')
 
 
 @dataclasses.dataclass(frozen=True)
