@@ -3,12 +3,12 @@
 import pathlib
 import shutil
 
-from can_policy.bag import (
+from can_bag import (
     BagExistsError, BagNotFoundError, BagWriter, CorruptBagError, INFINITE_NS,
     message_definition, open_bag, parse_remaps, QosProfile, reindex, schedule, TopicError,
     TopicMetadata, TruncatedBagWarning, type_hash, WriterOptions)
-from can_policy.bag.definitions import DELIMITER
-from can_policy.bag.metadata import (
+from can_bag.definitions import DELIMITER
+from can_bag.metadata import (
     info_from_yaml, parse_qos_profiles, qos_to_string)
 from mcap.reader import make_reader
 from msg_samples import msg_class, MSG_NAMES, sample_message, to_plain
@@ -19,8 +19,8 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 import yaml
 
-# CI lays shared/ beside the clone, as here: ../shared/fixtures.
-FIXTURES = pathlib.Path(__file__).resolve().parents[2] / 'shared' / 'fixtures' / 'rosbag2'
+# Real rosbag2 bags, vendored with their licence (fixtures/rosbag2/README.md).
+FIXTURES = pathlib.Path(__file__).resolve().parent / 'fixtures' / 'rosbag2'
 T0 = 1_700_000_000_000_000_000  # ns since the Unix epoch
 QOS = (QosProfile(history='keep_last', depth=10),)
 

@@ -18,10 +18,12 @@ import sys
 import textwrap
 import time
 
-from can_policy.inference import load_numpy_module, NumpyCascade
-from can_policy.launch import compose_launcher as cl
-from can_policy.ros.demo import read_episodes
+from can_bringup import compose_launcher as cl
+from can_bringup.demo import read_episodes
+from can_bringup.graph import cascade, module_node_name, NAMESPACE, parameter_text
+from can_policy.model.inference import load_numpy_module, NumpyCascade
 from can_sim.env import make_env
+from can_sim.task import TaskSpec
 import jsonschema
 from modules_fixture import random_module
 import pytest
@@ -161,6 +163,32 @@ def test_each_variant_is_one_connected_chain(env_file):
     assert int(sim_params['min_subscribers']) == len(chain) + ('recorder' in plans)
 
 
+@pytest.mark.parametrize('env_file', VARIANTS, ids=_variant_id)
+def test_compose_is_the_graph_description(env_file):
+    # compose.yaml with its own defaults (no CAN_* variable from the caller's environment).
+    plans = _plans(env_file, {k: v for k, v in os.environ.items() if not k.startswith('CAN_')})
+    task = _ros_args(plans['sim'].argv)[1]['task']
+    modules = {inst: _ros_args(plans[module_node_name(inst)].argv)[1]['module']
+               for inst in TaskSpec.parse(task).instances}
+    graph = cascade(task, modules, NAMESPACE, recorder='recorder' in plans)
+    services = {'sim' if node.name == 'sim_node' else node.name: node for node in graph.nodes}
+    assert set(plans) - {'trainer'} == set(services)
+    for service, node in services.items():
+        plan = plans[service]
+        assert tuple(plan.command[2:4]) == (node.package, node.executable), service
+        remaps, params, files = _ros_args(plan.argv)
+        assert remaps.pop('__ns') == graph.namespace, service
+        assert remaps.pop('__node', node.executable) == node.name, service
+        assert remaps == dict(node.remaps), service
+        effective = {}
+        for path in files:
+            sections = yaml.safe_load((plan.cwd / path).read_text())
+            effective.update(sections[f'{graph.namespace}/{node.name}']['ros__parameters'])
+        effective = {k: parameter_text(v) for k, v in effective.items()} | params
+        for key, value in node.parameters:
+            assert effective.get(key) == parameter_text(value), (service, key)
+
+
 # -- the launcher, on plain processes ---------------------------------------------------------
 def _write_compose(tmp_path, services, name='compose.yaml'):
     path = tmp_path / name
@@ -173,7 +201,7 @@ def _py(code):
 
 
 def _launch(*args, env=None, timeout=60):
-    exe = rosproc.executable('can_policy', 'compose_up')
+    exe = rosproc.executable('can_bringup', 'compose_up')
     proc = subprocess.Popen([exe, *map(str, args)], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, env=env)
     start = time.monotonic()
@@ -330,7 +358,7 @@ def test_a_failing_module_brings_the_graph_down(modules, tmp_path):
 @pytest.mark.ros
 def test_ctrl_c_stops_the_graph_cleanly(modules, tmp_path):
     env = _graph_env(modules, tmp_path, CAN_MAX_EPISODES='0')
-    exe = rosproc.executable('can_policy', 'compose_up')
+    exe = rosproc.executable('can_bringup', 'compose_up')
     proc = subprocess.Popen([exe, '-f', str(COMPOSE)], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, env=env)
     bags = tmp_path / 'bags'

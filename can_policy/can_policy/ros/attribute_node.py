@@ -28,32 +28,22 @@ import dataclasses
 import time
 from typing import Any
 
-from can_msgs.msg import (Action, DoorState, ForceDisturbanceState, ObstacleState, RobotState,
-                          SpeedLimitState)
-from can_policy import checkpoint as ckpt
-from can_policy.inference import load_numpy_module, NumpyModule
-from can_policy.shipped import resolve_module
-from can_policy.spec import instance_kind, ROLE_MONOLITHIC
-from can_sim.observations import observation_from_records, state_fields
-from can_sim.records import (DoorRecord, ForceDisturbanceRecord, ObstacleRecord, RobotRecord,
-                             SpeedLimitRecord)
+from can_msgs.msg import Action, RobotState
+from can_policy.model import checkpoint as ckpt
+from can_policy.model.inference import load_numpy_module, NumpyModule
+from can_policy.model.shipped import resolve_module
+from can_policy.model.spec import instance_kind, ROLE_MONOLITHIC
+from can_ros.convert import get_interface_class
+from can_ros.node_main import control_qos, run_node
+from can_ros.params import declare_config, param, ParameterError
+from can_ros.switchable import SwitchableSubscription
+from can_sim.interfaces import ATTRIBUTE_STATES, observation_from_messages
+from can_sim.observations import state_fields
 from can_sim.robots import robot_geometry
-from can_sim.ros.convert import message_to_dict
-from can_sim.ros.node_main import control_qos, run_node
-from can_sim.ros.params import declare_config, ParameterError
-from can_sim.ros.switchable import SwitchableSubscription
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.node import Node
-
-KIND_MESSAGES = {
-    'obstacle': (ObstacleState, ObstacleRecord),
-    'door': (DoorState, DoorRecord),
-    'speed_limit': (SpeedLimitState, SpeedLimitRecord),
-    'force': (ForceDisturbanceState, ForceDisturbanceRecord),
-}
-"""State message and record of each add-on attribute kind."""
 
 LOG_EVERY_FIRST = 10
 """The first this many malformed messages are each logged, later ones throttled."""
@@ -76,11 +66,11 @@ class AttributeNodeConfig:
     """Topic of the robot state."""
     attribute_topic: str = ''
     """Topic of the attribute's state; '' means state/<instance>."""
-    action_in: str = 'action_in'
+    action_in: str = param('action_in', runtime=True)
     """Topic of the upstream action a_{i-1} (unused by the base); settable at runtime."""
     explore: bool = False
     """Sample from the Gaussian and publish the log-probability, instead of the mean."""
-    seed: int = 0
+    seed: int = param(0, low=0, high=2**63 - 1)
     """Seed of the sampling generator (explore)."""
 
 
@@ -105,7 +95,7 @@ class AttributeNode(Node):
         self.action_pub = self.create_publisher(Action, 'action_out', qos)
         self.create_subscription(RobotState, self.config.state_topic, self.on_robot_state, qos)
         if not self.is_base:
-            msg_type, self.record_type = KIND_MESSAGES[self.kind]
+            msg_type = get_interface_class(ATTRIBUTE_STATES[self.kind].message)
             topic = self.config.attribute_topic or f'state/{self.config.instance}'
             self.create_subscription(msg_type, topic, self.on_attribute_state, qos)
         self.action_in_sub = None
@@ -128,17 +118,19 @@ class AttributeNode(Node):
             self.action_in_sub.switch(topic)
 
     def on_set_parameters(self, params: list) -> SetParametersResult:
-        """Re-subscribe when ``action_in`` changes; the other parameters are fixed at start."""
-        for param in params:
-            if param.name == 'action_in':
-                if not isinstance(param.value, str) or not param.value:
+        """
+        Re-subscribe when ``action_in`` changes.
+
+        The other parameters are read-only (fixed at start): rclpy refuses them before this,
+        with the reason 'Trying to set a read-only parameter'.
+        """
+        for parameter in params:
+            if parameter.name == 'action_in':
+                if not isinstance(parameter.value, str) or not parameter.value:
                     return SetParametersResult(successful=False,
                                                reason='action_in must be a topic name')
-                self._subscribe_upstream(param.value)
-                self.get_logger().info(f'upstream moves to {param.value}')
-            elif param.name in ('module', 'instance', 'robot', 'explore'):
-                return SetParametersResult(
-                    successful=False, reason=f'{param.name} is fixed at start: start a new node')
+                self._subscribe_upstream(parameter.value)
+                self.get_logger().info(f'upstream moves to {parameter.value}')
         return SetParametersResult(successful=True)
 
     def on_robot_state(self, msg: RobotState) -> None:
@@ -196,9 +188,7 @@ class AttributeNode(Node):
             upstream = self.upstream.get(key)
             if attr is None or upstream is None:
                 return
-        robot_rec = RobotRecord.from_single(**message_to_dict(state))
-        attr_rec = None if attr is None else self.record_type.from_single(**message_to_dict(attr))
-        s_i = observation_from_records(self.kind, robot_rec, attr_rec)[0]
+        s_i = observation_from_messages(self.kind, state, attr)
         upstream_action = None if self.is_base else np.asarray(upstream.action, np.float64)
         action, comp, weight, log_prob = self.module.act(
             s_i, upstream_action, deterministic=not self.config.explore, rng=self.rng)
