@@ -11,7 +11,8 @@ module, the recorder), run for ``--episodes`` episodes:
    obstacle module, one per obstacle instance (no module was trained on two obstacles).
 
 Each phase is recorded to ``bags/demo/<phase>`` (a rosbag2 MCAP bag). From the bags the demo
-reports per episode success, steps and obstacle contact steps, and renders the first episode of
+reports per episode clean success (reached with no contact step), success, steps and obstacle
+contact steps, and renders the first episode of
 each phase: it replays the recorded actions through the simulator with the same seed
 (lockstep runs are exact, so the replay must reproduce the recorded states; the report says how
 closely it did) into an MP4 and a PNG trajectory plot under ``bags/demo/``.
@@ -91,8 +92,11 @@ def read_episodes(bag: Path) -> dict[int, dict]:
         terms = list(rewards[0].terms)
         contacts = {t: int(sum(r.rewards[terms.index(t)] < 0 for r in rewards))
                     for t in terms if t.startswith('obstacle')}
+        success = bool(rewards[-1].success)
         report[index] = {
-            'steps': len(rewards), 'success': bool(rewards[-1].success),
+            'steps': len(rewards), 'success': success,
+            # The task done with its attributes satisfied: reached, no contact step.
+            'clean': success and not any(contacts.values()),
             'return': float(sum(r.total for r in rewards)), 'contact_steps': contacts,
             'fallbacks': int(sum(r.fallback for r in rewards)),
             'actions': [list(r.applied_action) for r in rewards],
@@ -146,20 +150,25 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         episodes = read_episodes(bag)
         for index, ep in episodes.items():
             contacts = ', '.join(f'{k} {v}' for k, v in ep['contact_steps'].items())
-            print(f'   episode {index}: {"success" if ep["success"] else "FAILED"} in '
+            outcome = ('clean success' if ep['clean'] else
+                       'reached with contact' if ep['success'] else 'FAILED')
+            print(f'   episode {index}: {outcome} in '
                   f'{ep["steps"]} steps, contact steps: {contacts}, return {ep["return"]:.2f}'
                   + (f', fallbacks {ep["fallbacks"]}' if ep['fallbacks'] else ''))
         first = episodes[min(episodes)]
         media = render_first(task, first, args.seed, args.random_level, args.out / name)
         successes = sum(ep['success'] for ep in episodes.values())
+        cleans = sum(ep['clean'] for ep in episodes.values())
         ok = ok and len(episodes) == args.episodes
-        print(f'   success {successes}/{len(episodes)}; bag {bag}; video {media["video"]} '
+        print(f'   clean success {cleans}/{len(episodes)} (reached {successes}/{len(episodes)}); '
+              f'bag {bag}; video {media["video"]} '
               f'({media["backend"]}); plot {media["plot"]}; replay matches the bag to '
               f'{media["replay_max_deviation_m"]:.1e} m; {time.monotonic() - t0:.0f} s',
               flush=True)
         summary.append({'phase': name, 'task': task, 'bag': str(bag), **media,
-                        'episodes': {k: {x: v[x] for x in ('steps', 'success', 'return',
-                                                           'contact_steps', 'fallbacks')}
+                        'episodes': {k: {x: v[x] for x in ('steps', 'clean', 'success',
+                                                           'return', 'contact_steps',
+                                                           'fallbacks')}
                                      for k, v in episodes.items()}})
     report = args.out / 'report.json'
     report.write_text(json.dumps(summary, indent=1) + '\n')
