@@ -164,4 +164,9 @@ def test_obstacle_gate_with_a_horizon_opens_for_an_approaching_obstacle():
     with pytest.raises(ValueError, match='horizon'):
         _spec('speed_limit', SPEED_FIELDS, (0.8, 0.95, 0.5))
     with pytest.raises(ValueError, match='wall_off'):
-        _spec('door', DOOR_FIELDS, (0.5, 0.15))
+        _spec('door', DOOR_FIELDS, (0.5, 0.15, 0.05))
+    # The first 0.3 door gates had two values and the wall gate (0.1, 0.03) built in.
+    first = _spec('door', DOOR_FIELDS, (0.5, 0.15))
+    state = np.zeros((1, len(DOOR_FIELDS)))
+    state[0, -3:] = [1.0, 1.3, 0.065]
+    np.testing.assert_allclose(gate_values(first, state), [0.5])

@@ -108,7 +108,8 @@ def gate_values(spec: ModuleSpec, state: np.ndarray) -> np.ndarray:
         clearance = _column(fields, state, 'door_clearance')
         closing = ((_column(fields, state, 'door_open') < 0.5)
                    | (_column(fields, state, 'door_time_to_change') <= DOOR_CLOSING_S))
-        g_open = _ramp(clearance, *spec.gate[2:4])
+        # A 2-value door gate is the first 0.3 form, trained with the wall gate (0.1, 0.03).
+        g_open = _ramp(clearance, *(spec.gate[2:4] if len(spec.gate) > 2 else (0.1, 0.03)))
         if len(spec.gate) == 7:
             # Near the wall's plane and not lined up with the doorway: steer into it.
             plane_off, plane_on, margin = spec.gate[4:7]

@@ -116,11 +116,12 @@ class ModuleSpec:
         if any(lo > hi for lo, hi in zip(self.action_low, self.action_high)):
             raise ValueError(f'action_low {self.action_low} exceeds action_high '
                              f'{self.action_high}')
-        sizes = {'obstacle': (2, 3), 'door': (4, 7), 'speed_limit': (2,)}
+        sizes = {'obstacle': (2, 3), 'door': (2, 4, 7), 'speed_limit': (2,)}
         if self.gate and (not self.is_attribute
                           or len(self.gate) not in sizes.get(self.kind, (2,))
                           or self.gate[0] == self.gate[1]
-                          or (self.kind == 'door' and self.gate[2] == self.gate[3])
+                          or (self.kind == 'door' and len(self.gate) > 2
+                              and self.gate[2] == self.gate[3])
                           or (self.kind == 'obstacle' and len(self.gate) == 3
                               and not self.gate[2] > 0.0)):
             raise ValueError(f'gate must be (off, on) with off != on on an attribute module '
