@@ -217,7 +217,11 @@ def run_eval_trial(run: Path, kind: str, episodes: int, skip: bool) -> Optional[
     argv = ['--task', task, '--modules', f'reach={MODELS}/{robot}_base',
             f'{kind}_0={run}/module', '--episodes', str(episodes), '--random-level', '1.0',
             '--seed', str(TUNING_SEED), '--json', str(out)]
-    return evaluate_cached(argv, out, skip)
+    try:
+        return evaluate_cached(argv, out, skip)
+    except RuntimeError as error:  # a module the current code cannot load: listed as n/a
+        print(f'make_results: {run.name}: {error}', file=sys.stderr)
+        return None
 
 
 def run_eval_scratch(run: Path, episodes: int, skip: bool) -> tuple[Optional[dict], str]:
