@@ -54,6 +54,12 @@ class WriterOptions:
     flush_interval_s: float = 1.0
     """A write more than this many seconds after the last flush closes the chunk early and
     flushes; 0 turns this off (chunks are then written only when full or by ``flush()``)."""
+    max_bag_size: int = 0
+    """Split: start a new file once the current one holds this many bytes (0: never); as
+    rosbag2's ``max_bag_size``, the check runs before each message."""
+    max_bag_duration_ns: int = 0
+    """Split: start a new file once a message is this long after the file's first one, ns
+    (0: never); rosbag2's ``max_bag_duration``."""
 
     def __post_init__(self) -> None:
         """Check the values."""
@@ -64,13 +70,30 @@ class WriterOptions:
             raise ValueError(f'chunk_size must be positive, got {self.chunk_size}')
         if self.flush_interval_s < 0:
             raise ValueError(f'flush_interval_s must be >= 0, got {self.flush_interval_s}')
+        if self.max_bag_size < 0 or self.max_bag_duration_ns < 0:
+            raise ValueError('max_bag_size and max_bag_duration must be >= 0')
 
 
 @dataclasses.dataclass
 class _Topic:
     metadata: TopicMetadata
+    definition: MessageDefinition
     channel_id: int
     count: int = 0
+
+
+@dataclasses.dataclass
+class _File:
+    """The file being written: its name and what it holds."""
+
+    name: str
+    start_ns: int = UNSET_TIME_NS
+    end_ns: int = 0
+    count: int = 0
+
+    def information(self) -> FileInformation:
+        return FileInformation(self.name, self.start_ns,
+                               self.end_ns - self.start_ns if self.count else 0, self.count)
 
 
 class BagWriter:
@@ -88,19 +111,74 @@ class BagWriter:
         if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
             raise BagExistsError(f'{self.path} exists and is not an empty directory')
         self.path.mkdir(parents=True, exist_ok=True)
-        self.file_name = f'{self.path.name}_0.mcap'
-        self._stream: Optional[io.BufferedWriter] = open(self.path / self.file_name, 'wb')
-        self._mcap = Writer(self._stream, chunk_size=options.chunk_size,
-                            compression=COMPRESSIONS[options.compression])
-        self._mcap.start(profile=PROFILE, library=LIBRARY)
-        self._stream.flush()
         self._topics: dict[str, _Topic] = {}
         self._schemas: dict[str, int] = {}
+        self._files: list[_File] = []
+        self._stream: Optional[io.BufferedWriter] = None
         self._start_ns = UNSET_TIME_NS
         self._end_ns = 0
         self._count = 0
         self._last_flush = time.monotonic()
         self._info: Optional[BagInfo] = None
+        self._open_file()
+
+    @property
+    def file_name(self) -> str:
+        """Name of the file being written (``<dir>_<n>.mcap``, n from 0, as rosbag2)."""
+        return self._files[-1].name
+
+    @property
+    def file_names(self) -> list[str]:
+        """Names of every file written so far, in order."""
+        return [f.name for f in self._files]
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes handed to the files so far (closed files and the current one)."""
+        done = sum((self.path / f.name).stat().st_size for f in self._files[:-1]
+                   if (self.path / f.name).exists())
+        return done + (self._stream.tell() if self._stream is not None else 0)
+
+    def _open_file(self) -> None:
+        entry = _File(f'{self.path.name}_{len(self._files)}.mcap')
+        self._stream = open(self.path / entry.name, 'wb')
+        self._files.append(entry)
+        self._mcap = Writer(self._stream, chunk_size=self.options.chunk_size,
+                            compression=COMPRESSIONS[self.options.compression])
+        self._mcap.start(profile=PROFILE, library=LIBRARY)
+        self._stream.flush()
+        self._schemas = {}
+        for topic in self._topics.values():
+            topic.channel_id = self._register(topic.metadata, topic.definition)
+
+    def _finish_file(self, custom_data: Optional[dict[str, str]] = None) -> BagInfo:
+        info = self.info(custom_data)
+        self._mcap.flush()
+        self._mcap.add_metadata(MCAP_METADATA_NAME,
+                                {MCAP_METADATA_KEY: info_to_yaml(info, root_key=False)})
+        self._mcap.finish()
+        self._stream.close()
+        self._stream = None
+        return info
+
+    def split(self) -> None:
+        """Close the current file (summary, footer) and go on in the next one."""
+        self._check_open()
+        self._finish_file()
+        write_metadata(self.path, self.info())
+        self._open_file()
+
+    def _register(self, topic: TopicMetadata, definition: MessageDefinition) -> int:
+        schema_id = self._schemas.get(topic.type_name)
+        if schema_id is None:
+            schema_id = self._mcap.register_schema(
+                name=topic.type_name, encoding=definition.encoding,
+                data=definition.text.encode('utf-8'))
+            self._schemas[topic.type_name] = schema_id
+        return self._mcap.register_channel(
+            topic=topic.name, message_encoding=MESSAGE_ENCODING, schema_id=schema_id,
+            metadata={CHANNEL_QOS_KEY: qos_to_string(topic.offered_qos_profiles),
+                      CHANNEL_TYPE_HASH_KEY: topic.type_description_hash})
 
     @property
     def closed(self) -> bool:
@@ -141,17 +219,7 @@ class BagWriter:
             definition = message_definition(topic.type_name)
         if not topic.type_description_hash and definition.type_hash:
             topic = dataclasses.replace(topic, type_description_hash=definition.type_hash)
-        schema_id = self._schemas.get(topic.type_name)
-        if schema_id is None:
-            schema_id = self._mcap.register_schema(
-                name=topic.type_name, encoding=definition.encoding,
-                data=definition.text.encode('utf-8'))
-            self._schemas[topic.type_name] = schema_id
-        channel_id = self._mcap.register_channel(
-            topic=topic.name, message_encoding=MESSAGE_ENCODING, schema_id=schema_id,
-            metadata={CHANNEL_QOS_KEY: qos_to_string(topic.offered_qos_profiles),
-                      CHANNEL_TYPE_HASH_KEY: topic.type_description_hash})
-        self._topics[topic.name] = _Topic(topic, channel_id)
+        self._topics[topic.name] = _Topic(topic, definition, self._register(topic, definition))
         return topic
 
     def write(self, topic: str, data: bytes, log_time_ns: int,
@@ -168,6 +236,14 @@ class BagWriter:
         entry = self._topics.get(topic)
         if entry is None:
             raise TopicError(f'topic {topic} was not added to the bag')
+        current = self._files[-1]
+        if current.count and (
+                (self.options.max_bag_size and self._stream.tell() >= self.options.max_bag_size)
+                or (self.options.max_bag_duration_ns and int(log_time_ns) - current.start_ns
+                    >= self.options.max_bag_duration_ns)):
+            self.split()
+            current = self._files[-1]
+            entry = self._topics[topic]
         written = self._stream.tell()
         self._mcap.add_message(
             channel_id=entry.channel_id, log_time=int(log_time_ns), data=bytes(data),
@@ -179,6 +255,9 @@ class BagWriter:
         self._count += 1
         self._start_ns = min(self._start_ns, int(log_time_ns))
         self._end_ns = max(self._end_ns, int(log_time_ns))
+        current.count += 1
+        current.start_ns = min(current.start_ns, int(log_time_ns))
+        current.end_ns = max(current.end_ns, int(log_time_ns))
         interval = self.options.flush_interval_s
         if interval > 0 and time.monotonic() - self._last_flush >= interval:
             self.flush()
@@ -193,11 +272,8 @@ class BagWriter:
         """Return the metadata of what was written so far (what :meth:`close` writes)."""
         if self._info is not None:
             return self._info
-        file_info = FileInformation(
-            path=self.file_name, starting_time_ns=self._start_ns,
-            duration_ns=self._end_ns - self._start_ns if self._count else 0,
-            message_count=self._count)
-        return summarize(((t.metadata, t.count) for t in self._topics.values()), [file_info],
+        return summarize(((t.metadata, t.count) for t in self._topics.values()),
+                         [f.information() for f in self._files],
                          custom_data=dict(custom_data) if custom_data else None,
                          ros_distro=ROS_DISTRO)
 
@@ -213,16 +289,25 @@ class BagWriter:
             return self._info
         if custom_data and not all(isinstance(v, str) for v in custom_data.values()):
             raise BagError(f'custom_data values must be strings: {custom_data!r}')
-        info = self.info(custom_data)
-        self._mcap.flush()
-        self._mcap.add_metadata(MCAP_METADATA_NAME,
-                                {MCAP_METADATA_KEY: info_to_yaml(info, root_key=False)})
-        self._mcap.finish()
-        self._stream.close()
-        self._stream = None
+        info = self._finish_file(custom_data)
         write_metadata(self.path, info)
         self._info = info
         return info
+
+    def abandon(self) -> None:
+        """
+        Stop writing without finishing the file (its disk is full, say): close what is open.
+
+        The file keeps every chunk written so far and no footer: readers read it as cut off,
+        and :func:`can_bag.reader.reindex` finishes it.
+        """
+        if self._stream is None:
+            return
+        stream, self._stream = self._stream, None
+        try:
+            stream.close()
+        except OSError:
+            pass  # the buffered tail cannot be written either
 
     def _check_open(self) -> None:
         if self._stream is None:
