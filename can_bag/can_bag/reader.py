@@ -316,32 +316,9 @@ class BagReader:
         warnings.warn(text, category, stacklevel=4)
 
     def _file_paths(self) -> list[pathlib.Path]:
-        if self.path.is_file():
-            return [self.path]
-        if not self.path.is_dir():
-            raise BagNotFoundError(f'{self.path}: no such bag directory or file')
-        meta_path = self.path / METADATA_FILE
-        paths: list[pathlib.Path] = []
-        if meta_path.is_file():
-            self.metadata = info_from_yaml(meta_path.read_text(encoding='utf-8'))
-            if self.metadata.storage_identifier not in ('', STORAGE_IDENTIFIER):
-                raise UnsupportedBagError(f'{self.path}: storage '
-                                          f'{self.metadata.storage_identifier!r} is not mcap')
-            if self.metadata.compression_mode.upper() not in ('', 'NONE'):
-                raise UnsupportedBagError(f'{self.path}: compression mode '
-                                          f'{self.metadata.compression_mode!r} is not read')
-            names = self.metadata.relative_file_paths or tuple(
-                f.path for f in self.metadata.files)
-            for name in names:
-                candidate = self.path / pathlib.PurePath(name).name
-                if candidate.is_file():
-                    paths.append(candidate)
-                else:
-                    self._warn(f'{self.path}: {name}, listed in {METADATA_FILE}, is missing')
-        if not paths:
-            paths = sorted(self.path.glob('*.mcap'))
-        if not paths:
-            raise BagNotFoundError(f'{self.path}: no .mcap file in the bag directory')
+        paths, notes, self.metadata = _bag_layout(self.path)
+        for note in notes:
+            self._warn(note)
         return paths
 
     @property
@@ -416,6 +393,54 @@ class BagReader:
 
     def __exit__(self, *exc: object) -> None:
         pass
+
+
+def _bag_layout(path: pathlib.Path) -> tuple[list[pathlib.Path], list[str], Optional[BagInfo]]:
+    """Return a bag's MCAP files (metadata.yaml order), what is wrong with it, its metadata."""
+    if path.is_file():
+        return [path], [], None
+    if not path.is_dir():
+        raise BagNotFoundError(f'{path}: no such bag directory or file')
+    meta_path = path / METADATA_FILE
+    paths: list[pathlib.Path] = []
+    notes: list[str] = []
+    metadata = None
+    if meta_path.is_file():
+        try:
+            metadata = info_from_yaml(meta_path.read_text(encoding='utf-8', errors='replace'))
+        except CorruptBagError as exc:
+            notes.append(f'{meta_path}: {exc}; reading the .mcap files without it')
+        if metadata is not None:
+            if metadata.storage_identifier not in ('', STORAGE_IDENTIFIER):
+                raise UnsupportedBagError(f'{path}: storage {metadata.storage_identifier!r} '
+                                          'is not mcap (bag convert turns sqlite3 into mcap)')
+            if metadata.compression_mode.upper() not in ('', 'NONE'):
+                raise UnsupportedBagError(f'{path}: compression mode '
+                                          f'{metadata.compression_mode!r} is not read')
+            names = metadata.relative_file_paths or tuple(f.path for f in metadata.files)
+            for name in names:
+                candidate = path / pathlib.PurePath(name).name
+                if candidate.is_file():
+                    paths.append(candidate)
+                else:
+                    notes.append(f'{path}: {name}, listed in {METADATA_FILE}, is missing')
+    if not paths:
+        paths = sorted(path.glob('*.mcap'), key=_split_index)
+    if not paths:
+        raise BagNotFoundError(f'{path}: no .mcap file in the bag directory')
+    return paths, notes, metadata
+
+
+def _split_index(path: pathlib.Path) -> tuple:
+    """Sort key of split files: ``name_10.mcap`` after ``name_9.mcap``, as rosbag2 numbers."""
+    stem, _, number = path.stem.rpartition('_')
+    return (stem, int(number)) if number.isdigit() else (path.stem, -1)
+
+
+def bag_files(path: pathlib.Path) -> tuple[list[pathlib.Path], list[str]]:
+    """Return a bag's MCAP files in order and one line per problem found with its layout."""
+    paths, notes, _ = _bag_layout(pathlib.Path(path))
+    return paths, notes
 
 
 def open_bag(path: Union[str, os.PathLike]) -> BagReader:
