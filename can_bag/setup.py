@@ -20,6 +20,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'bag = can_bag.cli:main',
             'player = can_bag.ros.player_node:main',
             'recorder = can_bag.ros.recorder_node:main',
         ],

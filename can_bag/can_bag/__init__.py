@@ -16,8 +16,8 @@ over :class:`BagWriter` and :class:`BagReader`.
 
 from can_bag.definitions import message_definition, type_hash
 from can_bag.errors import (
-    BagError, BagExistsError, BagNotFoundError, CorruptBagError, MessageDefinitionError,
-    TopicError, TruncatedBagWarning, UnsupportedBagError)
+    BagError, BagExistsError, BagNotFoundError, CorruptBagError, DamagedBagWarning,
+    MessageDefinitionError, TopicError, TruncatedBagWarning, UnsupportedBagError)
 from can_bag.metadata import info_from_yaml, info_to_yaml
 from can_bag.playback import parse_remaps, schedule
 from can_bag.reader import BagReader, open_bag, reindex
@@ -28,8 +28,9 @@ from can_bag.writer import BagWriter, write_metadata, WriterOptions
 
 __all__ = [
     'BagError', 'BagExistsError', 'BagInfo', 'BagMessage', 'BagNotFoundError', 'BagReader',
-    'BagWriter', 'CorruptBagError', 'FileInformation', 'INFINITE_NS', 'MessageDefinition',
-    'MessageDefinitionError', 'QosProfile', 'TopicError', 'TopicInformation', 'TopicMetadata',
+    'BagWriter', 'CorruptBagError', 'DamagedBagWarning', 'FileInformation', 'INFINITE_NS',
+    'MessageDefinition', 'MessageDefinitionError', 'QosProfile', 'TopicError',
+    'TopicInformation', 'TopicMetadata',
     'TruncatedBagWarning', 'UnsupportedBagError', 'WriterOptions', 'info_from_yaml',
     'info_to_yaml', 'message_definition', 'open_bag', 'parse_remaps', 'reindex', 'schedule',
     'type_hash', 'write_metadata',

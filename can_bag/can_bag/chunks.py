@@ -198,6 +198,9 @@ def read_chunks(path: Union[str, os.PathLike], state: FileState,
     with open(path, 'rb') as stream:
         magic = stream.read(len(MAGIC))
         if magic != MAGIC:
+            if not magic:
+                state.stop_reason = 'the file is empty (0 bytes)'
+                return
             if len(magic) < len(MAGIC) and MAGIC.startswith(magic):
                 state.stop_reason = f'file ends inside the magic ({len(magic)} bytes)'
                 return

@@ -40,3 +40,12 @@ class TruncatedBagWarning(UserWarning):
     The reader yields every message of the records that are complete on disk and issues this
     warning once per file.
     """
+
+
+class DamagedBagWarning(UserWarning):
+    """
+    A part of a file is damaged (a chunk whose CRC differs or that does not decompress).
+
+    The part is skipped; the warning names the file, the byte offset and the topics whose
+    messages were in it.
+    """

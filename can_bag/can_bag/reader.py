@@ -17,32 +17,27 @@ order either way (a truncated file is sorted in memory).
 
 import dataclasses
 import heapq
-import io
 import os
 import pathlib
 import struct
-from typing import Iterable, Iterator, Optional, Union
+from typing import Callable, Iterable, Iterator, Optional, Union
 import warnings
 
+from can_bag.chunks import Damage, FileState, read_chunks
 from can_bag.errors import (
-    BagNotFoundError, CorruptBagError, TruncatedBagWarning, UnsupportedBagError)
+    BagError, BagNotFoundError, CorruptBagError, DamagedBagWarning, TruncatedBagWarning,
+    UnsupportedBagError)
 from can_bag.metadata import info_from_yaml, parse_qos_profiles, summarize
 from can_bag.records import (
     BagInfo, BagMessage, CHANNEL_QOS_KEY, CHANNEL_TYPE_HASH_KEY, FileInformation,
     MCAP_METADATA_KEY, MCAP_METADATA_NAME, MESSAGE_ENCODING, MessageDefinition, METADATA_FILE,
     METADATA_VERSION, PROFILE, STORAGE_IDENTIFIER, TopicMetadata, UNSET_TIME_NS)
 from can_bag.writer import LIBRARY, write_metadata
-from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
-from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk, CRCValidationError
+from mcap.records import Channel, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
-MAGIC = b'\x89MCAP0\r\n'
-"""The 8 bytes at both ends of an MCAP file."""
-_RECORD_HEAD = struct.Struct('<BQ')  # opcode (uint8), record length (uint64)
 _SCHEMA_FREE = ('', 'unknown')
 
 
@@ -58,80 +53,6 @@ class _Scan:
     end_ns: int = 0
     embedded: Optional[BagInfo] = None
     skipped: set[str] = dataclasses.field(default_factory=set)
-
-
-class _StreamState:
-    """Where a record-by-record read of a file stopped."""
-
-    def __init__(self) -> None:
-        self.complete = False
-        self.stopped_at = 0
-        self.reason = ''
-
-
-def _opcode_name(opcode: int) -> str:
-    try:
-        return Opcode(opcode).name
-    except ValueError:
-        return f'opcode 0x{opcode:02x}'
-
-
-def _read_records(stream: io.BufferedReader, state: _StreamState) -> Iterator[object]:
-    """
-    Yield the complete records of an MCAP stream from its start, chunks opened.
-
-    Stops at the footer (``state.complete``), or before the first record whose bytes are not
-    all on disk (``state.reason`` says what was missing). A complete record that does not
-    decode raises CorruptBagError.
-    """
-    magic = stream.read(len(MAGIC))
-    if magic != MAGIC:
-        if len(magic) < len(MAGIC) and MAGIC.startswith(magic):
-            state.reason = f'file ends inside the magic ({len(magic)} bytes)'
-            return
-        raise CorruptBagError(f'not an MCAP file (starts with {magic[:8]!r})')
-    offset = len(MAGIC)
-    while True:
-        state.stopped_at = offset
-        head = stream.read(_RECORD_HEAD.size)
-        if len(head) < _RECORD_HEAD.size:
-            state.reason = f'file ends at byte {offset + len(head)}, before its footer'
-            return
-        opcode, length = _RECORD_HEAD.unpack(head)
-        body = stream.read(length)
-        if len(body) < length:
-            state.reason = (f'{_opcode_name(opcode)} record at byte {offset} needs {length} '
-                            f'bytes, {len(body)} are on disk')
-            return
-        offset += _RECORD_HEAD.size + length
-        data = ReadDataStream(io.BytesIO(body))
-        try:
-            if opcode == Opcode.FOOTER:
-                Footer.read(data)
-                state.complete = stream.read(len(MAGIC)) == MAGIC
-                if not state.complete:
-                    state.reason = 'file ends after its footer without the closing magic'
-                return
-            if opcode == Opcode.SCHEMA:
-                yield Schema.read(data)
-            elif opcode == Opcode.CHANNEL:
-                yield Channel.read(data)
-            elif opcode == Opcode.MESSAGE:
-                yield Message.read(data, length)
-            elif opcode == Opcode.METADATA:
-                yield Metadata.read(data)
-            elif opcode == Opcode.CHUNK:
-                yield from breakup_chunk(Chunk.read(data), validate_crc=True)
-        except (McapError, CRCValidationError, struct.error, UnicodeDecodeError,
-                ValueError) as exc:
-            # zstandard.ZstdError and lz4's RuntimeError subclass neither: caught below.
-            raise CorruptBagError(f'{_opcode_name(opcode)} record at byte '
-                                  f'{offset - length - _RECORD_HEAD.size} does not decode: '
-                                  f'{exc}') from None
-        except Exception as exc:  # noqa: B902 (decompressors raise their own error classes)
-            raise CorruptBagError(f'{_opcode_name(opcode)} record at byte '
-                                  f'{offset - length - _RECORD_HEAD.size} does not decode: '
-                                  f'{exc!r}') from None
 
 
 def _topic_of(channel: Channel, schema: Optional[Schema]) -> TopicMetadata:
@@ -155,6 +76,9 @@ class _McapFile:
         self.path = path
         self.scan = _Scan()
         self.note = ''
+        self.damage: list[str] = []
+        """One line per damaged part found so far (scan or read)."""
+        self.on_damage: Optional[Callable[[str], None]] = None
         self._seekable_summary = False
         self._scan()
 
@@ -209,34 +133,33 @@ class _McapFile:
         return info
 
     def _scan_stream(self) -> None:
-        state = _StreamState()
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
-        metadata: list[Metadata] = []
-        with open(self.path, 'rb') as stream:
-            for record in _read_records(stream, state):
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                    self._note_topic(record, schemas.get(record.schema_id))
-                elif isinstance(record, Metadata):
-                    metadata.append(record)
-                elif isinstance(record, Message):
-                    channel = channels.get(record.channel_id)
-                    if channel is None:
-                        raise CorruptBagError(f'{self.path}: a message names channel '
-                                              f'{record.channel_id}, never defined before it')
-                    if channel.topic in self.scan.counts:
-                        self.scan.counts[channel.topic] += 1
-                        self.scan.start_ns = min(self.scan.start_ns, record.log_time)
-                        self.scan.end_ns = max(self.scan.end_ns, record.log_time)
-        self.scan.embedded = self._embedded(metadata)
+        state = FileState()
+        for chunk in read_chunks(self.path, state, self._damaged):
+            for channel_id, (_, _, times, _, _) in chunk.messages.items():
+                channel = state.channels.get(channel_id)
+                if channel is None:
+                    raise CorruptBagError(f'{self.path}: a message names channel '
+                                          f'{channel_id}, never defined before it')
+                self._note_topic(channel, state.schemas.get(channel.schema_id))
+                if channel.topic in self.scan.counts and len(times):
+                    self.scan.counts[channel.topic] += len(times)
+                    self.scan.start_ns = min(self.scan.start_ns, int(min(times)))
+                    self.scan.end_ns = max(self.scan.end_ns, int(max(times)))
+        for channel in state.channels.values():
+            self._note_topic(channel, state.schemas.get(channel.schema_id))
+        self.scan.embedded = self._embedded(state.metadata)
         self.scan.complete = state.complete
         if not state.complete:
             count = sum(self.scan.counts.values())
-            self.note = (f'{self.path}: truncated ({state.reason}); reading the {count} '
+            self.note = (f'{self.path}: truncated ({state.stop_reason}); reading the {count} '
                          'messages of its complete records')
+
+    def _damaged(self, damage: Damage) -> None:
+        text = str(damage)
+        if text not in self.damage:
+            self.damage.append(text)
+            if self.on_damage is not None:
+                self.on_damage(text)
 
     # --- reading ----------------------------------------------------------------------------
     def file_information(self) -> FileInformation:
@@ -247,47 +170,62 @@ class _McapFile:
 
     def messages(self, topics: Optional[set[str]], start_ns: Optional[int],
                  end_ns: Optional[int]) -> Iterator[BagMessage]:
-        """Yield the file's messages in log-time order, filtered."""
+        """
+        Yield the file's messages in log-time order, filtered; damaged chunks are skipped.
+
+        Chunks are read in file order, each CRC checked (:func:`can_bag.chunks.read_chunks`);
+        a message is yielded once no chunk still to come can hold an earlier one (from the
+        summary's chunk start times; a file without a summary is sorted in memory).
+        """
         wanted = set(self.scan.topics) if topics is None else topics & set(self.scan.topics)
         if not wanted:
             return
-        if self._seekable_summary:
+        later = self._later_chunk_starts()
+        state = FileState()
+        heap: list = []
+        order = 0
+        for chunk in read_chunks(self.path, state, self._damaged):
+            data = chunk.buffer
+            for channel_id, (starts, sizes, times, pub, seqs) in chunk.messages.items():
+                channel = state.channels.get(channel_id)
+                if channel is None or channel.topic not in wanted:
+                    continue
+                type_name = self.scan.topics[channel.topic].type_name
+                for start, size, log_time, publish_time, seq in zip(
+                        starts, sizes, times, pub, seqs):
+                    log_time = int(log_time)
+                    if start_ns is not None and log_time < start_ns:
+                        continue
+                    if end_ns is not None and log_time >= end_ns:
+                        continue
+                    order += 1
+                    heapq.heappush(heap, (log_time, order, BagMessage(
+                        channel.topic, type_name, bytes(data[start:start + size]), log_time,
+                        int(publish_time), int(seq))))
+            bound = later.get(chunk.offset, -1) if later is not None else -1
+            while heap and heap[0][0] < bound:
+                yield heapq.heappop(heap)[2]
+        while heap:
+            yield heapq.heappop(heap)[2]
+
+    def _later_chunk_starts(self) -> Optional[dict[int, int]]:
+        """Chunk offset -> earliest start time of the chunks after it (None: no summary)."""
+        if not self._seekable_summary:
+            return None
+        try:
             with open(self.path, 'rb') as stream:
-                reader = SeekingReader(stream)
-                for schema, channel, message in reader.iter_messages(
-                        topics=sorted(wanted), log_time_order=True, starting_at=start_ns,
-                        ending_before=end_ns):
-                    yield self._bag_message(schema, channel, message)
-            return
-        yield from sorted(self._stream_messages(wanted, start_ns, end_ns),
-                          key=lambda m: m.log_time_ns)
-
-    def _stream_messages(self, wanted: set[str], start_ns: Optional[int],
-                         end_ns: Optional[int]) -> Iterator[BagMessage]:
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
-        with open(self.path, 'rb') as stream:
-            for record in _read_records(stream, _StreamState()):
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message):
-                    channel = channels[record.channel_id]
-                    if channel.topic not in wanted:
-                        continue
-                    if start_ns is not None and record.log_time < start_ns:
-                        continue
-                    if end_ns is not None and record.log_time >= end_ns:
-                        continue
-                    yield self._bag_message(schemas.get(channel.schema_id), channel, record)
-
-    def _bag_message(self, schema: Optional[Schema], channel: Channel,
-                     message: Message) -> BagMessage:
-        return BagMessage(
-            topic=channel.topic, type_name=self.scan.topics[channel.topic].type_name,
-            data=bytes(message.data), log_time_ns=message.log_time,
-            publish_time_ns=message.publish_time, sequence=message.sequence)
+                summary = SeekingReader(stream).get_summary()
+        except (McapError, struct.error, OSError, ValueError, EOFError):
+            return None
+        if summary is None or not summary.chunk_indexes:
+            return None
+        indexes = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        out: dict[int, int] = {}
+        running = 2**63
+        for index in reversed(indexes):
+            out[index.chunk_start_offset] = running
+            running = min(running, index.message_start_time)
+        return out
 
 
 class BagReader:
@@ -304,8 +242,13 @@ class BagReader:
         topics), one line each; every line was also issued as a warning."""
         self.metadata: Optional[BagInfo] = None
         """metadata.yaml as found in the bag directory, None where there is none."""
+        self.on_warning: Optional[Callable[[str], None]] = None
+        """Called with each line as it is found (else it is issued as a warning)."""
         self._files = [_McapFile(p) for p in self._file_paths()]
         for mcap_file in self._files:
+            for line in mcap_file.damage:
+                self._warn(line, DamagedBagWarning)
+            mcap_file.on_damage = lambda line: self._warn(line, DamagedBagWarning)
             if mcap_file.note:
                 self._warn(mcap_file.note, TruncatedBagWarning)
             for topic in sorted(mcap_file.scan.skipped):
@@ -313,7 +256,10 @@ class BagReader:
 
     def _warn(self, text: str, category: type = UserWarning) -> None:
         self.warnings.append(text)
-        warnings.warn(text, category, stacklevel=4)
+        if self.on_warning is not None:
+            self.on_warning(text)
+        else:
+            warnings.warn(text, category, stacklevel=4)
 
     def _file_paths(self) -> list[pathlib.Path]:
         paths, notes, self.metadata = _bag_layout(self.path)
@@ -449,27 +395,50 @@ def open_bag(path: Union[str, os.PathLike]) -> BagReader:
 
 
 def _rewrite_complete(path: pathlib.Path) -> pathlib.Path:
-    """Copy the complete records of a truncated MCAP file into a complete one at ``path``."""
+    """
+    Copy the complete records of a cut MCAP file into a complete one at ``path``.
+
+    The copy is written beside it as ``<file>.partial``; only once it is complete is the
+    original renamed ``<file>.truncated`` and the copy put in its place. A failure (a full
+    disk) removes the copy and leaves the original as it was.
+    """
     partial = path.with_name(path.name + '.partial')
     schema_ids: dict[int, int] = {}
     channel_ids: dict[int, int] = {}
-    with open(path, 'rb') as source, open(partial, 'wb') as target:
-        writer = Writer(target, compression=CompressionType.ZSTD)
-        writer.start(profile=PROFILE, library=LIBRARY)
-        for record in _read_records(source, _StreamState()):
-            if isinstance(record, Schema) and record.id not in schema_ids:
-                schema_ids[record.id] = writer.register_schema(
-                    record.name, record.encoding, record.data)
-            elif isinstance(record, Channel) and record.id not in channel_ids:
-                channel_ids[record.id] = writer.register_channel(
-                    record.topic, record.message_encoding, schema_ids.get(record.schema_id, 0),
-                    dict(record.metadata))
-            elif isinstance(record, Message) and record.channel_id in channel_ids:
-                writer.add_message(channel_ids[record.channel_id], record.log_time,
-                                   record.data, record.publish_time, record.sequence)
-            elif isinstance(record, Metadata):
+    state = FileState()
+    try:
+        with open(partial, 'wb') as target:
+            writer = Writer(target, compression=CompressionType.ZSTD)
+            writer.start(profile=PROFILE, library=LIBRARY)
+            for chunk in read_chunks(path, state):
+                for schema in state.schemas.values():
+                    if schema.id not in schema_ids:
+                        schema_ids[schema.id] = writer.register_schema(
+                            schema.name, schema.encoding, schema.data)
+                for channel in state.channels.values():
+                    if channel.id not in channel_ids:
+                        channel_ids[channel.id] = writer.register_channel(
+                            channel.topic, channel.message_encoding,
+                            schema_ids.get(channel.schema_id, 0), dict(channel.metadata))
+                rows = []
+                for channel_id, columns in chunk.messages.items():
+                    if channel_id in channel_ids:
+                        rows.extend((int(t), channel_id, int(s), int(n), int(p), int(q))
+                                    for s, n, t, p, q in zip(*columns))
+                for log_time, channel_id, start, size, publish_time, seq in sorted(rows):
+                    writer.add_message(channel_ids[channel_id], log_time,
+                                       chunk.buffer[start:start + size], publish_time, seq)
+            for record in state.metadata:
                 writer.add_metadata(record.name, dict(record.metadata))
-        writer.finish()
+            writer.finish()
+            target.flush()
+            os.fsync(target.fileno())
+    except BaseException as exc:
+        partial.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise BagError(f'{path}: cannot write the repaired copy ({exc.strerror or exc}); '
+                           'the original is unchanged') from None
+        raise
     kept = path.with_name(path.name + '.truncated')
     os.replace(path, kept)
     os.replace(partial, path)
@@ -483,13 +452,16 @@ def reindex(path: Union[str, os.PathLike], repair: bool = True) -> BagInfo:
     For a bag whose recorder was killed. With ``repair``, each truncated file is first
     rewritten as a complete MCAP file holding its complete records (the original is kept
     beside it as ``<file>.truncated``), so that readers which need the summary and footer,
-    such as ``rosbags``, open it too. Returns the metadata written.
+    such as ``rosbags``, open it too. Nothing is replaced before its replacement is complete
+    on disk: where the disk is full, BagError says so and every file is as it was. Returns
+    the metadata written.
     """
     path = pathlib.Path(path)
     if not path.is_dir():
         raise BagNotFoundError(f'{path}: reindex needs a bag directory')
     with warnings.catch_warnings():
         warnings.simplefilter('ignore', TruncatedBagWarning)
+        warnings.simplefilter('ignore', DamagedBagWarning)
         reader = BagReader(path)
         if repair and reader.truncated:
             for mcap_file in reader._files:
@@ -497,5 +469,10 @@ def reindex(path: Union[str, os.PathLike], repair: bool = True) -> BagInfo:
                     _rewrite_complete(mcap_file.path)
             reader = BagReader(path)
     info = reader.info
-    write_metadata(path, info)
+    try:
+        write_metadata(path, info)
+    except OSError as exc:
+        (path / (METADATA_FILE + '.partial')).unlink(missing_ok=True)
+        raise BagError(f'{path}: cannot write {METADATA_FILE} ({exc.strerror or exc}); the '
+                       'bag is unchanged') from None
     return info

@@ -147,6 +147,7 @@ class BagWriter:
                             compression=COMPRESSIONS[self.options.compression])
         self._mcap.start(profile=PROFILE, library=LIBRARY)
         self._stream.flush()
+        self._open_chunk = 0
         self._schemas = {}
         for topic in self._topics.values():
             topic.channel_id = self._register(topic.metadata, topic.definition)
@@ -237,8 +238,10 @@ class BagWriter:
         if entry is None:
             raise TopicError(f'topic {topic} was not added to the bag')
         current = self._files[-1]
+        # The size counts the open chunk too (uncompressed): it is on disk at the next flush.
         if current.count and (
-                (self.options.max_bag_size and self._stream.tell() >= self.options.max_bag_size)
+                (self.options.max_bag_size
+                 and self._stream.tell() + self._open_chunk >= self.options.max_bag_size)
                 or (self.options.max_bag_duration_ns and int(log_time_ns) - current.start_ns
                     >= self.options.max_bag_duration_ns)):
             self.split()
@@ -251,6 +254,9 @@ class BagWriter:
             sequence=int(sequence) & 0xFFFFFFFF)
         if self._stream.tell() != written:  # a full chunk went out: hand it to the OS now
             self._stream.flush()
+            self._open_chunk = 0
+        else:
+            self._open_chunk += len(data) + 31
         entry.count += 1
         self._count += 1
         self._start_ns = min(self._start_ns, int(log_time_ns))
@@ -266,6 +272,7 @@ class BagWriter:
         """Write the open chunk (if it holds messages) and flush the file to the OS."""
         self._check_open()
         self._mcap.flush()
+        self._open_chunk = 0
         self._last_flush = time.monotonic()
 
     def info(self, custom_data: Optional[dict[str, str]] = None) -> BagInfo:

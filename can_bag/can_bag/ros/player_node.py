@@ -94,6 +94,8 @@ class Player(Node):
             self.reader: BagReader = open_bag(self.config.bag)
         for line in self.reader.warnings:
             self.get_logger().warning(line)
+        # Damage found while playing (a chunk whose CRC differs) is logged as it is met.
+        self.reader.on_warning = self.get_logger().warning
         self.publishers_by_topic: dict[str, Publisher] = {}
         remaps = self.config.remaps
         counts = self.reader.message_counts
@@ -173,7 +175,7 @@ def main(args: Optional[list[str]] = None) -> int:
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
-    except (BagError, InvalidTopicNameException, ValueError) as exc:
+    except (BagError, InvalidTopicNameException, ValueError, OSError) as exc:
         print(f'player: {exc}', file=sys.stderr, flush=True)
         return 2
     finally:
