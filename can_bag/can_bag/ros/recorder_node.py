@@ -17,6 +17,27 @@ Parameters (all optional):
   ``flush_interval`` (s, default 0.5): see :class:`can_bag.WriterOptions`. A SIGKILL
   loses at most the last ``flush_interval`` seconds (or ``chunk_size`` bytes) of messages.
 * ``max_duration`` (s, default 0: until stopped): stop by itself after that long.
+* ``all`` (bool, default false): every topic of any type (``ros2 bag record --all``), narrowed
+  by ``regex`` (record only names matching it, ``-e``) and ``exclude`` (leave out names
+  matching it, ``--exclude``); both also narrow the default selection.
+* ``topic_types`` (string list): also record every topic of these types
+  (``--topic-types``), e.g. ``[can_msgs/msg/StepReward]``.
+* ``max_bag_size`` (bytes) and ``max_bag_duration`` (s), default 0: split into
+  ``<dir>_0.mcap``, ``<dir>_1.mcap``, ... (rosbag2's numbering), metadata.yaml lists every file.
+* ``start_paused`` (bool): subscribe but write nothing until the ``~/resume`` service;
+  ``~/pause``, ``~/resume`` and ``~/toggle_paused`` (std_srvs/Trigger: rosbag2_interfaces is
+  not in the installed wheels) pause and resume at any time; ``~/is_paused`` answers in its
+  message.
+* ``qos_profile_overrides_path`` (string): a YAML file ``{topic: {reliability, durability,
+  history, depth}}``, the subscription QoS of those topics (``--qos-profile-overrides-path``).
+* ``progress_interval`` (s, default 5, 0: off): a line ``recording: N messages, S MiB,
+  R msg/s`` every so often.
+* ``use_sim_time`` (ROS's own parameter): log times are then the node's clock, i.e. /clock
+  (as rosbag2 with ``--use-sim-time``); publish times stay the publishers' (wall) stamps.
+
+On a full disk (ENOSPC, or any other write error) the recorder stops writing at once, leaves
+the file with every chunk written so far (``bag reindex`` finishes it), prints one line
+``recorder: disk full ...`` and exits 1.
 
 Each message is stored with log time = the time rmw received it and publish time = the time
 the publisher sent it (rmw's ``received_timestamp`` and ``source_timestamp`` from the
@@ -41,20 +62,24 @@ import dataclasses
 import datetime
 import functools
 import json
+import re
 import sys
 import time
 from typing import Any, Optional
 
 from can_bag import (
-    BagError, BagWriter, TopicMetadata, WriterOptions)
+    BagError, BagWriter, QosProfile, TopicMetadata, WriterOptions)
 from can_bag.qos import adapt_request_to_offers
 from can_bag.ros.qos import from_rclpy, to_rclpy
 from can_ros.convert import get_interface_class, MessageTypeError
 from can_ros.params import declare_config, param
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.subscription import Subscription
+from std_srvs.srv import Trigger
+import yaml
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,12 +102,32 @@ class RecorderConfig:
     """Close the open chunk at least this often, s (0: only when full)."""
     max_duration: float = param(0.0, low=0.0, high=1e9)
     """Stop after this many seconds; 0: run until stopped."""
+    all: bool = False  # noqa: A003 (the parameter is ros2 bag record's --all)
+    """Every topic of any type."""
+    regex: str = ''
+    """Only topic names matching this (re.search); '' for all."""
+    exclude: str = ''
+    """Leave out topic names matching this; '' for none."""
+    topic_types: tuple[str, ...] = ()
+    """Also every topic of these types."""
+    max_bag_size: int = param(0, low=0, high=2**62)
+    """Split once the file holds this many bytes; 0: never."""
+    max_bag_duration: float = param(0.0, low=0.0, high=1e9)
+    """Split once a file spans this many seconds; 0: never."""
+    start_paused: bool = False
+    """Write nothing until resumed."""
+    qos_profile_overrides_path: str = ''
+    """YAML file of subscription QoS per topic."""
+    progress_interval: float = param(5.0, low=0.0, high=3600.0)
+    """Period of the progress line, s; 0: none."""
 
     @property
     def writer(self) -> WriterOptions:
-        """Chunk size, compression and flush interval of the bag file."""
+        """Chunk size, compression, flush interval and splitting of the bag files."""
         return WriterOptions(chunk_size=self.chunk_size, compression=self.compression,
-                             flush_interval_s=self.flush_interval)
+                             flush_interval_s=self.flush_interval,
+                             max_bag_size=self.max_bag_size,
+                             max_bag_duration_ns=int(self.max_bag_duration * 1e9))
 
 
 @dataclasses.dataclass
@@ -101,6 +146,41 @@ class TopicCounts:
         return self.recorded + self.lost
 
 
+class DiskFull(BagError):
+    """Writing the bag failed (ENOSPC, EIO, file too large); the text says which and where."""
+
+
+def load_qos_overrides(path: str) -> tuple[tuple[str, QosProfile], ...]:
+    """Read a QoS override file: ``{topic: {reliability, durability, history, depth}}``."""
+    if not path:
+        return ()
+    try:
+        with open(path, encoding='utf-8') as stream:
+            data = yaml.safe_load(stream)
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"parameter 'qos_profile_overrides_path': {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"parameter 'qos_profile_overrides_path': {path} is not a mapping "
+                         'of topic names to QoS')
+    out = []
+    for topic, policy in data.items():
+        if not isinstance(policy, dict):
+            raise ValueError(f'{path}: QoS of {topic} is not a mapping')
+        profile = QosProfile(history=str(policy.get('history', 'keep_last')),
+                             depth=int(policy.get('depth', 100)),
+                             reliability=str(policy.get('reliability', 'reliable')),
+                             durability=str(policy.get('durability', 'volatile')))
+        for name, value, allowed in (
+                ('reliability', profile.reliability, ('reliable', 'best_effort')),
+                ('durability', profile.durability, ('volatile', 'transient_local')),
+                ('history', profile.history, ('keep_last', 'keep_all'))):
+            if value not in allowed:
+                raise ValueError(f'{path}: {topic}: {name} {value!r} is not one of {allowed}')
+        name = topic if str(topic).startswith('/') else '/' + str(topic)
+        out.append((name, profile))
+    return tuple(out)
+
+
 class Recorder(Node):
     """Subscribe to the selected topics as they appear and write every message to a bag."""
 
@@ -111,15 +191,37 @@ class Recorder(Node):
         self.config = dataclasses.replace(
             config, output=config.output or default_output,
             topics=tuple(t if t.startswith('/') else '/' + t for t in config.topics))
+        for name in ('regex', 'exclude'):
+            pattern = getattr(self.config, name)
+            try:
+                re.compile(pattern)
+            except re.error as exc:
+                raise ValueError(f"parameter '{name}': {pattern!r} is not a regex: {exc}")
+        self.qos_overrides = dict(load_qos_overrides(self.config.qos_profile_overrides_path))
+        self.paused = self.config.start_paused
+        # Timers run on the steady clock: with use_sim_time the ROS clock stands still until
+        # /clock is published, and discovery must not wait for it.
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.writer = BagWriter(self.config.output, self.config.writer)
+        self.failure = ''
+        self._progress_count = 0
+        self._progress_time = time.monotonic()
+        for name, callback in (('~/pause', self.on_pause), ('~/resume', self.on_resume),
+                               ('~/toggle_paused', self.on_toggle_paused),
+                               ('~/is_paused', self.on_is_paused)):
+            self.create_service(Trigger, name, callback)
+        if self.config.progress_interval > 0:
+            self.progress_timer = self.create_timer(self.config.progress_interval,
+                                                    self.on_progress_timer, clock=self.steady)
         self.counts: dict[str, TopicCounts] = {}
         self.subscriptions_by_topic: dict[str, Subscription] = {}
         self._refused: set[str] = set()
         self._started = time.monotonic()
         self.discovery_timer = self.create_timer(self.config.discovery_interval,
-                                                 self.on_discovery_timer)
+                                                 self.on_discovery_timer, clock=self.steady)
         if self.config.flush_interval > 0:
-            self.flush_timer = self.create_timer(self.config.flush_interval, self.on_flush_timer)
+            self.flush_timer = self.create_timer(self.config.flush_interval, self.on_flush_timer,
+                                                 clock=self.steady)
         self.get_logger().info(
             f'recording to {self.writer.path / self.writer.file_name}: '
             + (', '.join(self.config.topics) if self.config.topics else
@@ -127,9 +229,53 @@ class Recorder(Node):
         self.on_discovery_timer()
 
     def _selected(self, name: str, type_name: str) -> bool:
-        if self.config.topics:
-            return name in self.config.topics
-        return type_name.split('/')[0] in self.config.type_packages
+        config = self.config
+        if config.exclude and re.search(config.exclude, name):
+            return False
+        if config.regex and not re.search(config.regex, name):
+            return False
+        if type_name in config.topic_types or name in config.topics:
+            return True
+        if config.topics or config.topic_types:
+            return False
+        return config.all or type_name.split('/')[0] in config.type_packages
+
+    # --- services -------------------------------------------------------------------------
+    def _answer(self, response: Trigger.Response, text: str) -> Trigger.Response:
+        response.success = True
+        response.message = text
+        return response
+
+    def on_pause(self, request: Trigger.Request, response: Trigger.Response):
+        """Stop writing (subscriptions stay, messages meanwhile are dropped)."""
+        self.paused = True
+        self.get_logger().info('paused')
+        return self._answer(response, 'paused')
+
+    def on_resume(self, request: Trigger.Request, response: Trigger.Response):
+        """Write again."""
+        self.paused = False
+        self.get_logger().info('resumed')
+        return self._answer(response, 'recording')
+
+    def on_toggle_paused(self, request: Trigger.Request, response: Trigger.Response):
+        """Pause when recording, resume when paused."""
+        return (self.on_resume if self.paused else self.on_pause)(request, response)
+
+    def on_is_paused(self, request: Trigger.Request, response: Trigger.Response):
+        """Say whether the recorder is paused (in the message: 'paused' or 'recording')."""
+        return self._answer(response, 'paused' if self.paused else 'recording')
+
+    def on_progress_timer(self) -> None:
+        """Print the progress line: messages, size, rate since the last line."""
+        now = time.monotonic()
+        count = self.writer.message_count if not self.writer.closed else self._progress_count
+        rate = (count - self._progress_count) / max(now - self._progress_time, 1e-9)
+        self._progress_count, self._progress_time = count, now
+        size = self.writer.bytes_written / 2**20 if not self.writer.closed else 0.0
+        state = ' (paused)' if self.paused else ''
+        print(f'recording{state}: {count} messages, {size:.1f} MiB, {rate:.0f} msg/s, '
+              f'{len(self.writer.file_names)} file(s)', flush=True)
 
     def on_discovery_timer(self) -> None:
         """Subscribe to every selected topic that appeared since the last search."""
@@ -152,17 +298,28 @@ class Recorder(Node):
                            for info in self.get_publishers_info_by_topic(name))
             self.writer.add_topic(TopicMetadata(name, type_name, offered_qos_profiles=offers))
             self.counts[name] = TopicCounts()
+            request = self.qos_overrides.get(name) or adapt_request_to_offers(offers)
             self.subscriptions_by_topic[name] = self.create_subscription(
                 msg_class, name, functools.partial(self.on_message, name),
-                to_rclpy(adapt_request_to_offers(offers)), raw=True)
+                to_rclpy(request), raw=True)
             self.get_logger().info(f'recording {name} ({type_name})')
 
     def on_message(self, topic: str, data: bytes, info: dict[str, Any]) -> None:
         """Write one serialized message with its receive and send times."""
-        log_time = info.get('received_timestamp') or time.time_ns()
+        if self.paused or self.writer.closed or self.failure:
+            return
+        if self.get_clock().ros_time_is_active:
+            # use_sim_time: the receive time on the simulated clock (/clock), as rosbag2 does.
+            log_time = self.get_clock().now().nanoseconds
+        else:
+            log_time = info.get('received_timestamp') or time.time_ns()
         publish_time = info.get('source_timestamp') or log_time
         sequence = info.get('publication_sequence_number') or 0
-        self.writer.write(topic, data, log_time, publish_time, sequence)
+        try:
+            self.writer.write(topic, data, log_time, publish_time, sequence)
+        except OSError as exc:
+            self._write_failed(exc)
+            return
         counts = self.counts[topic]
         counts.recorded += 1
         if sequence and counts.last_sequence and sequence > counts.last_sequence:
@@ -172,10 +329,25 @@ class Recorder(Node):
 
     def on_flush_timer(self) -> None:
         """Hand the open chunk to the OS, so that a SIGKILL loses at most this period."""
-        self.writer.flush()
+        if self.writer.closed or self.failure:
+            return
+        try:
+            self.writer.flush()
+        except OSError as exc:
+            self._write_failed(exc)
+
+    def _write_failed(self, exc: OSError) -> None:
+        """Stop writing: keep what is on disk (reindexable), say so once, end the node."""
+        self.failure = (f'disk full or write error ({exc.strerror or exc}) writing '
+                        f'{self.writer.path / self.writer.file_name} after '
+                        f'{self.writer.message_count} messages; the file keeps its complete '
+                        f'chunks: run bag reindex {self.writer.path} once there is space')
+        self.writer.abandon()
 
     def done(self) -> bool:
-        """Return True once ``max_duration`` passed (never when it is 0)."""
+        """Return True once ``max_duration`` passed (never when it is 0), or writing failed."""
+        if self.failure:
+            return True
         limit = self.config.max_duration
         return limit > 0 and time.monotonic() - self._started >= limit
 
@@ -194,7 +366,11 @@ class Recorder(Node):
         """Finish the bag (summary, footer, metadata.yaml) and log the counts."""
         if self.writer.closed:
             return
-        info = self.writer.close(self.custom_data())
+        try:
+            info = self.writer.close(self.custom_data())
+        except OSError as exc:
+            self._write_failed(exc)
+            return
         data = info.custom_data or {}
         print(f'recorder: wrote {info.message_count} messages on '
               f'{len(info.topics_with_message_count)} topics to {self.writer.path} '
@@ -210,14 +386,30 @@ def main(args: Optional[list[str]] = None) -> int:
         node = Recorder()
         while rclpy.ok() and not node.done():
             rclpy.spin_once(node, timeout_sec=0.1)
+        node.close()
+        if node.failure:
+            print(f'recorder: {node.failure}', file=sys.stderr, flush=True)
+            return 1
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
+        if node is not None:
+            node.close()
+            if node.failure:
+                print(f'recorder: {node.failure}', file=sys.stderr, flush=True)
+                return 1
         return 0
     except (BagError, ValueError) as exc:
         print(f'recorder: {exc}', file=sys.stderr, flush=True)
         return 2
+    except OSError as exc:
+        print(f'recorder: cannot write the bag: {exc}', file=sys.stderr, flush=True)
+        return 1
     finally:
         if node is not None:
-            node.close()
+            if not node.failure:
+                try:
+                    node.close()
+                except OSError:
+                    pass
             node.destroy_node()
         rclpy.try_shutdown()
