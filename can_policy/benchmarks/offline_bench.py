@@ -16,7 +16,9 @@ Measured, on the same bag:
   critic input arrays of the PPO batch (what ``train_from_bags`` computes before its update);
 * ``train_from_bags``: the whole command, PPO update included (with ``--train``).
 
-Throughputs are transitions/s, where the transitions are those the project path finds in the
+Times run from after the imports and set-up (loading the checkpoint) to the last item; the
+peak RSS is the whole process's (torch alone is ~300 MB of it). Throughputs are
+transitions/s, where the transitions are those the project path finds in the
 bag (the decoders' time is turned into the same unit). ``--big`` adds the project path on a
 large bag (streamed, ``batch_steps`` transitions at a time) for its peak RSS.
 """
@@ -40,9 +42,20 @@ def _load() -> str:
     return f'load average {one:.2f} {five:.2f} {fifteen:.2f} on {os.cpu_count()} CPUs'
 
 
+class _Clock:
+    """Wall and CPU time from start() (after the imports and the set-up) to the end."""
+
+    def start(self) -> None:
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+
+
+CLOCK = _Clock()
+
+
 def _measure_rosbags(bag: str) -> int:
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_typestore, get_types_from_msg, Stores
+    CLOCK.start()
     store = get_typestore(Stores.EMPTY)
     count = 0
     with Reader(bag) as reader:
@@ -59,6 +72,7 @@ def _measure_rosbags(bag: str) -> int:
 def _measure_mcap_ros2(bag: str) -> int:
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
+    CLOCK.start()
     count = 0
     for path in sorted(pathlib.Path(bag).glob('*.mcap')):
         with open(path, 'rb') as stream:
@@ -81,6 +95,7 @@ def _measure_project(bag: str, batch_steps: int) -> int:
                          ckpt.slot_from_env(env, INSTANCE))
     instances = env.instances
     count = 0
+    CLOCK.start()
     for transitions in iter_transitions([bag], TASK, INSTANCE, batch_steps=batch_steps,
                                         on_warning=lambda text: None):
         actor, critic, next_critic = _inputs(transitions, instances, INSTANCE, module)
@@ -96,13 +111,13 @@ def _measure_train(bag: str, out: str) -> int:
     base = resolve_module('point_mass_base')
     config = TrainConfig(task=TASK, instance=INSTANCE, upstream=(f'reach={base}',),
                          progress=False, tensorboard=False, plot=False)
+    CLOCK.start()
     return train_from_bags([bag], str(resolve_module('point_mass_obstacle')), out,
                            config).steps
 
 
 def _child(what: str, bag: str, extra: str) -> None:
     """Run one measurement in this process and print it as JSON."""
-    wall, cpu = time.perf_counter(), time.process_time()
     if what == 'rosbags':
         count = _measure_rosbags(bag)
     elif what == 'mcap_ros2':
@@ -111,8 +126,8 @@ def _child(what: str, bag: str, extra: str) -> None:
         count = _measure_project(bag, int(extra or 0))
     else:
         count = _measure_train(bag, extra)
-    print(json.dumps({'what': what, 'count': count, 'wall_s': time.perf_counter() - wall,
-                      'cpu_s': time.process_time() - cpu,
+    print(json.dumps({'what': what, 'count': count, 'wall_s': time.perf_counter() - CLOCK.wall,
+                      'cpu_s': time.process_time() - CLOCK.cpu,
                       'peak_rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 
 
