@@ -330,6 +330,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
+    except BrokenPipeError:  # bag info | head: the reader left, nothing to say
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except (BagError, OSError, re.error, ValueError) as exc:
         print(f'{PROG} {args.verb}: {exc}', file=sys.stderr)
         return 2
