@@ -23,7 +23,7 @@ uint32 count, and a sequence's elements are aligned only when there is at least 
 import dataclasses
 import os
 import pathlib
-from typing import Callable, Iterable, Iterator, Optional, Union
+from typing import Any, Callable, Iterable, Iterator, Optional, Union
 import warnings
 
 from can_bag.chunks import FileState, RawChunk, read_chunks
@@ -74,7 +74,7 @@ class ColumnDecoder:
         self.types = _fields_of(type_name, definition_text)
         if type_name not in self.types:
             raise CorruptBagError(f'the schema of {type_name} does not define it')
-        self._store = None
+        self._store: Any = None
 
     # --- one message: the layout --------------------------------------------------------------
     def layout(self, buf: np.ndarray) -> tuple[list, list]:
@@ -326,7 +326,7 @@ def _stack(n: int, parts: list) -> dict:
         shapes = {None if c is None else c.shape[1:] for _, c in pieces}
         dtypes = {None if c is None else c.dtype for _, c in pieces}
         if len(shapes) == 1 and len(dtypes) == 1 and None not in shapes:
-            shape = next(iter(shapes))
+            shape: tuple = next(iter(shapes))  # type: ignore[arg-type]
             column = np.empty((n,) + shape, next(iter(dtypes)))
             for index, c in pieces:
                 column[index] = c

@@ -420,7 +420,7 @@ def _rewrite_complete(path: pathlib.Path) -> pathlib.Path:
                         channel_ids[channel.id] = writer.register_channel(
                             channel.topic, channel.message_encoding,
                             schema_ids.get(channel.schema_id, 0), dict(channel.metadata))
-                rows = []
+                rows: list[tuple[int, int, int, int, int, int]] = []
                 for channel_id, columns in chunk.messages.items():
                     if channel_id in channel_ids:
                         rows.extend((int(t), channel_id, int(s), int(n), int(p), int(q))

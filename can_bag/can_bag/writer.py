@@ -158,6 +158,7 @@ class BagWriter:
         self._mcap.add_metadata(MCAP_METADATA_NAME,
                                 {MCAP_METADATA_KEY: info_to_yaml(info, root_key=False)})
         self._mcap.finish()
+        assert self._stream is not None
         self._stream.close()
         self._stream = None
         return info

@@ -131,6 +131,7 @@ def train_from_bags(bags: Sequence[str], init: str, out: str, config: TrainConfi
                'mean_return': float(returns.mean()), 'updates': updates}
     stem = save_module(module, out, config=dataclasses.asdict(config), training=summary,
                        critic=critic)
+    assert stats is not None  # iter_transitions yields a batch or raises
     return BagUpdateResult(stem, steps, len(returns), float(returns.mean()), skipped, error,
                            stats.policy_loss, stats.value_loss, stats.approx_kl, updates)
 

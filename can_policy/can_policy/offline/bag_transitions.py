@@ -200,8 +200,9 @@ class _Assembler:
         self.module = module
         self.depth = spec.instances.index(instance)
         self.attr_kinds = {inst: spec.kind_of(inst) for inst in spec.instances[1:]}
-        self.attr_fields = {inst: [f.name for f in dataclasses.fields(ATTRIBUTE_STATES[kind].record)]
-                            for inst, kind in self.attr_kinds.items()}
+        self.attr_fields = {
+            inst: [f.name for f in dataclasses.fields(ATTRIBUTE_STATES[kind].record)]
+            for inst, kind in self.attr_kinds.items()}
         self.skipped: dict[str, int] = {}
         self.acted_any = False
         self.new_bag()
@@ -411,7 +412,7 @@ _DTYPES = {'episode': np.int64, 'step': np.int64, 'joint_index': np.int64,
 
 
 def _record(record_type, table: dict, rows: np.ndarray):
-    kwargs = {}
+    kwargs: dict[str, Any] = {}
     for f in dataclasses.fields(record_type):
         column = table[f.name]
         if f.metadata.get('shared'):
