@@ -283,8 +283,9 @@ class Player(Node):
                 anchor_bag = self._bag_time(now, anchor_wall, anchor_bag, anchor_rate)
                 anchor_wall, anchor_rate = now, self.rate
             if clock_period is not None and now >= next_clock:
-                if not self.paused:
-                    self.bag_ns = self._bag_time(now, anchor_wall, anchor_bag, anchor_rate)
+                if not self.paused:  # never past the next message: /clock only moves forward
+                    self.bag_ns = min(self._bag_time(now, anchor_wall, anchor_bag, anchor_rate),
+                                      message.log_time_ns)
                 self._publish_clock()
                 next_clock = now + clock_period
             if progress_period > 0 and now >= next_progress:
