@@ -1,10 +1,12 @@
 """sim_node in a real process, answering a scripted controller, in lockstep and realtime."""
 
+import dataclasses
 import math
 import signal
 
 from can_msgs.msg import Action, ObstacleState
 from can_msgs.srv import Reset
+from can_sim.config import default_config
 from can_sim.env import make_env
 import numpy as np
 import pytest
@@ -57,7 +59,10 @@ def test_lockstep_episode_is_exact_and_reproducible(graph):
     episodes = sorted({r.episode for r in ctrl.rewards})
     assert episodes == [0, 1]
     # The same seed and the same scripted actions, in process: bit-identical states and rewards.
-    env = make_env(TASK, num_envs=1)
+    # The same episode length too: which draws are feasible depends on it (the obstacle must
+    # leave the target zone free at some time of the episode).
+    env = make_env(TASK, num_envs=1,
+                   config=dataclasses.replace(default_config('point_mass'), episode_steps=40))
     env.reset(seed=7, random_level=1.0)
     states = iter(ctrl.states)
     for reward in ctrl.rewards:
