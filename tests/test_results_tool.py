@@ -15,18 +15,22 @@ def test_results_tool_writes_every_section_with_measured_numbers(tmp_path):
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     text = (out / 'results.md').read_text()
-    for heading in ('## 1. Attribute modules', '## 2. Evaluation at the terminal random level',
-                    '## 3. Zero-shot cascades', '## 4. Compensation sparsity',
-                    '## 5. Comparison (paper Fig. 8)'):
+    assert text.startswith('# Results') and '**Summary.** Clean success' in text
+    for heading in ('## 1. The tasks', '## 2. Attribute modules', '## 3. Each task',
+                    '## 4. Zero-shot cascades', '## 5. Compensation sparsity',
+                    '## 6. Comparison (paper Fig. 8)'):
         assert heading in text
-    # Every shipped robot x attribute pair has an evaluated row (a rate, not n/a).
+    # Every shipped robot x attribute pair has an evaluated row: clean success of CAN and of
+    # the base alone as percentages (not n/a), and a verdict against the target.
     for robot in ('point_mass', 'articulated'):
         for kind in ('obstacle', 'door', 'speed_limit', 'force'):
-            row = re.search(rf'^\| {robot}:reach\+{kind} \| ([0-9.]+) \| ([0-9.]+) \|', text,
-                            re.MULTILINE)
+            row = re.search(rf'^\| {robot}:reach\+{kind} \| \*\*([0-9.]+) %\*\* \| '
+                            r'([0-9.]+) % \| (yes|\*\*no\*\*) \|', text, re.MULTILINE)
             assert row, f'no evaluated row for {robot}:reach+{kind}'
-            assert 0.0 <= float(row.group(1)) <= 1.0
-    assert 'All evaluations: 3 episodes' in text
+            assert 0.0 <= float(row.group(1)) <= 100.0
+        row = re.search(rf'^\| {robot}_obstacle \| [0-9]+ \| ([0-9.]+) \|', text, re.MULTILINE)
+        assert row, f'no sparsity row for {robot}_obstacle'
+    assert 'episodes per task at random level 1.0' in text
+    assert '3 episodes per task' in text
     assert (out / 'figures' / 'training_point_mass.png').stat().st_size > 0
-    assert (out / 'figures' / 'sparsity.png').stat().st_size > 0
     assert len(list((out / 'eval').glob('*.json'))) >= 16

@@ -590,8 +590,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               'the base alone fails on in half the episodes while a policy can still reach. '
               'Both bases drive their actuators to the limits toward the target (most steps '
               'saturated), so they already do what a policy can against a constant force: '
-              'scaling the force range (base alone, 200 episodes, level 1.0): ' +
-              force_sweep_note() + '. A force beyond the actuator limit makes the point mass '
+              f'scaling the force range (base alone, {n} episodes, level 1.0): ' +
+              force_sweep_note(n) + '. A force beyond the actuator limit makes the point mass '
               'unable to move against it (infeasible), so no strength meets both conditions; '
               'the force modules are trained and shipped for the cascade, and this is reported '
               'as found.', '']
