@@ -2,11 +2,11 @@
 Flood an action topic of a healthy chain with bad messages and count the steps it costs.
 
 Used by tests/test_flood.py (generous bounds) and can_bringup/benchmarks/bench_flood.py (the
-figures in the README). The graph, each node its own process, in namespace ``/flood``:
-sim_node (lockstep or realtime), the shipped ``point_mass_base`` and ``point_mass_obstacle``
-modules (base -> ``/flood/base/action`` -> obstacle_0 -> ``/flood/action`` -> sim_node). Once the chain runs
-with no fallback, a separate flooder process (tests/flooder.py) publishes bad Actions on each
-target topic: ``sim`` floods sim_node's action topic, ``upstream`` the obstacle module's
+figures in the README). The graph, each node its own process, in namespace ``/flood``: sim_node
+(lockstep or realtime), the shipped ``point_mass_base`` and ``point_mass_obstacle`` modules
+(base -> ``/flood/base/action`` -> obstacle_0 -> ``/flood/action`` -> sim_node). Once the chain
+runs with no fallback, a separate flooder process (tests/flooder.py) publishes bad Actions on
+each target topic: ``sim`` floods sim_node's action topic, ``upstream`` the obstacle module's
 upstream (both at once when both are asked for). The report holds the steps and fallbacks
 before and during the flood, what the flooder sent and what the flooded node counted as
 rejected, and, with ``far_ahead``, how many single messages for a step 1000 ahead cost the step
@@ -186,6 +186,8 @@ def run(workdir: pathlib.Path, mode: str, targets: tuple, kind: str = 'wrong_ste
                     report.summaries[target] = summary_line(
                         text, 'sim_node' if name == 'sim' else 'attribute_node')
                     report.counted[target] = counter(report.summaries[target], 'rejected')
+        if 'upstream' in report.counted:  # the single far-ahead messages were refused too
+            report.counted['upstream'] -= report.far_ahead
         return report
     finally:
         for proc in procs.values():

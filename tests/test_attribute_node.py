@@ -118,4 +118,4 @@ def test_malformed_upstream_is_dropped_and_action_in_can_move(tmp_path):
         code, _, err = rosproc.finish(proc, timeout=40)
     assert code == 0, err
     assert 'malformed upstream' in err and 'not finite' in err and '3 values' in err
-    assert 'malformed_upstream=2' in err
+    assert 'rejected=2 (not finite: 1, wrong size: 1)' in err

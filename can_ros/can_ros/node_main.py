@@ -12,14 +12,61 @@ import time
 from typing import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+ACTION_DRAIN_S = 0.005
+"""How long an action subscription keeps taking queued messages per delivery, s."""
 
 
 def control_qos() -> QoSProfile:
     """Return the QoS of every control-loop topic: reliable, keep last 10."""
     return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def action_qos() -> QoSProfile:
+    """
+    Return the QoS of a subscription to an action topic: reliable, keep all.
+
+    Anyone on the domain can publish on an action topic. With keep-last 10 a flood of bad
+    messages pushed the valid action of a step out of the queue before it was read, and the
+    pushed-out messages were never counted (issue 14). Keep-all loses nothing on the reader's
+    side: every message is read, judged and counted (the node drains the queue, see
+    ``SwitchableSubscription(drain=...)``); when a flood outruns the reader, the reliable
+    protocol pushes back on the writers instead of dropping (publishers here are keep-last,
+    so they never block). Offered QoS is unchanged: keep-all readers match keep-last writers.
+    """
+    return QoSProfile(depth=10, history=HistoryPolicy.KEEP_ALL,
+                      reliability=ReliabilityPolicy.RELIABLE)
+
+
+def events_executor(node: Node) -> Executor:
+    """
+    Return rclpy's C++ EventsExecutor (a drop-in for SingleThreadedExecutor) with ``node``.
+
+    A flood of bad messages wakes a node once per message. Python's SingleThreadedExecutor
+    rebuilds its wait set at every wake (~100 us here, and rclpy.spin_once(node) also adds and
+    removes the node each call): a 2.5 kHz flood took half a core from sim_node. The events
+    executor takes each message from a queue filled by the middleware's callbacks: 15 to 20 %
+    of a core for the same flood (issue 14, can_bringup/benchmarks/bench_flood.py).
+    """
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    return executor
+
+
+def spin_events(node: Node) -> None:
+    """
+    Spin ``node`` on :func:`events_executor` until the context shuts down.
+
+    In timed turns: the events executor's own ``spin()`` took no message and ignored Ctrl-C
+    here (rclpy 7.1.6).
+    """
+    executor = events_executor(node)
+    while rclpy.ok(context=node.context):
+        executor.spin_once(timeout_sec=0.1)
 
 
 def _shutting_down(timeout: float) -> bool:

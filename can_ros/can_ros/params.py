@@ -11,7 +11,10 @@ Every field is fixed at start: its descriptor is ``read_only``, so rclpy itself 
 ``ros2 param set`` with a reason. A field declared with :func:`param` ``(runtime=True)`` may be
 set while the node runs (the node's on-set callback acts on it), and ``low``/``high`` put an
 IntegerRange or FloatingPointRange in the descriptor, which rclpy checks at start and on every
-set.
+set. ``topic=True`` marks a topic name: it is checked with the node's own name resolution, so
+``'bad topic!'`` is refused naming the parameter instead of ending the process with a traceback
+(issue 14). A runtime change goes through :func:`check_change` in the node's on-set callback:
+the same type, range and topic checks, and the reason of a refusal; the node keeps running.
 """
 
 import dataclasses
@@ -19,27 +22,31 @@ import typing
 from typing import Any, Optional, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import InvalidParameterValueException
+from rclpy.exceptions import InvalidParameterValueException, NameValidationException
 from rclpy.node import Node
 
 RUNTIME = 'can_ros.runtime'
 """Field metadata key: the parameter may be set while the node runs."""
 RANGE = 'can_ros.range'
 """Field metadata key: (low, high) of a numeric parameter, both included."""
+TOPIC = 'can_ros.topic'
+"""Field metadata key: the parameter is a topic name ('' allowed where it is the default)."""
 
 C = TypeVar('C')
 
 
 def param(default: Any, *, runtime: bool = False, low: Optional[float] = None,
-          high: Optional[float] = None) -> Any:
+          high: Optional[float] = None, topic: bool = False) -> Any:
     """
-    Return a dataclass field for a parameter: settable at runtime, and/or ranged.
+    Return a dataclass field for a parameter: settable at runtime, ranged, a topic name.
 
     ``low`` and ``high`` bound an int or float field (both included; give both).
     """
     metadata: dict[str, Any] = {}
     if runtime:
         metadata[RUNTIME] = True
+    if topic:
+        metadata[TOPIC] = True
     if low is not None or high is not None:
         if low is None or high is None:
             raise ValueError('a parameter range needs both low and high')
@@ -122,6 +129,41 @@ def _check_range(field: dataclasses.Field, value: Any) -> Any:
     return value
 
 
+def _check_topic(node: Node, field: dataclasses.Field, value: Any) -> Any:
+    """Raise ParameterError unless a topic field's value is a valid topic name for ``node``."""
+    if not field.metadata.get(TOPIC) or (value == '' and field.default == ''):
+        return value
+    try:
+        node.resolve_topic_name(value)
+    except (NameValidationException, RuntimeError, ValueError) as exc:
+        why = str(exc).splitlines()[0].split(', at /')[0]
+        why = why.replace('failed to resolve name: ', '')
+        raise ParameterError(
+            f'parameter {field.name!r} is {value!r}, not a valid topic name ({why})') from None
+    return value
+
+
+def check_change(node: Node, cls: type, name: str, value: Any) -> tuple[Any, str]:
+    """
+    Check a runtime change of parameter ``name`` of config ``cls``.
+
+    Return (the coerced value, '') when it may be applied, else (None, the reason naming the
+    parameter). A name that is not a field of ``cls`` (``use_sim_time``) passes unchanged.
+    """
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    if name not in fields:
+        return value, ''
+    field = fields[name]
+    try:
+        coerced = _coerce(name, value, typing.get_type_hints(cls)[name])
+        _check_topic(node, field, _check_range(field, coerced))
+    except ParameterError as exc:
+        return None, str(exc)
+    if not field.metadata.get(RUNTIME):
+        return None, f'parameter {name!r} is fixed at start'
+    return coerced, ''
+
+
 def declare_config(node: Node, cls: type[C], overrides: dict[str, Any] | None = None) -> C:
     """
     Declare one parameter per field of ``cls`` on ``node`` and return the built dataclass.
@@ -147,7 +189,8 @@ def declare_config(node: Node, cls: type[C], overrides: dict[str, Any] | None = 
             raise ParameterError(f'parameter {field.name!r}: {exc}') from None
         if value is None:
             raise ParameterError(f'parameter {field.name!r} has no value')
-        values[field.name] = _check_range(field, _coerce(field.name, value, hints[field.name]))
+        values[field.name] = _check_topic(node, field, _check_range(
+            field, _coerce(field.name, value, hints[field.name])))
     try:
         return cls(**values)
     except (TypeError, ValueError) as exc:

@@ -139,13 +139,13 @@ class StepGate:
             return self._refuse(WRONG_STEP, lambda: (
                 f'action for episode {episode} step {step} from {source!r}, current is '
                 + ('none' if awaiting is None else f'episode {awaiting[0]} step {awaiting[1]}')))
+        reason, text = check_values(values, self.action_dim)
+        if reason:
+            return self._refuse(reason, lambda: f'action: {text}')
         if self.winner is not None:
             return self._refuse(DUPLICATE, lambda: (
                 f'second action for episode {episode} step {step} from {source!r}: the '
                 'first valid one is kept'))
-        reason, text = check_values(values, self.action_dim)
-        if reason:
-            return self._refuse(reason, lambda: f'action: {text}')
         self.winner = tuple(float(v) for v in values)
         return True, None
 

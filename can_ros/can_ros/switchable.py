@@ -7,11 +7,19 @@ Fast DDS on loopback), and messages published meanwhile would be lost. ``switch`
 makes before it breaks: it creates the new subscription first and keeps the old one until the
 new one delivers its first message (or ``overlap_timeout`` passes), so at most a duplicate
 arrives during the change, never a gap.
+
+With ``drain`` (s), each delivery by the executor is followed by taking every further message
+already queued on that subscription, for up to ``drain`` s, before control returns to the
+executor. One executor round trip costs far more than one take (the wait set is rebuilt each
+time: ~1 ms on a loaded 2-core machine), so a node flooded with bad messages on that topic
+(issue 14) reads thousands a second instead of hundreds, and the valid one is not left queued
+behind them.
 """
 
 import time
 from typing import Any, Callable
 
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
@@ -20,8 +28,9 @@ class SwitchableSubscription:
     """One logical subscription that ``switch(topic)`` moves to another topic."""
 
     def __init__(self, node: Node, msg_type: type, topic: str, callback: Callable[[Any], None],
-                 qos: QoSProfile, overlap_timeout: float = 2.0) -> None:
+                 qos: QoSProfile, overlap_timeout: float = 2.0, drain: float = 0.0) -> None:
         self.node = node
+        self.drain = drain
         self.msg_type = msg_type
         self.callback = callback
         self.qos = qos
@@ -47,8 +56,29 @@ class SwitchableSubscription:
                 return
             self.callback(msg)
 
-        subscription = self.node.create_subscription(self.msg_type, topic, on_message, self.qos)
+        def on_delivery(msg: Any) -> None:
+            on_message(msg)
+            if self.drain > 0:
+                self._drain(subscription, on_message)
+
+        subscription = self.node.create_subscription(self.msg_type, topic, on_delivery,
+                                                     self.qos)
         return subscription
+
+    def _drain(self, subscription, on_message: Callable[[Any], None]) -> None:
+        """Take and handle what is queued on ``subscription``, for up to ``drain`` s."""
+        deadline = time.monotonic() + self.drain
+        while time.monotonic() < deadline:
+            try:
+                # What the executor does for one message (rclpy.executors, _take_subscription).
+                with subscription.handle:
+                    taken = subscription.handle.take_message(subscription.msg_type,
+                                                             subscription.raw)
+            except InvalidHandle:
+                return  # the callback dropped this subscription
+            if taken is None:
+                return
+            on_message(taken[0])
 
     def _drop_previous(self) -> None:
         if self.previous is not None:

@@ -20,8 +20,12 @@ and publishes the log-probability, so that logged runs can feed PPO.
 ROS 2 has no live remapping: to move a running node to another upstream, set its ``action_in``
 parameter (``ros2 param set /obstacle_0 action_in /can/door_0/action``); the node then
 re-subscribes. A malformed upstream action (wrong size, NaN or inf) is not passed on: the node
-logs why and counts it. Wrong parameters (an unknown module, a checkpoint that does not fit the
-robot or the attribute) stop the node at start with a message and exit code 2.
+logs why and counts it. The pairing (:class:`can_ros.step_gate.StepPairer`) keeps a bounded
+window of steps around the newest robot state: the first valid upstream action of a step is
+used, a later one is a counted duplicate, and one for a step outside the window (a flood, a
+step far ahead) is refused and counted without evicting the step in progress. Wrong
+parameters (an unknown module, a checkpoint that does not fit the robot or the attribute) stop
+the node at start with a message and exit code 2.
 """
 
 import dataclasses
@@ -34,22 +38,23 @@ from can_policy.model.inference import load_numpy_module, NumpyModule
 from can_policy.model.shipped import resolve_module
 from can_policy.model.spec import instance_kind, ROLE_MONOLITHIC
 from can_ros.convert import get_interface_class
-from can_ros.node_main import control_qos, run_node
-from can_ros.params import declare_config, param, ParameterError
+from can_ros.node_main import ACTION_DRAIN_S, action_qos, control_qos, run_node, spin_events
+from can_ros.params import check_change, declare_config, param, ParameterError
+from can_ros.publisher_watch import PublisherWatch
+from can_ros.step_gate import Rejections, StepPairer
 from can_ros.switchable import SwitchableSubscription
 from can_sim.interfaces import ATTRIBUTE_STATES, observation_from_messages
 from can_sim.observations import state_fields
 from can_sim.robots import robot_geometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.node import Node
 
-LOG_EVERY_FIRST = 10
-"""The first this many malformed messages are each logged, later ones throttled."""
 
 BUFFER_STEPS = 64
-"""Unpaired messages older than this many steps behind the newest are dropped."""
+"""Unpaired messages older than this many steps behind the newest robot state are dropped."""
+AHEAD_STEPS = 4
+"""Partners this many steps ahead of the newest robot state are kept (they may overtake it)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,11 +67,11 @@ class AttributeNodeConfig:
     """Attribute instance served: 'reach' for the base, else '<kind>_<k>'."""
     robot: str = ''
     """Robot of the graph; '' takes the module's. A different robot stops the node."""
-    state_topic: str = 'state/robot'
+    state_topic: str = param('state/robot', topic=True)
     """Topic of the robot state."""
-    attribute_topic: str = ''
+    attribute_topic: str = param('', topic=True)
     """Topic of the attribute's state; '' means state/<instance>."""
-    action_in: str = param('action_in', runtime=True)
+    action_in: str = param('action_in', topic=True, runtime=True)
     """Topic of the upstream action a_{i-1} (unused by the base); settable at runtime."""
     explore: bool = False
     """Sample from the Gaussian and publish the log-probability, instead of the mean."""
@@ -85,11 +90,10 @@ class AttributeNode(Node):
         self.is_base = not self.module.spec.is_attribute
         self.robot = self.module.spec.robot
         self.rng = np.random.default_rng(self.config.seed)
-        self.counters = {'published': 0, 'malformed_upstream': 0, 'dropped': 0}
-        self.robot_msgs: dict[tuple[int, int], RobotState] = {}
-        self.attr_msgs: dict[tuple[int, int], Any] = {}
-        self.upstream: dict[tuple[int, int], Action] = {}
-        self.newest = (-1, -1)
+        self.counters = {'published': 0}
+        self.rejections = Rejections(time.monotonic)
+        self.pairer = StepPairer(self.module.spec.action_dim, not self.is_base, not self.is_base,
+                                 self.rejections, BUFFER_STEPS, AHEAD_STEPS)
 
         qos = control_qos()
         self.action_pub = self.create_publisher(Action, 'action_out', qos)
@@ -100,6 +104,8 @@ class AttributeNode(Node):
             self.create_subscription(msg_type, topic, self.on_attribute_state, qos)
         self.action_in_sub = None
         self._subscribe_upstream(self.config.action_in)
+        self.publisher_watch = None if self.is_base else PublisherWatch(
+            self, lambda: self.action_in_sub.topic_name)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         upstream = '' if self.is_base else f', upstream {self.action_in_sub.topic_name}'
         self.get_logger().info(
@@ -113,24 +119,29 @@ class AttributeNode(Node):
             return
         if self.action_in_sub is None:
             self.action_in_sub = SwitchableSubscription(
-                self, Action, topic, self.on_upstream_action, control_qos())
+                self, Action, topic, self.on_upstream_action, action_qos(),
+                drain=ACTION_DRAIN_S)
         else:
             self.action_in_sub.switch(topic)
 
     def on_set_parameters(self, params: list) -> SetParametersResult:
         """
-        Re-subscribe when ``action_in`` changes.
+        Re-subscribe when ``action_in`` changes; the other parameters are read-only.
 
-        The other parameters are read-only (fixed at start): rclpy refuses them before this,
-        with the reason 'Trying to set a read-only parameter'.
+        A bad value (not a string, not a valid topic name) is refused with the reason and
+        the node keeps its subscription.
         """
-        for parameter in params:
-            if parameter.name == 'action_in':
-                if not isinstance(parameter.value, str) or not parameter.value:
-                    return SetParametersResult(successful=False,
-                                               reason='action_in must be a topic name')
-                self._subscribe_upstream(parameter.value)
-                self.get_logger().info(f'upstream moves to {parameter.value}')
+        changes = []
+        for item in params:
+            value, reason = check_change(self, AttributeNodeConfig, item.name, item.value)
+            if reason:
+                self.get_logger().warning(f'refused: {reason}')
+                return SetParametersResult(successful=False, reason=reason)
+            changes.append((item.name, value))
+        for name, value in changes:
+            if name == 'action_in':
+                self._subscribe_upstream(value)
+                self.get_logger().info(f'upstream moves to {value}')
         return SetParametersResult(successful=True)
 
     def on_robot_state(self, msg: RobotState) -> None:
@@ -139,55 +150,29 @@ class AttributeNode(Node):
             self.get_logger().error(f'robot state of {msg.robot!r}, module is for {self.robot!r}',
                                     throttle_duration_sec=5.0)
             return
-        if msg.final:
-            return  # the state after an episode's last step: nothing to answer
-        key = (msg.episode, msg.step)
-        self.robot_msgs[key] = msg
-        self._try(key)
+        if msg.final:  # the state after an episode's last step: nothing to answer
+            self.pairer.close((msg.episode, msg.step))
+            return
+        self._answer(self.pairer.add_state((msg.episode, msg.step), msg))
 
     def on_attribute_state(self, msg: Any) -> None:
         """Keep the attribute state of step (episode, step)."""
-        key = (msg.episode, msg.step)
-        self.attr_msgs[key] = msg
-        self._try(key)
+        self._answer(self.pairer.add_attribute((msg.episode, msg.step), msg))
 
     def on_upstream_action(self, msg: Action) -> None:
-        """Keep a well-formed upstream action; log and drop a malformed one."""
-        action = np.asarray(msg.action, dtype=np.float64)
-        reason = ''
-        if action.shape != (self.module.spec.action_dim,):
-            reason = f'{action.size} values, the robot takes {self.module.spec.action_dim}'
-        elif not np.all(np.isfinite(action)):
-            reason = f'not finite: {action.tolist()}'
-        if reason:
-            self.counters['malformed_upstream'] += 1
-            text = (f'malformed upstream action for episode {msg.episode} step {msg.step} '
-                    f'from {msg.module!r}: {reason}; not passed on')
-            # The first few are all logged; after that at most one a second. rclpy fixes the
-            # throttle of a call site at its first call, hence two call sites.
-            if self.counters['malformed_upstream'] <= LOG_EVERY_FIRST:
-                self.get_logger().warning(text)
-            else:
-                self.get_logger().warning(text, throttle_duration_sec=1.0)
-            return
-        key = (msg.episode, msg.step)
-        self.upstream[key] = msg
-        self._try(key)
+        """Keep the first valid upstream action of a step; log and count any other."""
+        slot, line = self.pairer.add_upstream((msg.episode, msg.step), msg.action, msg,
+                                              msg.module)
+        if line is not None:
+            self.get_logger().warning(f'refused upstream action: {line}')
+        self._answer(slot)
 
     # -- compute ---------------------------------------------------------------------------
-    def _try(self, key: tuple[int, int]) -> None:
-        if key > self.newest:
-            self.newest = key
-            self._prune()
-        state = self.robot_msgs.get(key)
-        if state is None:
+    def _answer(self, slot) -> None:
+        """Publish the action of a step whose messages are all there (``slot``, or None)."""
+        if slot is None:
             return
-        attr = None
-        if not self.is_base:
-            attr = self.attr_msgs.get(key)
-            upstream = self.upstream.get(key)
-            if attr is None or upstream is None:
-                return
+        state, attr, upstream = slot.state, slot.attribute, slot.upstream
         s_i = observation_from_messages(self.kind, state, attr)
         upstream_action = None if self.is_base else np.asarray(upstream.action, np.float64)
         action, comp, weight, log_prob = self.module.act(
@@ -201,20 +186,21 @@ class AttributeNode(Node):
             sampled=bool(self.config.explore), log_prob=float(log_prob))
         self.action_pub.publish(out)
         self.counters['published'] += 1
-        self.robot_msgs.pop(key, None)
-        self.attr_msgs.pop(key, None)
-        self.upstream.pop(key, None)
 
-    def _prune(self) -> None:
-        episode, step = self.newest
-        for buffer in (self.robot_msgs, self.attr_msgs, self.upstream):
-            for key in [k for k in buffer if k[0] < episode or k[1] < step - BUFFER_STEPS]:
-                del buffer[key]
-                self.counters['dropped'] += 1
+    def diagnostic_values(self) -> dict[str, str]:
+        """Counters as key/value strings (for a DiagnosticStatus): answers, refusals, upstream."""
+        values = {'published': str(self.counters['published']),
+                  'dropped': str(self.pairer.dropped), 'rejected': str(self.rejections.total)}
+        values.update({f'rejected {k}': str(v) for k, v in self.rejections.by_reason.items()})
+        if self.publisher_watch is not None:
+            values.update(self.publisher_watch.values)
+        return values
 
     def summary(self) -> str:
         """One line of counters, printed when the node stops."""
-        return ' '.join(f'{k}={v}' for k, v in self.counters.items())
+        reasons = self.rejections.describe()
+        return (f"published={self.counters['published']} dropped={self.pairer.dropped} "
+                f'rejected={self.rejections.total}' + (f' ({reasons})' if reasons else ''))
 
 
 def load_for_instance(config: AttributeNodeConfig) -> NumpyModule:
@@ -252,4 +238,4 @@ def load_for_instance(config: AttributeNodeConfig) -> NumpyModule:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run can_policy attribute_node``."""
-    return run_node(AttributeNode, 'attribute_node', rclpy.spin, args)
+    return run_node(AttributeNode, 'attribute_node', spin_events, args)

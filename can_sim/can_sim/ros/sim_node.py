@@ -20,7 +20,11 @@ action (``fallback``: ``zero``, the default, applies no force; ``hold`` repeats 
 action), sets ``fallback`` and ``fallback_reason`` in that step's StepReward, and counts it.
 
 Bad input never reaches the physics: an action of the wrong length, with NaN or inf, or for a
-step other than the current one is rejected with a logged reason and counted.
+step other than the current one is rejected with a logged reason and counted. The first valid
+action of a step is applied, in both modes; a later one for the same step is a counted
+duplicate (:class:`can_ros.step_gate.StepGate`). The action subscription keeps every message
+and drains its queue at each delivery, so a flood of bad actions is read and counted in full
+and does not push the valid one out (issue 14).
 """
 
 import dataclasses
@@ -31,8 +35,11 @@ from typing import Any
 from can_msgs.msg import Action, RobotState, StepReward
 from can_msgs.srv import Reset
 from can_ros.convert import get_interface_class
-from can_ros.node_main import control_qos, run_node
-from can_ros.params import declare_config, param
+from can_ros.node_main import (ACTION_DRAIN_S, action_qos, control_qos, events_executor,
+                               run_node)
+from can_ros.params import check_change, declare_config, param
+from can_ros.publisher_watch import PublisherWatch
+from can_ros.step_gate import Rejections, StepGate
 from can_ros.switchable import SwitchableSubscription
 from can_sim.config import default_config
 from can_sim.env import make_env
@@ -48,6 +55,8 @@ STATE_MESSAGES = {kind: get_interface_class(state.message)
                   for kind, state in ATTRIBUTE_STATES.items()}
 """Message class of each add-on attribute kind's state topic (can_sim.interfaces)."""
 
+WAIT_LOG_PERIOD = 3.0
+"""While the first episode waits for the cascade, say what is missing this often, s."""
 MODES = ('lockstep', 'realtime')
 FALLBACKS = ('zero', 'hold')
 
@@ -82,7 +91,7 @@ class SimNodeConfig:
     """After the subscribers appeared, wait this long for discovery to settle, s."""
     episode_steps: int = param(0, low=0, high=2**31 - 1)
     """Time limit in control steps (0: the robot's default)."""
-    action_topic: str = param('action', runtime=True)
+    action_topic: str = param('action', topic=True, runtime=True)
     """Topic of the cascade's final action; settable at runtime (the node re-subscribes)."""
     paused: bool = param(False, runtime=True)
     """Hold the simulation between two steps from the start; settable at runtime (e.g. while
@@ -97,30 +106,6 @@ class SimNodeConfig:
             raise ValueError(f'fallback {self.fallback!r} is not one of {FALLBACKS}')
 
 
-class ActionRejected(ValueError):
-    """An Action message that sim_node will not integrate; the text says why."""
-
-    def __init__(self, category: str, text: str) -> None:
-        super().__init__(text)
-        self.category = category
-        """'wrong step', 'wrong size' or 'not finite': what the counters group by."""
-
-
-def check_action(msg: Action, episode: int, step: int, action_dim: int) -> np.ndarray:
-    """Return the message's action as a float64 array, or raise ActionRejected."""
-    if msg.episode != episode or msg.step != step:
-        raise ActionRejected(
-            'wrong step', f'action for episode {msg.episode} step {msg.step}, current is '
-            f'episode {episode} step {step}')
-    action = np.asarray(msg.action, dtype=np.float64)
-    if action.shape != (action_dim,):
-        raise ActionRejected(
-            'wrong size', f'action has {action.size} values, the robot takes {action_dim}')
-    if not np.all(np.isfinite(action)):
-        raise ActionRejected('not finite', f'action is not finite: {action.tolist()}')
-    return action
-
-
 class SimNode(Node):
     """The simulator: publishes states and rewards, applies the cascade's final action."""
 
@@ -132,18 +117,16 @@ class SimNode(Node):
         self.random_level: float = self.config.random_level
         self.env = self._make_env(self.config.task)
         self.action_dim: int = self.env.action_dim
-        self.counters: dict[str, int] = {'steps': 0, 'fallbacks': 0, 'rejected': 0,
-                                         'episodes': 0}
-        self.rejections: dict[str, int] = {}
+        self.counters: dict[str, int] = {'steps': 0, 'fallbacks': 0, 'episodes': 0}
+        self.rejections = Rejections(time.monotonic)
+        self.gate = StepGate(self.action_dim, self.rejections)
         self.last_applied = np.zeros(self.action_dim)
         self.started = False
         self.finished = False
-        self.awaiting: tuple[int, int] | None = None
         self.deadline = 0.0
-        self.pending: np.ndarray | None = None
-        self.last_rejection = ''
         self.connected_since: float | None = None
         self.wait_started = time.monotonic()
+        self.wait_logged = self.wait_started
         self.episode_index = 0
 
         qos = control_qos()
@@ -152,7 +135,9 @@ class SimNode(Node):
         self._make_attribute_publishers()
         self.reward_pub = self.create_publisher(StepReward, 'reward', qos)
         self.action_sub = SwitchableSubscription(self, Action, self.config.action_topic,
-                                                 self.on_action, qos)
+                                                 self.on_action, action_qos(),
+                                                 drain=ACTION_DRAIN_S)
+        self.publisher_watch = PublisherWatch(self, lambda: self.action_sub.topic_name)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.reset_srv = self.create_service(Reset, 'reset', self.on_reset)
         self.env.reset(seed=self.config.seed, random_level=self.random_level)
@@ -168,24 +153,28 @@ class SimNode(Node):
 
     def on_set_parameters(self, params: list) -> SetParametersResult:
         """
-        Pause or resume, or move the action subscription.
+        Apply ``paused`` and ``action_topic`` (re-subscribe); the rest is read-only.
 
-        The other parameters are read-only (fixed at start): rclpy refuses them before this.
+        Every value is checked first (type, topic name) and a refusal names the parameter and
+        the reason; the node keeps running with what it had.
         """
-        for parameter in params:
-            if parameter.name == 'paused':
-                if not isinstance(parameter.value, bool):
-                    return SetParametersResult(successful=False, reason='paused is a bool')
-                self.paused = parameter.value
-                if not parameter.value:
+        changes = []
+        for item in params:
+            value, reason = check_change(self, SimNodeConfig, item.name, item.value)
+            if reason:
+                self.get_logger().warning(f'refused: {reason}')
+                return SetParametersResult(successful=False, reason=reason)
+            changes.append((item.name, value))
+        for name, value in changes:
+            if name == 'paused':
+                self.paused = value
+                if not value:
                     self._resume()
-                self.get_logger().info('paused' if parameter.value else 'resumed')
-            elif parameter.name == 'action_topic':
-                if not isinstance(parameter.value, str) or not parameter.value:
-                    return SetParametersResult(successful=False,
-                                               reason='action_topic must be a topic name')
-                self.action_sub.switch(parameter.value)
-                self.get_logger().info(f'action subscription moves to {parameter.value}')
+                self.get_logger().info('paused' if value else 'resumed')
+            elif name == 'action_topic':
+                self.action_sub.switch(value)
+                self.config = dataclasses.replace(self.config, action_topic=value)
+                self.get_logger().info(f'action subscription moves to {value}')
         return SetParametersResult(successful=True)
 
     # -- environment -------------------------------------------------------------------------
@@ -220,9 +209,19 @@ class SimNode(Node):
         if self.started:
             return
         now = time.monotonic()
-        connected = (self.robot_pub.get_subscription_count() >= self.config.min_subscribers
-                     and (self.config.min_subscribers == 0
-                          or self.count_publishers(self.action_sub.topic_name) >= 1))
+        subscribers = self.robot_pub.get_subscription_count()
+        publishers = self.count_publishers(self.action_sub.topic_name)
+        connected = (subscribers >= self.config.min_subscribers
+                     and (self.config.min_subscribers == 0 or publishers >= 1))
+        if not connected and now - self.wait_logged >= WAIT_LOG_PERIOD:
+            self.wait_logged = now
+            self.get_logger().info(
+                f'waiting {now - self.wait_started:.0f} s for the cascade: '
+                f'{subscribers} of {self.config.min_subscribers} subscribers on '
+                f'{self.robot_pub.topic_name} (min_subscribers), {publishers} of 1 publisher '
+                f'on {self.action_sub.topic_name}'
+                + (f'; starting anyway after {self.config.start_timeout} s'
+                   if self.config.start_timeout > 0 else ''))
         if connected:
             if self.connected_since is None:
                 self.connected_since = now
@@ -258,64 +257,50 @@ class SimNode(Node):
             pub.publish(pub.msg_type(stamp_ns=stamp, **rec))
         if final:
             return
-        self.awaiting = (self.episode, self.step_index)
+        self.gate.await_step((self.episode, self.step_index))
         self.deadline = time.monotonic() + self.config.action_timeout
-        self.pending = None
-        self.last_rejection = ''
 
     def on_action(self, msg: Action) -> None:
-        """Validate an incoming action; in lockstep, step at once when it is the awaited one."""
-        if self.awaiting is None or self.finished:
+        """Judge an incoming action; in lockstep, step at once when it wins the awaited step."""
+        if self.finished:
             return
-        try:
-            action = check_action(msg, *self.awaiting, self.action_dim)
-        except ActionRejected as exc:
-            self._reject(exc)
-            return
-        if self.config.mode == 'lockstep' and not self.paused:
-            self.advance(action, '')
-        else:
-            self.pending = action
-
-    def _reject(self, exc: ActionRejected) -> None:
-        self.counters['rejected'] += 1
-        self.rejections[exc.category] = self.rejections.get(exc.category, 0) + 1
-        self.last_rejection = str(exc)
-        # The first few are all logged; after that at most one a second. rclpy fixes the
-        # throttle of a call site at its first call, hence two call sites.
-        if self.counters['rejected'] <= 10:
-            self.get_logger().warning(f'rejected action: {exc}')
-        else:
-            self.get_logger().warning(f'rejected action: {exc}', throttle_duration_sec=1.0)
+        won, line = self.gate.offer(msg.episode, msg.step, msg.action, msg.module)
+        if line is not None:
+            self.get_logger().warning(f'rejected action: {line}')
+        if won and self.config.mode == 'lockstep' and not self.paused:
+            self.advance()
 
     def on_deadline_check(self) -> None:
         """Lockstep: apply the fallback when the awaited action is late."""
         if self.paused:
             return
-        if self.awaiting is not None and not self.finished and time.monotonic() > self.deadline:
-            self.advance(None, self._fallback_reason())
+        if self.gate.awaiting is not None and not self.finished \
+                and time.monotonic() > self.deadline:
+            self.advance()
 
     def _resume(self) -> None:
         """Leave the pause: the deadline restarts; a lockstep action already there is applied."""
         self.deadline = time.monotonic() + self.config.action_timeout
-        if self.config.mode == 'lockstep' and self.awaiting is not None \
-                and self.pending is not None and not self.finished:
-            self.advance(self.pending, '')
+        if self.config.mode == 'lockstep' and self.gate.winner is not None \
+                and not self.finished:
+            self.advance()
 
     def on_tick(self) -> None:
-        """Realtime: step with the action that arrived for this step, or the fallback."""
-        if self.awaiting is None or self.finished or self.paused:
+        """Realtime: step with the action that won this step, or the fallback."""
+        if self.gate.awaiting is None or self.finished or self.paused:
             return
-        self.advance(self.pending, '' if self.pending is not None else self._fallback_reason())
+        self.advance()
 
-    def _fallback_reason(self) -> str:
-        return f'rejected: {self.last_rejection}' if self.last_rejection else 'timeout'
-
-    def advance(self, action: np.ndarray | None, reason: str) -> None:
-        """Integrate one control step, publish its reward, then the next state."""
-        episode, step = self.awaiting
-        self.awaiting = None
-        if action is None:
+    def advance(self) -> None:
+        """Integrate the awaited step (its winning action or the fallback), publish, go on."""
+        episode, step = self.gate.awaiting
+        last = self.gate.last_reason
+        action = self.gate.take()
+        reason = ''
+        if action is not None:
+            action = np.asarray(action, dtype=np.float64)
+        else:
+            reason = f'rejected: {last}' if last else 'timeout'
             self.counters['fallbacks'] += 1
             action = np.zeros(self.action_dim) if self.config.fallback == 'zero' \
                 else self.last_applied.copy()
@@ -382,17 +367,26 @@ class SimNode(Node):
             self.publish_state()
         return response
 
+    def diagnostic_values(self) -> dict[str, str]:
+        """Counters as key/value strings (for a DiagnosticStatus): steps, refusals, publishers."""
+        values = {k: str(v) for k, v in self.counters.items()}
+        values['rejected'] = str(self.rejections.total)
+        values.update({f'rejected {k}': str(v) for k, v in self.rejections.by_reason.items()})
+        values.update(self.publisher_watch.values)
+        return values
+
     def summary(self) -> str:
         """One line of counters, printed when the node stops."""
-        reasons = ', '.join(f'{k}: {v}' for k, v in sorted(self.rejections.items()))
+        reasons = self.rejections.describe()
         return (f"steps={self.counters['steps']} episodes={self.counters['episodes']} "
-                f"fallbacks={self.counters['fallbacks']} rejected={self.counters['rejected']}"
+                f"fallbacks={self.counters['fallbacks']} rejected={self.rejections.total}"
                 + (f' ({reasons})' if reasons else ''))
 
 
 def _spin_until_finished(node: SimNode) -> None:
+    executor = events_executor(node)
     while rclpy.ok() and not node.finished:
-        rclpy.spin_once(node, timeout_sec=0.1)
+        executor.spin_once(timeout_sec=0.1)
     # The last episode's final state and reward were just published: let every reliable
     # subscriber (a recorder) acknowledge them before the node goes away (else a loaded
     # machine loses them at exit).
