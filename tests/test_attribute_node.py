@@ -5,6 +5,7 @@ import signal
 import subprocess
 
 from can_msgs.msg import Action, ObstacleState, RobotState
+from can_policy.model import checkpoint as ckpt
 from can_policy.model.inference import load_numpy_module
 from can_sim.env import make_env
 from modules_fixture import random_module
@@ -31,15 +32,34 @@ def _start(*args):
     (['module:={obstacle}', 'instance:=obstacle'], 'instance'),
     (['module:={obstacle}', 'instance:=obstacle_0', 'explore:=maybe'], 'explore'),
     (['module:={scratch}', 'instance:=reach'], 'monolithic policy'),
+    (['module:={nan_weights}', 'instance:=obstacle_0'], "tensor 'net.2.bias' has 1 non-finite"),
+    (['module:={nan_scale}', 'instance:=obstacle_0'], 'action_scale must be a finite number'),
 ])
 def test_wrong_parameters_stop_the_node(tmp_path, params, needle):
     paths = {'articulated': random_module(tmp_path, 'articulated', 'reach', 1),
              'obstacle': random_module(tmp_path, 'point_mass', 'obstacle', 2),
-             'scratch': random_module(tmp_path, 'point_mass', 'task', 3)}
+             'scratch': random_module(tmp_path, 'point_mass', 'task', 3),
+             'nan_weights': _poisoned(tmp_path, 'net.2.bias', None),
+             'nan_scale': _poisoned(tmp_path, None, 'action_scale')}
     args = [x for p in params for x in ('-p', p.format(**paths))]
     code, _, err = rosproc.finish(_start(*args), timeout=60)
     assert code == 2, err
     assert needle in err
+
+
+def _poisoned(tmp_path, tensor, json_key):
+    """Write a checkpoint with one NaN weight (``tensor``) or a NaN number in its JSON."""
+    stem = random_module(tmp_path, 'point_mass', 'obstacle', 4, name=f'poisoned_{tensor}')
+    data = ckpt.read_checkpoint(stem)
+    tensors = dict(data.tensors)
+    metadata = dict(data.metadata)
+    if tensor:
+        tensors[tensor] = tensors[tensor].copy()
+        tensors[tensor][0] = math.nan
+    if json_key:
+        metadata[json_key] = 'NaN'
+    ckpt.write_checkpoint(stem, tensors, metadata)
+    return stem
 
 
 def _state_messages(seed=0):

@@ -136,3 +136,43 @@ def test_pickle_payload_executes_nothing(tmp_path):
         with pytest.raises(ckpt.CheckpointFormatError):
             load_numpy_module(tmp_path / path)
     assert not sentinel.exists()
+
+
+@pytest.mark.parametrize('tensor, value, needle', [
+    ('net.0.weight', np.nan, "tensor 'net.0.weight' has 1 non-finite value(s) (NaN)"),
+    ('normalizer.mean', np.inf, "tensor 'normalizer.mean' has 1 non-finite value(s) (inf)"),
+    ('log_std', -np.inf, "tensor 'log_std'"),
+    ('normalizer.var', -1.0, "tensor 'normalizer.var' (a variance) has negative values"),
+])
+def test_non_finite_weights_and_statistics_are_refused_naming_the_tensor(
+        tmp_path, tensor, value, needle):
+    stem = save_module(_trained_base(), tmp_path / 'base')
+    data = ckpt.read_checkpoint(stem)
+    tensors = dict(data.tensors)
+    poisoned = tensors[tensor].copy()
+    poisoned.reshape(-1)[0] = value
+    tensors[tensor] = poisoned
+    ckpt.write_checkpoint(stem, tensors, data.metadata)
+    for load in (load_numpy_module, load_module):
+        with pytest.raises(ckpt.CheckpointFormatError) as error:
+            load(str(stem))
+        assert needle in str(error.value)
+
+
+@pytest.mark.parametrize('key, value, needle', [
+    ('action_scale', 'NaN', "action_scale must be a finite number > 0, got 'NaN'"),
+    ('action_scale', float('nan'), 'action_scale must be a finite number > 0, got nan'),
+    ('obs_clip', -1.0, 'obs_clip must be a finite number > 0'),
+    ('action_low', ['NaN', -1.0], 'action_low must be finite numbers'),
+])
+def test_non_finite_numbers_in_the_json_are_refused_naming_them(tmp_path, key, value, needle):
+    stem = save_module(_trained_base(), tmp_path / 'base')
+    meta = json.loads((tmp_path / 'base.json').read_text())
+    meta[key] = value
+    if key == 'action_low':
+        meta['action_high'] = [1.0, 1.0]
+    (tmp_path / 'base.json').write_text(json.dumps(meta))
+    for load in (load_numpy_module, load_module):
+        with pytest.raises(ckpt.CheckpointFormatError) as error:
+            load(str(stem))
+        assert needle in str(error.value)

@@ -10,6 +10,11 @@ A checkpoint named ``NAME`` is two files:
   (a readable copy; the tensors are authoritative), the training config, the project version
   and a training summary.
 
+Every float tensor must be finite and every ``normalizer.var`` non-negative: a checkpoint with
+NaN or inf weights would otherwise be accepted and its module would publish NaN actions
+(issue 14); the refusal names the tensor. The spec's numbers (``action_scale``, ``obs_clip``,
+limits) are checked by :class:`~can_policy.model.spec.ModuleSpec` itself.
+
 Pickle-based files (``.pt``, ``.pth``, ``.pkl``, ``.ckpt``, or anything that starts like a
 pickle or a torch zip archive) are refused without being opened by a deserializer, so a crafted
 file cannot run code. Loading a module into a task checks that it fits the slot
@@ -195,7 +200,26 @@ def read_checkpoint(path: PathLike, expected_format: str = FORMAT) -> Checkpoint
         tensors = safetensors.numpy.load_file(str(weights))
     except (SafetensorError, ValueError, OSError, TypeError) as error:
         raise CheckpointFormatError(f'{weights}: not a valid safetensors file ({error})') from None
+    check_finite(tensors, weights)
     return Checkpoint(stem, metadata, tensors)
+
+
+def check_finite(tensors: Mapping[str, np.ndarray], path: PathLike) -> None:
+    """Raise :class:`CheckpointFormatError` naming the first non-finite or negative-var tensor."""
+    for name in sorted(tensors):
+        value = tensors[name]
+        if not np.issubdtype(value.dtype, np.floating):
+            continue
+        bad = int(np.size(value) - np.count_nonzero(np.isfinite(value)))
+        if bad:
+            kinds = '/'.join(k for k, f in (('NaN', np.isnan), ('inf', np.isinf))
+                             if np.any(f(value)))
+            raise CheckpointFormatError(
+                f'{path}: tensor {name!r} has {bad} non-finite value(s) ({kinds}) of '
+                f'{np.size(value)}; refused')
+        if name.endswith('normalizer.var') and np.any(value < 0):
+            raise CheckpointFormatError(
+                f'{path}: tensor {name!r} (a variance) has negative values; refused')
 
 
 def spec_from_metadata(metadata: Mapping[str, Any], path: Optional[PathLike] = None

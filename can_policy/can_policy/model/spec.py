@@ -56,6 +56,10 @@ def missing_gate_columns(kind: str, fields, lookahead: bool = False) -> tuple[st
     return tuple(c for c in need if c not in fields)
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def instance_kind(instance: str) -> str:
     """Return the attribute kind of an instance name: 'obstacle_1' -> 'obstacle'."""
     if instance in (BASE_KIND, MONOLITHIC_KIND):
@@ -135,6 +139,15 @@ class ModuleSpec:
             if missing:
                 raise ValueError(f'the {self.kind} gate reads S_i columns {missing}, which the '
                                  'module does not have')
+        for name in ('action_scale', 'obs_clip'):
+            value = getattr(self, name)
+            if not _is_number(value) or not math.isfinite(value) or value <= 0:
+                raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
+        for name in ('action_low', 'action_high', 'gate'):
+            if not all(_is_number(v) and math.isfinite(v) for v in getattr(self, name)):
+                raise ValueError(f'{name} must be finite numbers, got {getattr(self, name)}')
+        if not all(isinstance(h, int) and h > 0 for h in self.hidden_sizes):
+            raise ValueError(f'hidden_sizes must be positive integers, got {self.hidden_sizes}')
         if self.role == ROLE_MONOLITHIC and not all('/' in f for f in self.state_fields):
             raise ValueError('a monolithic policy reads INSTANCE/FIELD state fields')
 
