@@ -176,3 +176,22 @@ def test_non_finite_numbers_in_the_json_are_refused_naming_them(tmp_path, key, v
         with pytest.raises(ckpt.CheckpointFormatError) as error:
             load(str(stem))
         assert needle in str(error.value)
+
+
+def test_a_torn_pair_is_refused_with_the_reason(tmp_path):
+    first = save_module(_trained_base(), tmp_path / 'a')
+    module = _trained_base()
+    with torch.no_grad():
+        module.log_std.fill_(0.3)
+    second = save_module(module, tmp_path / 'b')
+    # b's weights beside a's JSON: what a crash between the two renames of a save leaves.
+    (tmp_path / 'b.json').write_text((tmp_path / 'a.json').read_text())
+    with pytest.raises(ckpt.CheckpointFormatError, match='torn pair') as error:
+        load_numpy_module(str(second))
+    assert 'b.json was not written with b.safetensors' in str(error.value)
+    load_numpy_module(str(first))  # the intact pair still loads
+    # A checkpoint from before the checksum (none recorded) loads as before.
+    meta = json.loads((tmp_path / 'a.json').read_text())
+    del meta[ckpt.CHECKSUM_KEY]
+    (tmp_path / 'a.json').write_text(json.dumps(meta))
+    load_numpy_module(str(first))

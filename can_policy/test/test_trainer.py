@@ -1,9 +1,15 @@
 """Training runs: determinism, artifacts, resume, attribute modules, and learning progress."""
 
 import csv
+import json
+import signal
+import subprocess
+import sys
+import time
 
 from can_policy.cli.evaluate import evaluate
 from can_policy.cli.train import main as train_main
+from can_policy.model.checkpoint import CheckpointFormatError
 from can_policy.model.modules import load_cascade, load_critic, load_module
 from can_policy.rl.config import TrainConfig
 from can_policy.rl.trainer import train
@@ -170,3 +176,50 @@ def test_short_run_improves_reach_at_low_level(tmp_path):
                                random_level=level, seed=1).success_rate)
     assert trained.spec.robot == 'point_mass'
     assert scores[1] >= scores[0] + 0.3, scores
+
+
+def test_a_torn_training_state_is_refused_on_resume(tmp_path, fake_env_factory):
+    config = TrainConfig(out_dir=str(tmp_path), run_name='r', **TINY)
+    result = train(config, env_factory=fake_env_factory)
+    old_json = (result.run_dir / 'state.json').read_text()
+    longer = TrainConfig(out_dir=str(tmp_path), run_name='r', **{**TINY, 'total_env_steps': 512})
+    train(longer, resume=True, env_factory=fake_env_factory)
+    (result.run_dir / 'state.json').write_text(old_json)  # iteration 2's JSON, 4's weights
+    with pytest.raises(CheckpointFormatError, match='of iteration 2.*torn pair'):
+        train(longer, resume=True, env_factory=fake_env_factory)
+
+
+def test_ctrl_c_ends_training_at_an_iteration_with_module_plot_and_state(tmp_path):
+    run = tmp_path / 'run'
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'can_policy.cli.train', '--task', 'point_mass:reach',
+         '--num-envs', '4', '--num-steps', '64', '--minibatch-size', '64', '--num-epochs', '2',
+         '--total-env-steps', '10000000', '--no-progress', '--no-tensorboard',
+         '--checkpoint-every', '1000', '--out-dir', str(tmp_path), '--run-name', 'run'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while _rows(run) < 2:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert 'Traceback' not in err and 'can_train: interrupted:' in err, err
+    rows = _rows(run)
+    meta = json.loads((run / 'module.json').read_text())
+    assert meta['training']['interrupted'] and meta['training']['iterations'] == rows
+    assert json.loads((run / 'state.json').read_text())['iteration'] == rows
+    assert (run / 'training.png').stat().st_size > 0
+    load_module(str(run / 'module'))
+
+
+def _rows(run):
+    try:
+        with open(run / 'progress.csv') as stream:
+            return sum(1 for _ in csv.DictReader(stream))
+    except FileNotFoundError:
+        return 0

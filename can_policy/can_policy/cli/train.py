@@ -86,12 +86,23 @@ def main(argv: Optional[list[str]] = None) -> int:
     except ValueError as error:
         print(f'can_train: invalid configuration: {error}', file=sys.stderr)
         return 2
-    from can_policy.rl.trainer import train
+    from can_policy.rl.trainer import train, TrainingInterrupted
     try:
         result = train(config, resume=args.resume)
     except CheckpointError as error:
         print(f'can_train: {error}', file=sys.stderr)
         return 1
+    except TrainingInterrupted as stop:
+        done = stop.result
+        plot = f', {done.run_dir / "training.png"}' if config.plot else ''
+        print(f'can_train: interrupted: {done.iterations} iterations finished, '
+              f'{done.env_steps} env steps; wrote {done.module_path}.safetensors / .json{plot} '
+              'and the resumable state (continue with --resume)', file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print('can_train: aborted (second Ctrl-C); the last periodic state is kept',
+              file=sys.stderr)
+        return 130
     print(f'trained {result.iterations} iterations, {result.env_steps} env steps, '
           f'{result.steps_per_second:.0f} steps/s; random level '
           f'{result.final_random_level:.3f} (terminal reached: '

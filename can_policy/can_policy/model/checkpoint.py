@@ -10,6 +10,11 @@ A checkpoint named ``NAME`` is two files:
   (a readable copy; the tensors are authoritative), the training config, the project version
   and a training summary.
 
+The two files are one record: the JSON holds the SHA-256 of the safetensors file it was
+written with (``weights_sha256``), and loading refuses a pair whose checksums differ, as a
+crash between the two renames of a save leaves it (a torn pair: weights of one save, JSON of
+another; issue 14). Checkpoints written before the checksum have none and load as before.
+
 Every float tensor must be finite and every ``normalizer.var`` non-negative: a checkpoint with
 NaN or inf weights would otherwise be accepted and its module would publish NaN actions
 (issue 14); the refusal names the tensor. The spec's numbers (``action_scale``, ``obs_clip``,
@@ -23,6 +28,7 @@ file cannot run code. Loading a module into a task checks that it fits the slot
 This module imports numpy and safetensors only (no torch), so ROS nodes can use it.
 """
 
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -40,6 +46,8 @@ TRAINING_STATE_FORMAT = 'can_policy.training_state/1'
 """Value of the JSON ``format`` key of a resumable training state."""
 WEIGHTS_SUFFIX = '.safetensors'
 METADATA_SUFFIX = '.json'
+CHECKSUM_KEY = 'weights_sha256'
+"""JSON key of the SHA-256 (hex) of the safetensors file written with it."""
 PICKLE_SUFFIXES = ('.pt', '.pth', '.pkl', '.pickle', '.ckpt', '.bin')
 """Suffixes of pickle-based formats, refused outright."""
 _UNSAFE_MAGIC = (b'PK\x03\x04', b'\x80')
@@ -161,6 +169,8 @@ def write_checkpoint(path: PathLike, tensors: Mapping[str, np.ndarray],
     tmp_meta = meta.with_name(meta.name + '.tmp')
     safetensors.numpy.save_file(arrays, str(tmp_weights),
                                 metadata={'format': str(metadata.get('format', FORMAT))})
+    with open(tmp_weights, 'rb') as stream:
+        metadata = {**metadata, CHECKSUM_KEY: hashlib.sha256(stream.read()).hexdigest()}
     with open(tmp_meta, 'w', encoding='utf-8') as stream:
         json.dump(metadata, stream, indent=1, sort_keys=True, allow_nan=False)
         stream.write('\n')
@@ -191,15 +201,23 @@ def read_checkpoint(path: PathLike, expected_format: str = FORMAT) -> Checkpoint
         raise CheckpointFormatError(
             f'{meta}: format is {found!r}, expected {expected_format!r}')
     with open(weights, 'rb') as stream:
-        head = stream.read(8)
-    if any(head.startswith(magic) for magic in _UNSAFE_MAGIC):
+        data = stream.read()
+    if any(data.startswith(magic) for magic in _UNSAFE_MAGIC):
         raise CheckpointFormatError(
             f'{weights}: looks like a pickle or torch.save archive, not safetensors; refused '
             'without unpickling')
     try:
-        tensors = safetensors.numpy.load_file(str(weights))
+        tensors = safetensors.numpy.load(data)
     except (SafetensorError, ValueError, OSError, TypeError) as error:
         raise CheckpointFormatError(f'{weights}: not a valid safetensors file ({error})') from None
+    recorded = metadata.get(CHECKSUM_KEY)
+    if recorded is not None and recorded != hashlib.sha256(data).hexdigest():
+        what = f' (the JSON is of iteration {metadata["iteration"]})' \
+            if 'iteration' in metadata else ''
+        raise CheckpointFormatError(
+            f'{meta} was not written with {weights.name}{what}: the checksum it records does '
+            'not match the weights file, so the two come from different saves (a torn pair, '
+            'e.g. a crash between the two renames); refused')
     check_finite(tensors, weights)
     return Checkpoint(stem, metadata, tensors)
 

@@ -36,8 +36,11 @@ a seed derived from the iteration), so it is not bit-identical to an uninterrupt
 import csv
 import math
 from pathlib import Path
+import signal
+import sys
+import threading
 import time
-from typing import Any, Callable, NamedTuple, Optional
+from typing import Any, Callable, Iterable, Iterator, NamedTuple, Optional
 
 from can_policy import __version__
 from can_policy.model import checkpoint as ckpt
@@ -113,6 +116,56 @@ class TrainResult(NamedTuple):
     steps_per_second: float
     """Env steps per second over this call's wall time."""
     history: tuple[IterationLog, ...]
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """
+    Ctrl-C stopped :func:`train` at an iteration boundary, after it wrote everything.
+
+    The resumable state, the module, the log and the plot are those of the last finished
+    iteration; ``result`` is what :func:`train` would have returned.
+    """
+
+    def __init__(self, result: TrainResult) -> None:
+        super().__init__(f'interrupted after iteration {result.iterations}')
+        self.result = result
+
+
+class _StopRequest:
+    """Set by the first Ctrl-C during :func:`train`; a second one interrupts at once."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def on_sigint(self, signum, frame) -> None:
+        """Ask the loop to stop after the iteration in progress (KeyboardInterrupt if asked)."""
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print('can_train: Ctrl-C: stopping after this iteration, then writing the state, '
+              'the module and the plot (Ctrl-C again to abort at once)', file=sys.stderr,
+              flush=True)
+
+
+def _until_interrupted(iterations: Iterable[int], stop: _StopRequest) -> Iterator[int]:
+    """
+    Yield ``iterations`` until Ctrl-C asks to stop; SIGINT is caught only meanwhile.
+
+    A KeyboardInterrupt in the middle of an iteration used to leave a half-updated module
+    and only the last periodic state (issue 14); now the loop ends between two iterations.
+    Only the main thread can take signals, so elsewhere Ctrl-C behaves as before.
+    """
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGINT, stop.on_sigint)
+    try:
+        for iteration in iterations:
+            if stop.requested:
+                return
+            yield iteration
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 def parse_upstream(entries, instances) -> list[tuple[str, str]]:
@@ -514,7 +567,9 @@ def train(config: TrainConfig, resume: bool = False,
     terminal_iterations = 0
     run_start = time.perf_counter()
     steps_this_call = 0
-    for iteration in range(start_iteration, sizes.num_iterations):
+    stop_request = _StopRequest()
+    for iteration in _until_interrupted(range(start_iteration, sizes.num_iterations),
+                                        stop_request):
         iter_start = time.perf_counter()
         weight = _compensation_weight(module, iteration, config)
         lr = _learning_rate(update, iteration, config, sizes)
@@ -556,16 +611,20 @@ def train(config: TrainConfig, resume: bool = False,
         if stop:
             break
     logs.close()
-    return _finish(config, learner, update, logs.history, run_dir, state_path, generator, rng,
-                   curriculum, start_iteration, env_steps, wall_offset, last_reward,
-                   terminal_iterations > 0, steps_this_call / max(
-                       time.perf_counter() - run_start, 1e-9))
+    result = _finish(config, learner, update, logs.history, run_dir, state_path, generator, rng,
+                     curriculum, start_iteration, env_steps, wall_offset, last_reward,
+                     terminal_iterations > 0, steps_this_call / max(
+                         time.perf_counter() - run_start, 1e-9), stop_request.requested)
+    if stop_request.requested:
+        raise TrainingInterrupted(result)
+    return result
 
 
 def _finish(config: TrainConfig, learner: Learner, update: PPOUpdate,
             history: list[IterationLog], run_dir: Path, state_path: Path, generator, rng,
             curriculum, start_iteration: int, env_steps: int, wall_offset: float,
-            last_reward: float, reached: bool, steps_per_second: float) -> TrainResult:
+            last_reward: float, reached: bool, steps_per_second: float,
+            interrupted: bool = False) -> TrainResult:
     """Save the final training state, the module with its critic, and the plot."""
     final_iteration = history[-1].iteration + 1 if history else start_iteration
     _save_state(state_path, learner, update.optimizer, generator, rng, curriculum,
@@ -580,6 +639,8 @@ def _finish(config: TrainConfig, learner: Learner, update: PPOUpdate,
         'upstream': [list(p) for p in parse_upstream(config.upstream,
                                                      learner.critic_instances)],
     }
+    if interrupted:
+        summary['interrupted'] = True
     module_path = save_module(learner.module, run_dir / MODULE_NAME,
                               config=config_to_dict(config), training=summary,
                               critic=learner.critic)
