@@ -16,20 +16,28 @@ the same remappings and the old one is stopped. Each iteration prints one JSON l
 mean return and success of the exploring policy in that bag). Lockstep and the pause make a run
 reproducible for a seed. Not a ROS node itself but a supervisor (argparse), with one small node
 that watches rewards and sets sim_node's parameters.
+
+Every checkpoint is loaded once before any node starts, so a bad one is one line at once. While
+it waits, the loop watches its children: one that ends by itself (a node refusing its
+parameters, a crash) ends the loop at once with that child's exit code and the last line of its
+log. Ctrl-C or SIGTERM ends every child, the recorder included, before the loop exits.
 """
 
 import argparse
 import json
 import os
 from pathlib import Path
+import signal
 import sys
 import time
 from typing import Optional, Sequence
 
 from can_bringup.graph import cascade, module_node_name, NodeSpec
-from can_bringup.supervise import start_node, stop_node
+from can_bringup.supervise import failed_child, start_node, stop_all, stop_node
 from can_msgs.msg import StepReward
 from can_msgs.srv import Reset
+from can_policy.model.checkpoint import CheckpointError
+from can_policy.model.inference import load_numpy_module
 from can_policy.offline.bag_train import train_from_bags
 from can_policy.rl.config import TrainConfig
 from can_policy.rl.trainer import parse_upstream
@@ -37,8 +45,10 @@ from can_sim.task import TaskSpec
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 
 class LoopError(RuntimeError):
@@ -55,11 +65,16 @@ class Supervisor(Node):
         self.create_subscription(StepReward, 'reward', self.rewards.append, qos)
         self.params = self.create_client(SetParameters, 'sim_node/set_parameters')
         self.reset = self.create_client(Reset, 'reset')
+        self.children: dict = {}
+        """The node processes the loop runs, by name: a waiting spin checks them."""
 
     def spin_until(self, condition, timeout: float, what: str) -> None:
         """Spin until ``condition()``; raise LoopError naming ``what`` after ``timeout`` s."""
         deadline = time.monotonic() + timeout
         while not condition():
+            failed = failed_child(self.children)
+            if failed:
+                raise LoopError(f'{failed}, while waiting for {what}')
             if time.monotonic() > deadline:
                 raise LoopError(f'timed out after {timeout} s waiting for {what}')
             rclpy.spin_once(self, timeout_sec=0.05)
@@ -68,6 +83,9 @@ class Supervisor(Node):
         """Spin for ``seconds``."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
+            failed = failed_child(self.children)
+            if failed:
+                raise LoopError(failed)
             rclpy.spin_once(self, timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
 
     def call(self, client, request, what: str):
@@ -123,9 +141,16 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
         return start_node(spec.package, spec.executable, spec.ros_args(namespace),
                           workdir / 'logs' / f'{spec.name}.log')
 
-    procs: dict = {}
-    rclpy.init()
+    for label, path in [('--init', init), *((f'--upstream {i}', p) for i, p in pairs)]:
+        try:
+            load_numpy_module(str(path))
+        except CheckpointError as exc:
+            raise LoopError(f'{label}: {exc}') from None
+    # Python's own handlers, not rclpy's: Ctrl-C and SIGTERM then raise where the loop waits,
+    # and its finally stops the children (rclpy's would shut the context down under it).
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = Supervisor(namespace)
+    procs = node.children
     results: list[dict] = []
     try:
         for spec_node in graph.modules:
@@ -140,7 +165,7 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
                         *(f'{namespace}/state/{inst}' for inst in spec.instances[1:]),
                         *topics.values()]
             name = f'recorder_{k}'
-            recorder = start(NodeSpec(name, 'can_bag', 'recorder', (
+            procs['recorder'] = start(NodeSpec(name, 'can_bag', 'recorder', (
                 ('output', str(bag)), ('topics', recorded), ('discovery_interval', 0.1))))
             node.spin_until(lambda: all(
                 any(info.node_name == name for info in node.get_subscriptions_info_by_topic(t))
@@ -160,7 +185,7 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
                             f'{episodes} episodes')
             node.set_paused(True)
             node.spin_for(0.3)
-            if stop_node(recorder) != 0:
+            if stop_node(procs.pop('recorder')) != 0:
                 raise LoopError(f'the recorder of iteration {k} failed: '
                                 f'{workdir}/logs/recorder_{k}.log')
             ended = [r for r in node.rewards[start:] if r.terminated or r.truncated]
@@ -177,17 +202,17 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
             log(json.dumps(summary))
             # Swap: the new module up first (same remappings), then the old one stopped.
             new = start(trained(k + 1, str(update.checkpoint)))
+            procs['trained_next'] = new
             node.spin_until(lambda: node.count_publishers(topics[instance]) >= 2, 60,
                             'the new module to come up')
-            stop_node(procs['trained'])
+            stop_node(procs.pop('trained'))
             node.spin_until(lambda: node.count_publishers(topics[instance]) == 1, 30,
                             'the old module to go')
-            procs['trained'] = new
+            procs['trained'] = procs.pop('trained_next')
             current = str(update.checkpoint)
         return results
     finally:
-        for proc in procs.values():
-            stop_node(proc)
+        stop_all(procs)
         node.destroy_node()
         rclpy.try_shutdown()
 
@@ -210,6 +235,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print('ppo_loop: set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (run it under ./can-env)',
               file=sys.stderr)
         return 2
+    # SIGTERM (a container stop, kill) ends the loop as Ctrl-C does: through run_loop's
+    # finally, which stops every child; by default it would end this process alone.
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         run_loop(args.task, args.init, args.workdir, args.iterations, args.episodes,
                  args.random_level, args.upstream, args.instance, args.seed,
@@ -217,9 +245,22 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except (LoopError, ValueError) as exc:
         print(f'ppo_loop: {exc}', file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except _Terminated:
+        print('ppo_loop: terminated (SIGTERM); every node it started was stopped',
+              file=sys.stderr)
+        return 143
+    except (KeyboardInterrupt, ExternalShutdownException):
+        print('ppo_loop: interrupted; every node it started was stopped', file=sys.stderr)
         return 130
     return 0
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the loop is, so that its cleanup runs."""
+
+
+def _terminate(signum, frame) -> None:
+    raise _Terminated()
 
 
 if __name__ == '__main__':
