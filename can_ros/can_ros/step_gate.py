@@ -80,13 +80,20 @@ class Rejections:
         return ', '.join(f'{k}: {v}' for k, v in sorted(self.by_reason.items()))
 
 
-def check_values(values: Sequence[float], action_dim: int) -> Tuple[str, str]:
-    """Return ('', '') for a well-formed action, else (reason, text)."""
+def check_values(values: Sequence[float], action_dim: int) -> str:
+    """Return '' for a well-formed action, else the reason (WRONG_SIZE or NOT_FINITE)."""
     if len(values) != action_dim:
-        return WRONG_SIZE, f'{len(values)} values, the robot takes {action_dim}'
+        return WRONG_SIZE
     if not all(math.isfinite(v) for v in values):
-        return NOT_FINITE, f'not finite: {list(values)}'
-    return '', ''
+        return NOT_FINITE
+    return ''
+
+
+def values_text(values: Sequence[float], action_dim: int) -> str:
+    """Say what is wrong with a malformed action (built only when it is logged)."""
+    if len(values) != action_dim:
+        return f'{len(values)} values, the robot takes {action_dim}'
+    return f'not finite: {list(values)}'
 
 
 class StepGate:
@@ -133,15 +140,19 @@ class StepGate:
         awaiting = self.awaiting
         if key != awaiting:
             if key in self._answered_set:
+                reason = check_values(values, self.action_dim)
+                if reason:  # malformed first: the reason that says more
+                    return self._refuse(reason, lambda: (
+                        f'action: {values_text(values, self.action_dim)}'))
                 return self._refuse(DUPLICATE, lambda: (
                     f'late duplicate for episode {episode} step {step} from {source!r}: the '
                     'first valid action of that step was applied'))
             return self._refuse(WRONG_STEP, lambda: (
                 f'action for episode {episode} step {step} from {source!r}, current is '
                 + ('none' if awaiting is None else f'episode {awaiting[0]} step {awaiting[1]}')))
-        reason, text = check_values(values, self.action_dim)
+        reason = check_values(values, self.action_dim)
         if reason:
-            return self._refuse(reason, lambda: f'action: {text}')
+            return self._refuse(reason, lambda: f'action: {values_text(values, self.action_dim)}')
         if self.winner is not None:
             return self._refuse(DUPLICATE, lambda: (
                 f'second action for episode {episode} step {step} from {source!r}: the '
@@ -246,6 +257,11 @@ class StepPairer:
                      source: str = '') -> Tuple[Optional[_Slot], Optional[str]]:
         """Judge an upstream action; return (the complete slot or None, line to log or None)."""
         episode, step = key
+        reason = check_values(values, self.action_dim)
+        if reason and (key in self._answered_set or self._in_range(key)):
+            return None, self.rejections.add(reason, lambda: (
+                f'malformed upstream action for episode {episode} step {step} from '
+                f'{source!r}: {values_text(values, self.action_dim)}; not passed on'))
         if key in self._answered_set or (key in self.slots
                                          and self.slots[key].upstream is not None):
             return None, self.rejections.add(DUPLICATE, lambda: (
@@ -258,11 +274,6 @@ class StepPairer:
                 f'current is episode {current[0]} step {current[1]}' if current else
                 f'upstream action for episode {episode} step {step} from {source!r} before '
                 'any robot state'))
-        reason, text = check_values(values, self.action_dim)
-        if reason:
-            return None, self.rejections.add(reason, lambda: (
-                f'malformed upstream action for episode {episode} step {step} from '
-                f'{source!r}: {text}; not passed on'))
         slot = self.slots.setdefault(key, _Slot())
         slot.upstream = msg
         return self._complete(key), None
