@@ -4,7 +4,7 @@ The import graph of the packages, read from the source: no loops, cores free of 
 Every ``import`` and ``from ... import`` of every module under ``can_*/can_*/`` counts, the ones
 inside functions too (a lazy import hides a loop; it does not remove it). A module is a core
 module unless it lives in a ``ros`` subpackage or in a package that is all ROS shell
-(``can_ros`` but its rclpy-free ``convert``, ``can_bringup``).
+(``can_ros`` but its rclpy-free ``convert`` and ``step_gate``, ``can_bringup``).
 """
 
 import ast
@@ -16,7 +16,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PACKAGES = ('can_ros', 'can_sim', 'can_bag', 'can_policy', 'can_bringup')
 SHELL_PACKAGES = ('can_ros', 'can_bringup')
-CORE_IN_SHELL_PACKAGES = ('can_ros.convert',)
+CORE_IN_SHELL_PACKAGES = ('can_ros.convert', 'can_ros.step_gate')
 """Modules of a shell package that the cores may import: they must not import rclpy."""
 ROS_ONLY = ('rclpy',)
 

@@ -9,7 +9,7 @@ watch makes the situation visible: a warning naming the publishing nodes each ti
 rises above one, and counters (:attr:`PublisherWatch.values`) for the node's diagnostics.
 """
 
-from typing import Callable, Dict, Tuple
+from typing import Callable
 
 from rclpy.node import Node
 
@@ -20,7 +20,7 @@ class PublisherWatch:
     def __init__(self, node: Node, topic: Callable[[], str], period: float = 1.0) -> None:
         self.node = node
         self.topic = topic
-        self.publishers: Tuple[str, ...] = ()
+        self.publishers: tuple[str, ...] = ()
         """Fully qualified names of the nodes publishing on the topic at the last check."""
         self.warnings = 0
         """Times the number of publishers rose above one."""
@@ -42,7 +42,7 @@ class PublisherWatch:
         self.publishers = names
 
     @property
-    def values(self) -> Dict[str, str]:
+    def values(self) -> dict[str, str]:
         """Key/value pairs for diagnostics: the topic, its publishers, the warnings so far."""
         return {'action_topic': self.topic(), 'action_publishers': str(len(self.publishers)),
                 'action_publisher_nodes': ', '.join(self.publishers),

@@ -22,9 +22,9 @@ lines, so that a flood costs a counter increment per message, not a log call.
 import collections
 import dataclasses
 import math
-from typing import Any, Callable, Deque, Dict, Optional, Sequence, Set, Tuple
+from typing import Any, Callable, Optional, Sequence
 
-Key = Tuple[int, int]
+Key = tuple[int, int]
 """(episode, step) of a control step."""
 
 WRONG_STEP = 'wrong step'
@@ -49,7 +49,7 @@ class Rejections:
         self.log_first = log_first
         self.period = period
         self.total = 0
-        self.by_reason: Dict[str, int] = {}
+        self.by_reason: dict[str, int] = {}
         self._since_log = 0
         self._last_log = -math.inf
         self.last = ''
@@ -109,10 +109,10 @@ class StepGate:
         self.action_dim = action_dim
         self.rejections = rejections
         self.awaiting: Optional[Key] = None
-        self.winner: Optional[Tuple[float, ...]] = None
+        self.winner: Optional[tuple[float, ...]] = None
         self._last_text: Optional[Callable[[], str]] = None
-        self._answered: Deque[Key] = collections.deque(maxlen=remember)
-        self._answered_set: Set[Key] = set()
+        self._answered: collections.deque[Key] = collections.deque(maxlen=remember)
+        self._answered_set: set[Key] = set()
 
     def await_step(self, key: Key) -> None:
         """Await the action of step ``key``."""
@@ -125,12 +125,12 @@ class StepGate:
         """Text of the latest refusal since the awaited step opened ('' if none)."""
         return self._last_text() if self._last_text is not None else ''
 
-    def _refuse(self, reason: str, text: Callable[[], str]) -> Tuple[bool, Optional[str]]:
+    def _refuse(self, reason: str, text: Callable[[], str]) -> tuple[bool, Optional[str]]:
         self._last_text = text
         return False, self.rejections.add(reason, text)
 
     def offer(self, episode: int, step: int, values: Sequence[float],
-              source: str = '') -> Tuple[bool, Optional[str]]:
+              source: str = '') -> tuple[bool, Optional[str]]:
         """
         Judge one action; return (it is the awaited step's winner, line to log or None).
 
@@ -160,7 +160,7 @@ class StepGate:
         self.winner = tuple(float(v) for v in values)
         return True, None
 
-    def take(self) -> Optional[Tuple[float, ...]]:
+    def take(self) -> Optional[tuple[float, ...]]:
         """Close the awaited step; return its winning action, or None (fall back)."""
         winner = self.winner
         if self.awaiting is not None and winner is not None:
@@ -203,11 +203,11 @@ class StepPairer:
         self.window = window
         self.ahead = ahead
         self.current: Optional[Key] = None
-        self.slots: Dict[Key, _Slot] = {}
+        self.slots: dict[Key, _Slot] = {}
         self.dropped = 0
         """Steps given up unpaired (fell out of the window)."""
-        self._answered: Deque[Key] = collections.deque(maxlen=window)
-        self._answered_set: Set[Key] = set()
+        self._answered: collections.deque[Key] = collections.deque(maxlen=window)
+        self._answered_set: set[Key] = set()
 
     def _in_range(self, key: Key) -> bool:
         current = self.current
@@ -254,7 +254,7 @@ class StepPairer:
         return self._complete(key)
 
     def add_upstream(self, key: Key, values: Sequence[float], msg: Any,
-                     source: str = '') -> Tuple[Optional[_Slot], Optional[str]]:
+                     source: str = '') -> tuple[Optional[_Slot], Optional[str]]:
         """Judge an upstream action; return (the complete slot or None, line to log or None)."""
         episode, step = key
         reason = check_values(values, self.action_dim)
