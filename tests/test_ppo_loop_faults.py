@@ -64,7 +64,7 @@ def _wait_for(tmp_path, proc, log, timeout=90):
 def test_a_child_that_dies_ends_the_loop_with_its_error(tmp_path):
     proc = _loop(tmp_path, random_module(tmp_path, 'point_mass', 'reach', 1))
     try:
-        _wait_for(tmp_path, proc, 'sim.log')
+        _wait_for(tmp_path, proc, 'sim_node.log')
         children = _children(proc.pid)
         sim = [pid for pid in children
                if 'sim_node' in pathlib.Path(f'/proc/{pid}/cmdline').read_text()]

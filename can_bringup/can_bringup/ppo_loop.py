@@ -175,20 +175,20 @@ def run_loop(task: str, init: str, workdir: Path, iterations: int, episodes: int
             # longer than Fast DDS's 3 s heartbeat period, which bounds the resend of a lost
             # discovery message (2 s lost 7 of 16 short episodes once on a loaded machine).
             node.spin_for(3.5)
-            start = len(node.rewards)
+            first = len(node.rewards)
             answer = node.call(node.reset, Reset.Request(seed=seed * 1000 + k,
                                                          random_level=random_level), 'reset')
             if not answer.success:
                 raise LoopError(f'reset refused: {answer.message}')
             node.set_paused(False)
-            node.spin_until(lambda: node.episodes_ended(start) >= episodes, 600,
+            node.spin_until(lambda: node.episodes_ended(first) >= episodes, 600,
                             f'{episodes} episodes')
             node.set_paused(True)
             node.spin_for(0.3)
             if stop_node(procs.pop('recorder')) != 0:
                 raise LoopError(f'the recorder of iteration {k} failed: '
                                 f'{workdir}/logs/recorder_{k}.log')
-            ended = [r for r in node.rewards[start:] if r.terminated or r.truncated]
+            ended = [r for r in node.rewards[first:] if r.terminated or r.truncated]
             out = workdir / f'iter_{k + 1}'
             update = train_from_bags([str(bag)], current, str(out), config, iteration=k,
                                      seed=seed + k)
