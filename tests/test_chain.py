@@ -3,10 +3,8 @@
 import signal
 
 from can_msgs.msg import Action
-from can_policy.model.inference import load_numpy_module, NumpyCascade
-from can_sim.env import make_env
-from modules_fixture import random_module
-import numpy as np
+from cascade_reference import assert_chain_matches, chain_modules, replay_in_process, \
+    stage_topics
 import pytest
 import rosproc
 from scripted import PrivateGraph, QOS
@@ -26,20 +24,8 @@ def _module_node(path, instance, action_in, action_out, *extra):
 
 def _run_chain(tmp_path, task, kinds, seed=3, steps=25):
     """Start sim_node and one attribute_node per stage; return (sim stderr, actions, states)."""
-    robot = task.split(':')[0]
-    paths = [random_module(tmp_path, robot, 'reach', seed=1)]
-    instances = ['reach']
-    counts = {}
-    for k, kind in enumerate(kinds):
-        index = counts.get(kind, 0)
-        counts[kind] = index + 1
-        instances.append(f'{kind}_{index}')
-        if kind not in [p.name.split('_random')[0].split(f'{robot}_')[1] for p in paths[1:]]:
-            paths.append(random_module(tmp_path, robot, kind, seed=10 + k))
-        else:
-            paths.append(next(p for p in paths[1:] if f'_{kind}_' in p.name))
-    topics = [f'{NS}/{inst}/action' for inst in instances]
-    topics[-1] = f'{NS}/action'
+    paths, instances = chain_modules(tmp_path, task.split(':')[0], kinds)
+    topics = stage_topics(NS, instances)
     procs = []
     graph = PrivateGraph()
     try:
@@ -78,21 +64,6 @@ def rclpy_node(graph):
     return rclpy.create_node('chain_probe', context=graph.context)
 
 
-def _replay_in_process(task, paths, instances, seed, n_steps):
-    env = make_env(task, num_envs=1)
-    env.reset(seed=seed, random_level=1.0)
-    cascade = NumpyCascade([(load_numpy_module(str(p)), inst)
-                            for p, inst in zip(paths, instances)])
-    outputs = []
-    for _ in range(n_steps):
-        out = cascade.act({inst: env.observe(inst)[0] for inst in instances})
-        outputs.append(out)
-        result = env.step(out.action[None, :])
-        if result.terminated[0] or result.truncated[0]:
-            break
-    return outputs
-
-
 @pytest.mark.parametrize('task, kinds', [
     ('point_mass:reach+obstacle', ['obstacle']),
     ('point_mass:reach+obstacle+door+speed_limit+force',
@@ -103,19 +74,5 @@ def test_lockstep_chain_equals_the_in_process_cascade(tmp_path, task, kinds):
     assert 'fallbacks=0 rejected=0' in err, err
     final = seen[topics[-1]]
     assert len(final) == 25
-    reference = _replay_in_process(task, paths, instances, seed=3, n_steps=len(final))
-    assert len(reference) == len(final)
-    for step, (msg, ref) in enumerate(zip(final, reference)):
-        assert msg.step == step
-        np.testing.assert_allclose(msg.action, ref.action, rtol=0, atol=1e-6)
-        for depth, topic in enumerate(topics):
-            stage_msg = seen[topic][step]
-            stage = ref.stages[depth]
-            assert stage_msg.depth == depth and stage_msg.module == stage.module
-            np.testing.assert_allclose(stage_msg.action, stage.action, rtol=0, atol=1e-6)
-            np.testing.assert_allclose(stage_msg.compensation, stage.compensation,
-                                       rtol=0, atol=1e-6)
-            assert stage_msg.weight == pytest.approx(stage.weight)
-    # The attribute modules changed the action: the chain is not just the base.
-    assert any(np.abs(np.asarray(m.action) - np.asarray(b.action)).max() > 1e-3
-               for m, b in zip(final, seen[topics[0]]))
+    reference = replay_in_process(task, paths, instances, seed=3, n_steps=len(final))
+    assert_chain_matches(seen, topics, reference)

@@ -1,0 +1,88 @@
+"""
+The cascade split across hosts (network namespaces, tests/hosts.py) over Fast DDS.
+
+Discovery without multicast: the hosts sit on separate subnets behind a router, which does not
+forward multicast, so nodes find each other only through the Fast DDS discovery server
+(ROS_DISCOVERY_SERVER) or ROS_STATIC_PEERS. The lockstep chain across the hosts must equal the
+in-process cascade to 1e-6; without either setting the hosts must not see each other.
+"""
+
+import os
+from pathlib import Path
+
+from can_policy.offline.bag_transitions import decoded_messages
+from cascade_reference import assert_chain_matches, chain_modules, replay_in_process, \
+    stage_topics
+import hosts
+import pytest
+
+WHY = hosts.unavailable()
+pytestmark = [pytest.mark.ros, pytest.mark.skipif(WHY is not None, reason=WHY or '')]
+
+TASK = 'point_mass:reach+obstacle+door+speed_limit+force'
+KINDS = ['obstacle', 'door', 'speed_limit', 'force']
+STEPS = 25
+LAYOUTS = {
+    # sim | base + obstacle | door + speed limit + force + recorder: every hop of the chain
+    # but one crosses hosts (state to the modules, obstacle to door, the final action back).
+    'three_hosts': {'sim': ['sim'], 'front': ['reach', 'obstacle_0'],
+                    'back': ['door_0', 'speed_limit_0', 'force_0', 'recorder']},
+    # The simulator (and the recorder) on the robot's computer, every module on another.
+    'two_hosts': {'robot': ['sim', 'recorder'],
+                  'modules': ['reach', 'obstacle_0', 'door_0', 'speed_limit_0', 'force_0']},
+}
+
+
+def actions_by_topic(bag: Path, topics) -> dict:
+    """Return each topic's recorded Action messages in step order."""
+    seen = {t: [] for t in topics}
+    for topic, _, _, msg in decoded_messages([bag]):
+        if topic in seen:
+            seen[topic].append(msg)
+    return {t: sorted(m, key=lambda a: a.step) for t, m in seen.items()}
+
+
+@pytest.mark.parametrize('layout, mode', [('three_hosts', 'server'), ('two_hosts', 'peers')])
+def test_lockstep_chain_across_hosts_equals_the_in_process_cascade(tmp_path, layout, mode):
+    paths, instances = chain_modules(tmp_path, 'point_mass', KINDS)
+    topics = stage_topics('/split', instances)
+    with hosts.Hosts(list(LAYOUTS[layout])) as net:
+        graph = hosts.SplitGraph(net, LAYOUTS[layout], mode, tmp_path)
+        try:
+            graph.start_cascade(paths, instances, topics)
+            sim = graph.start_sim(TASK, len(instances), '-p', 'mode:=lockstep', '-p', 'seed:=3',
+                                  '-p', 'max_episodes:=1', '-p', f'episode_steps:={STEPS}')
+            code = sim.wait(timeout=120)
+        finally:
+            graph.stop()
+        # Every node ran in its host's namespace, none in this test's.
+        own = os.stat('/proc/self/ns/net').st_ino
+        assert own not in {os.stat(f'/run/netns/{net.netns(h)}').st_ino for h in net.names}
+    log = Path(sim.log_path).read_text()
+    assert code == 0, log
+    assert 'fallbacks=0 rejected=0' in log, log
+    seen = actions_by_topic(graph.bag, topics)
+    assert all(len(seen[t]) == STEPS for t in topics), {t: len(m) for t, m in seen.items()}
+    reference = replay_in_process(TASK, paths, instances, seed=3, n_steps=STEPS)
+    assert_chain_matches(seen, topics, reference)
+
+
+def test_without_a_discovery_server_or_peers_the_hosts_do_not_see_each_other(tmp_path):
+    import rosproc
+    with hosts.Hosts(['a', 'b']) as net:
+        env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
+               'ROS_DISCOVERY_SERVER': '', 'ROS_STATIC_PEERS': ''}
+        echo = [rosproc.executable('can_ros', 'topic_echo'), '--ros-args', '-p',
+                'type:=std_msgs/msg/String', '-r', 'topic:=/probe', '-p', 'count:=1',
+                '-p', 'timeout:=6.0']
+        pub = [rosproc.executable('can_ros', 'topic_pub'), '--ros-args', '-p',
+               'type:=std_msgs/msg/String', '-p', "values:='{data: hi}'", '-p', 'count:=80',
+               '-r', 'topic:=/probe']
+        # Two echoes: one beside the publisher (multicast discovery works within a host), one
+        # on the other host (it cannot reach across the router).
+        near = net.start('a', echo, tmp_path / 'near.log', env)
+        far = net.start('b', echo, tmp_path / 'far.log', env)
+        net.start('a', pub, tmp_path / 'pub.log', env)
+        near_code, far_code = near.wait(timeout=60), far.wait(timeout=60)
+    assert near_code == 0, (tmp_path / 'near.log').read_text()
+    assert far_code != 0 and 'timeout: 0 of 1' in (tmp_path / 'far.log').read_text()
