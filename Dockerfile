@@ -40,7 +40,7 @@ RUN grep -vE '^(ros-|colcon|torch==|numpy==)' requirements.txt > /tmp/constraint
          --extra-index-url https://download.pytorch.org/whl/cpu "${torch}+cpu" \
     && pip install -c /tmp/constraints.txt \
          mujoco mcap mcap-ros2-support safetensors gymnasium matplotlib ImageIO \
-         imageio-ffmpeg tqdm zstandard lz4 \
+         imageio-ffmpeg tqdm zstandard lz4 ray \
     && python -c 'import torch, mujoco, mcap, numpy; print("torch", torch.__version__, "numpy", numpy.__version__)'
 
 COPY . /ws
