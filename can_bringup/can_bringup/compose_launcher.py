@@ -49,7 +49,6 @@ Run it through ``./can-env`` so the whole graph also sits in a private network n
 """
 
 import argparse
-import ctypes
 import dataclasses
 import json
 import os
@@ -64,6 +63,7 @@ import threading
 import time
 from typing import Any, Callable, Iterable, Mapping, Optional, TextIO
 
+from can_bringup.supervise import parent_death_signal
 from can_ros.run import ExecutableNotFound, find_executable
 import yaml
 
@@ -549,24 +549,6 @@ def check_local_discovery(plans: Iterable[ServicePlan]) -> None:
 
 
 # -- running ----------------------------------------------------------------------------------
-PR_SET_PDEATHSIG = 1
-"""prctl(2) option: the signal a process gets when its parent dies."""
-
-
-def _parent_death_signal() -> Optional[Callable[[], None]]:
-    """
-    Return a preexec_fn that makes the child get SIGTERM if the launcher dies, or None.
-
-    Even a SIGKILLed launcher then leaves no node running. libc is loaded here, in the parent:
-    between fork and exec the child only makes the one prctl call.
-    """
-    try:
-        prctl = ctypes.CDLL(None, use_errno=True).prctl
-    except (OSError, AttributeError):  # not Linux
-        return None
-    return lambda: prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
-
-
 def _status(returncode: int) -> int:
     """Return a process's exit status as a shell reports it (128 + N when killed by signal N)."""
     return 128 - returncode if returncode < 0 else returncode
@@ -624,7 +606,7 @@ class Launcher:
             proc = subprocess.Popen(
                 list(plan.argv), cwd=plan.cwd, env=plan.env, stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, errors='replace',
-                bufsize=1, start_new_session=True, preexec_fn=_parent_death_signal())
+                bufsize=1, start_new_session=True, preexec_fn=parent_death_signal())
         except OSError as exc:
             self.say(f'{plan.label} failed to start: {exc}')
             self.codes[name] = 127

@@ -6,10 +6,11 @@ ppo_loop and demo run each node in its own process, resolved as ros2run resolves
 must never block on a full pipe), and stop them with SIGINT, as Ctrl-C would.
 """
 
+import ctypes
 from pathlib import Path
 import signal
 import subprocess
-from typing import Optional
+from typing import Callable, Optional
 
 from can_ros.run import find_executable
 
@@ -36,3 +37,21 @@ def stop_node(proc: Optional[subprocess.Popen], timeout: float = 15.0) -> int:
     except subprocess.TimeoutExpired:
         proc.kill()
         return proc.wait()
+
+
+PR_SET_PDEATHSIG = 1
+"""prctl(2) option: the signal a process gets when its parent dies."""
+
+
+def parent_death_signal() -> Optional[Callable[[], None]]:
+    """
+    Return a preexec_fn that makes the child get SIGTERM if its parent dies, or None.
+
+    Even a SIGKILLed parent then leaves no child running. libc is loaded here, in the parent:
+    between fork and exec the child only makes the one prctl call.
+    """
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):  # not Linux
+        return None
+    return lambda: prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
