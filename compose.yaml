@@ -98,6 +98,15 @@ services:
       ros2 run can_bag recorder --ros-args --params-file /ws/deploy/params/recorder.yaml
       -r __ns:=/can
 
+  discovery:
+    <<: *can-node
+    profiles: [discovery]
+    # The Fast DDS discovery server of a graph split across hosts (compose.hosts.yaml): every
+    # node is its client through ROS_DISCOVERY_SERVER; it listens on UDP CAN_DISCOVERY_PORT.
+    command: >-
+      fastdds discovery --server-id 0 --udp-address ${CAN_DISCOVERY_ADDRESS:-0.0.0.0}
+      --udp-port ${CAN_DISCOVERY_PORT:-11811}
+
   trainer:
     <<: *can-node
     profiles: [train]

@@ -405,3 +405,39 @@ def test_the_compose_graph_with_shipped_modules_reaches_the_target_and_avoids_th
     episode = read_episodes(bag)[0]
     assert episode['success'], episode
     assert episode['contact_steps'] == {'obstacle_0': 0}, episode
+
+
+# -- the graph split across hosts: compose.hosts.yaml and deploy/hosts/*.env ------------------
+HOSTS_FILE = ROOT / 'compose.hosts.yaml'
+HOST_ENVS = sorted((ROOT / 'deploy' / 'hosts').glob('*.env'))
+
+
+def test_the_hosts_variant_gives_every_service_of_the_graph_one_host(validator):
+    default = set(_plans())
+    shares = {}
+    for env_file in HOST_ENVS:
+        project = cl.load_project([COMPOSE, HOSTS_FILE], env_file=env_file, environ={
+            'PATH': os.environ['PATH']})
+        assert not list(validator.iter_errors(project.model)), env_file.name
+        names = cl.select_services(project, cl.active_profiles(project))
+        shares[env_file.stem] = names
+        for name in names:
+            plan = cl.plan_service(project, name, {'PATH': os.environ['PATH']})
+            assert plan.env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET', name
+            assert plan.env['ROS_DISCOVERY_SERVER'] == '192.0.2.10:11811', name
+            assert set(plan.depends_on) <= set(names), f'{name} waits for another host'
+    assert sorted(shares) == ['modules', 'robot']
+    every = [n for names in shares.values() for n in names]
+    assert sorted(every) == sorted(default | {'discovery'}), shares  # each exactly once
+    assert 'discovery' in shares['robot'] and 'sim' in shares['robot']
+
+
+def test_reset_and_override_tags_merge_like_compose(tmp_path):
+    base = _write_compose(tmp_path, {'a': {'command': 'true', 'depends_on': ['b', 'c'],
+                                           'profiles': ['p']},
+                                     'b': {'command': 'true'}, 'c': {'command': 'true'}})
+    (tmp_path / 'over.yaml').write_text(
+        'services:\n  a:\n    depends_on: !override [c]\n    profiles: !reset []\n')
+    project = cl.load_project([base, tmp_path / 'over.yaml'], environ={})
+    assert 'profiles' not in project.services['a']
+    assert list(cl._as_dict(project.services['a']['depends_on'])) == ['c']

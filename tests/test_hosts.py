@@ -8,6 +8,7 @@ in-process cascade to 1e-6; without either setting the hosts must not see each o
 """
 
 import os
+import re
 from pathlib import Path
 
 from can_policy.offline.bag_transitions import decoded_messages
@@ -86,3 +87,43 @@ def test_without_a_discovery_server_or_peers_the_hosts_do_not_see_each_other(tmp
         near_code, far_code = near.wait(timeout=60), far.wait(timeout=60)
     assert near_code == 0, (tmp_path / 'near.log').read_text()
     assert far_code != 0 and 'timeout: 0 of 1' in (tmp_path / 'far.log').read_text()
+
+
+def test_the_compose_hosts_variant_runs_each_hosts_share_on_its_host(tmp_path):
+    import rosproc
+    from modules_fixture import random_module
+    root = Path(__file__).resolve().parents[1]
+    files = ['-f', str(root / 'compose.yaml'), '-f', str(root / 'compose.hosts.yaml')]
+    launcher = rosproc.executable('can_bringup', 'compose_up')
+    with hosts.Hosts(['robot', 'modules']) as net:
+        server = f'{net.address("robot")}:{hosts.DISCOVERY_PORT}'
+        # The shell's variables win over the env file's (as in compose): this test's hosts.
+        env = {**os.environ, 'CAN_DISCOVERY_ADDRESS': net.address('robot'),
+               'CAN_DISCOVERY_SERVER': server, 'CAN_BAGS': str(tmp_path / 'bags'),
+               'CAN_MAX_EPISODES': '1', 'CAN_EPISODE_STEPS': '15',
+               'CAN_BASE_MODULE': str(random_module(tmp_path, 'point_mass', 'reach', seed=1)),
+               'CAN_OBSTACLE_MODULE': str(random_module(tmp_path, 'point_mass', 'obstacle',
+                                                        seed=2))}
+        modules = net.start('modules', [launcher, *files, '--env-file',
+                                        str(root / 'deploy/hosts/modules.env'),
+                                        '--allow-network-discovery'],
+                            tmp_path / 'modules_host.log', env)
+        robot = net.start('robot', [launcher, *files, '--env-file',
+                                    str(root / 'deploy/hosts/robot.env'),
+                                    '--allow-network-discovery', '--exit-code-from', 'sim'],
+                          tmp_path / 'robot_host.log', env)
+        try:
+            code = robot.wait(timeout=180)
+        finally:
+            net.stop('modules')
+    robot_log = (tmp_path / 'robot_host.log').read_text()
+    modules_log = (tmp_path / 'modules_host.log').read_text()
+    assert code == 0, robot_log[-3000:]
+    # Each host ran its share: sim, recorder and the discovery server here, the modules there.
+    assert 'discovery-1' in robot_log and 'base-1' not in robot_log
+    assert 'base-1' in modules_log and 'obstacle_0-1' in modules_log and 'sim-1' not in modules_log
+    assert re.search(r'sim-1 +\| sim_node: steps=15 episodes=1 fallbacks=0 rejected=0', robot_log)
+    bags = list((tmp_path / 'bags').glob('rosbag2_*'))
+    assert len(bags) == 1
+    steps = {msg.step for topic, _, _, msg in decoded_messages(bags) if topic == '/can/reward'}
+    assert steps == set(range(15))

@@ -12,7 +12,8 @@ the same arguments and environment, on this machine:
 * **Files and variables.** ``-f`` (default ``compose.yaml`` of the current directory) may be
   given several times; later files are merged over earlier ones (mappings key by key,
   ``environment`` by variable, ``volumes`` by target, ``depends_on`` by service, other values
-  replaced). ``${VAR}``, ``$VAR``, ``${VAR:-default}``, ``${VAR-default}``, ``${VAR:?error}``,
+  replaced; a key tagged ``!reset`` is removed, one tagged ``!override`` replaced whole).
+  ``${VAR}``, ``$VAR``, ``${VAR:-default}``, ``${VAR-default}``, ``${VAR:?error}``,
   ``${VAR:+alt}`` and ``$$`` are interpolated from the current environment over
   ``--env-file`` (default ``.env`` of the project directory, if it exists), as compose does.
 * **Environment.** Each child gets the current environment, then its ``env_file`` entries,
@@ -208,10 +209,41 @@ def _volume_target(entry: Any) -> str:
     return parts[1] if len(parts) > 1 else parts[0]
 
 
+class _Reset:
+    """A value tagged ``!reset``: the merge removes the key (Compose Specification, merge)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class _Override:
+    """A value tagged ``!override``: the merge replaces the value instead of merging it."""
+
+    value: Any
+
+
+class _ComposeLoader(yaml.SafeLoader):
+    """The safe YAML loader with compose's ``!reset`` and ``!override`` tags."""
+
+
+def _construct_override(loader: yaml.SafeLoader, node: yaml.Node) -> _Override:
+    if isinstance(node, yaml.MappingNode):
+        return _Override(loader.construct_mapping(node, deep=True))
+    if isinstance(node, yaml.SequenceNode):
+        return _Override(loader.construct_sequence(node, deep=True))
+    return _Override(loader.construct_scalar(node))
+
+
+_ComposeLoader.add_constructor('!reset', lambda loader, node: _Reset())
+_ComposeLoader.add_constructor('!override', _construct_override)
+
+
 def _merge_service(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     merged = dict(base)
     for key, value in over.items():
-        if key not in merged:
+        if isinstance(value, _Reset):
+            merged.pop(key, None)
+        elif isinstance(value, _Override):
+            merged[key] = value.value
+        elif key not in merged:
             merged[key] = value
         elif key in ('environment', 'labels'):
             merged[key] = {**_as_dict(merged[key]), **_as_dict(value)}
@@ -275,11 +307,11 @@ class Project:
 
 
 def load_documents(files: Iterable[Path]) -> list[dict[str, Any]]:
-    """Read each compose file as YAML (anchors and ``<<`` merge keys resolved)."""
+    """Read each compose file as YAML (anchors, ``<<`` merge keys, ``!reset``, ``!override``)."""
     documents = []
     for path in files:
         try:
-            doc = yaml.safe_load(path.read_text())
+            doc = yaml.load(path.read_text(), Loader=_ComposeLoader)  # noqa: S506 (safe loader)
         except (OSError, yaml.YAMLError) as exc:
             raise ComposeError(f'cannot read {path}: {exc}') from None
         if not isinstance(doc, dict):
