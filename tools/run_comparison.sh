@@ -6,6 +6,8 @@
 #   tools/run_comparison.sh scratch [SEED...]   PPO from scratch, curriculum (Algorithm 1)
 #   tools/run_comparison.sh reverse [SEED...]   PPO from scratch, reverse curriculum
 #   tools/run_comparison.sh --print ARM [SEED...]   print the commands, train nothing
+#   tools/run_comparison.sh --ray ARM [SEED...]     the seeds as Ray tasks, at once (local Ray:
+#                                   one per core); --address HEAD:PORT: on that Ray cluster
 # Runs go to runs/comparison/<arm>_seed<k>/ (progress.csv, module, training.png); then
 # ./can-env python tools/make_results.py plots them into docs/results.md.
 #
@@ -23,7 +25,18 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 
 print_only=0
-if [[ ${1:-} == --print ]]; then print_only=1; shift; fi
+ray_args=()
+ray=0
+while [[ ${1:-} == --* ]]; do
+  case $1 in
+    --print) print_only=1 ;;
+    --ray) ray=1 ;;
+    --address) ray=1; ray_args+=(--address "${2:?--address needs HEAD:PORT}"); shift ;;
+    *) echo "run_comparison.sh: unknown option $1 (expected --print, --ray, --address)" >&2
+       exit 2 ;;
+  esac
+  shift
+done
 arm=${1:-}
 [[ -n $arm ]] && shift
 seeds=("$@")
@@ -70,9 +83,16 @@ command_of() {
   esac
 }
 
-if [[ -z $arm ]]; then sed -n '2,9p' "$0"; exit 2; fi
+if [[ -z $arm ]]; then sed -n '2,11p' "$0"; exit 2; fi
 base_steps=0
 if [[ $arm == scratch || $arm == reverse ]]; then base_steps=$(baseline_budget); fi
+if ((ray && !print_only)); then
+  # One job of can_bringup.fanout per seed, the same commands; runs come back to
+  # runs/comparison/<arm>_seed<k>/ (logs and records in runs/fanout/).
+  for seed in "${seeds[@]}"; do command_of "$seed"; done |
+    python -m can_bringup.fanout "${ray_args[@]}"
+  exit
+fi
 for seed in "${seeds[@]}"; do
   cmd=$(command_of "$seed")
   if ((print_only)); then echo "$cmd"; continue; fi

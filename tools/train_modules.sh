@@ -5,6 +5,10 @@
 #   tools/train_modules.sh NAME...     only those modules (e.g. point_mass_obstacle)
 #   tools/train_modules.sh --print NAME...   print each module's trainer command, train nothing
 #   tools/train_modules.sh --ship NAME...    also replace the shipped files with the new run
+#   tools/train_modules.sh --ray NAME...     the same runs as Ray tasks, at once (local Ray: one
+#                                      per core); --address HEAD:PORT runs them on that Ray
+#                                      cluster (python -m can_bringup.fanout; README "More
+#                                      than one machine"); with --ship as above
 # Each run writes runs/<name>/ (module, progress.csv, training.png, resumable state) and prints
 # how it compares with the shipped can_policy/models/<name> (tools/compare_module.py); only
 # --ship copies it over can_policy/models/<name>.{safetensors,json} and its log and plot to
@@ -105,15 +109,9 @@ command_of() {
     "--run-name $name --no-progress --resume $extra"
 }
 
-train_one() {
-  local name=$1 line task extra
-  line=$(spec "$name")
-  task=${line%%|*}
-  extra=${line#*|}
-  echo "== $name: $task $extra"
-  # shellcheck disable=SC2086
-  python -m can_policy.cli.train --task "$task" --module-name "$name" --out-dir runs \
-    --run-name "$name" --no-progress --resume $extra
+# After a run: replace the shipped files (--ship), or say how the run compares with them.
+finish_one() {
+  local name=$1
   if ((ship)); then
     mkdir -p "$models/logs/$name"
     cp "runs/$name/module.safetensors" "$models/$name.safetensors"
@@ -125,13 +123,38 @@ train_one() {
   fi
 }
 
+train_one() {
+  local name=$1 cmd
+  cmd=$(command_of "$name")
+  echo "== $name: $cmd"
+  $cmd
+  finish_one "$name"
+}
+
+# The Ray path: every module's printed command is one job of can_bringup.fanout; each run
+# comes back to runs/<name>/ (its log and record in runs/fanout/), then is finished as above.
+train_on_ray() {
+  local name status=0
+  for name in "$@"; do command_of "$name"; done |
+    python -m can_bringup.fanout "${ray_args[@]}" || status=$?
+  for name in "$@"; do
+    if grep -qs '"status": "done"' "runs/fanout/$name.json"; then finish_one "$name"; fi
+  done
+  return $status
+}
+
 print_only=0
 ship=0
+ray=0
+ray_args=()
 while [[ ${1:-} == --* ]]; do
   case $1 in
     --print) print_only=1 ;;
     --ship) ship=1 ;;
-    *) echo "train_modules.sh: unknown option $1 (expected --print or --ship)" >&2; exit 2 ;;
+    --ray) ray=1 ;;
+    --address) ray=1; ray_args+=(--address "${2:?--address needs HEAD:PORT}"); shift ;;
+    *) echo "train_modules.sh: unknown option $1 (expected --print, --ship, --ray, --address)" >&2
+       exit 2 ;;
   esac
   shift
 done
@@ -139,8 +162,10 @@ case ${1:-} in
   base) set -- point_mass_base articulated_base ;;
   attributes) set -- point_mass_obstacle point_mass_door point_mass_speed_limit point_mass_force \
     articulated_obstacle articulated_door articulated_speed_limit articulated_force ;;
-  '') sed -n '2,12p' "$0"; exit 2 ;;
+  '') sed -n '2,16p' "$0"; exit 2 ;;
 esac
+for name in "$@"; do spec "$name" >/dev/null; done  # an unknown name stops before any run
+if ((ray && !print_only)); then train_on_ray "$@"; exit; fi
 for name in "$@"; do
   if ((print_only)); then command_of "$name"; else train_one "$name"; fi
 done
