@@ -49,6 +49,15 @@ def unavailable() -> Optional[str]:
     return None
 
 
+def _remove_stale() -> None:
+    """Delete the namespaces a killed run left behind (``can<pid>...`` of a pid that is gone)."""
+    listed = _ip('netns', 'list', check=False).stdout.split()
+    for name in listed:
+        pid = name[3:].split('h')[0].split('r')[0]
+        if name.startswith('can') and pid.isdigit() and not Path(f'/proc/{pid}').exists():
+            _ip('netns', 'del', name, check=False)
+
+
 class Hosts:
     """
     Hosts as network namespaces; a context manager that removes them on exit.
@@ -75,6 +84,7 @@ class Hosts:
 
     def __enter__(self) -> 'Hosts':
         """Create the router, the hosts and their links."""
+        _remove_stale()
         try:
             _ip('netns', 'add', self._router)
             _ip('-n', self._router, 'link', 'set', 'lo', 'up')

@@ -8,8 +8,8 @@ in-process cascade to 1e-6; without either setting the hosts must not see each o
 """
 
 import os
-import re
 from pathlib import Path
+import re
 
 from can_policy.offline.bag_transitions import decoded_messages
 from cascade_reference import assert_chain_matches, chain_modules, replay_in_process, \
@@ -68,6 +68,11 @@ def test_lockstep_chain_across_hosts_equals_the_in_process_cascade(tmp_path, lay
     assert_chain_matches(seen, topics, reference)
 
 
+def test_unavailable_says_why(monkeypatch):
+    monkeypatch.setattr(os, 'geteuid', lambda: 1000)
+    assert hosts.unavailable() == 'creating network namespaces needs root'
+
+
 def test_without_a_discovery_server_or_peers_the_hosts_do_not_see_each_other(tmp_path):
     import rosproc
     with hosts.Hosts(['a', 'b']) as net:
@@ -104,10 +109,9 @@ def test_the_compose_hosts_variant_runs_each_hosts_share_on_its_host(tmp_path):
                'CAN_BASE_MODULE': str(random_module(tmp_path, 'point_mass', 'reach', seed=1)),
                'CAN_OBSTACLE_MODULE': str(random_module(tmp_path, 'point_mass', 'obstacle',
                                                         seed=2))}
-        modules = net.start('modules', [launcher, *files, '--env-file',
-                                        str(root / 'deploy/hosts/modules.env'),
-                                        '--allow-network-discovery'],
-                            tmp_path / 'modules_host.log', env)
+        net.start('modules', [launcher, *files, '--env-file',
+                              str(root / 'deploy/hosts/modules.env'), '--allow-network-discovery'],
+                  tmp_path / 'modules_host.log', env)
         robot = net.start('robot', [launcher, *files, '--env-file',
                                     str(root / 'deploy/hosts/robot.env'),
                                     '--allow-network-discovery', '--exit-code-from', 'sim'],
