@@ -1,10 +1,11 @@
 """
-Trainer jobs as Ray tasks (can_bringup.fanout) on a two-node Ray cluster on this machine.
+Trainer and evaluator jobs as Ray tasks (can_bringup.fanout), on a two-node Ray cluster here.
 
 The cluster is real: ``ray start --head`` and a second ``ray start --address``, both on
 127.0.0.1 (inside the test's network namespace), one CPU each, the dashboard and usage
-statistics off. Each node gets a repository root of its own (CAN_FANOUT_ROOT, empty folders),
-so the runs reach the driver only through fanout's transfer, as from another machine.
+statistics off, token authentication with a token of its own. Each node gets a repository root
+of its own (CAN_FANOUT_ROOT: links to this checkout, without runs/), so the runs reach the
+driver only through fanout's transfer, as from another machine.
 """
 
 import json
@@ -26,6 +27,7 @@ import pytest
 
 TINY = ('--num-envs 8 --num-steps 64 --num-epochs 2 --no-progress --resume --no-plot '
         '--no-tensorboard')
+ROOT = Path(__file__).resolve().parents[1]
 TIMING_COLUMNS = ('steps_per_second', 'wall_time')
 """progress.csv columns that measure time, not training."""
 
@@ -68,6 +70,21 @@ def test_commands_become_jobs_with_their_outputs_and_inputs():
                               _train('a', 'point_mass:reach', 1)])
 
 
+def test_every_printed_training_command_is_a_job_writing_its_run():
+    printed = subprocess.run(['bash', str(ROOT / 'tools' / 'train_modules.sh'), '--print',
+                              'base', 'attributes', 'point_mass_obstacle_sparse'],
+                             capture_output=True, text=True, check=True).stdout.splitlines()
+    jobs = fanout.read_commands(printed)
+    assert [job.outputs for job in jobs] == [
+        (f'runs/{line.split("--run-name ")[1].split()[0]}',) for line in printed]
+    assert all(job.argv == tuple(shlex.split(line)) for job, line in zip(jobs, printed))
+    comparison = subprocess.run(['bash', str(ROOT / 'tools' / 'run_comparison.sh'), '--print',
+                                 'can', '0', '1'], capture_output=True, text=True,
+                                check=True).stdout.splitlines()
+    assert [job.outputs for job in fanout.read_commands(comparison)] == [
+        ('runs/comparison/can_seed0',), ('runs/comparison/can_seed1',)]
+
+
 def test_pack_and_unpack_replace_a_directory_whole(tmp_path):
     src, dst = tmp_path / 'src', tmp_path / 'dst'
     (src / 'runs' / 'a').mkdir(parents=True)
@@ -78,7 +95,7 @@ def test_pack_and_unpack_replace_a_directory_whole(tmp_path):
     fanout.unpack(fanout.pack(src, ['runs/a', 'runs/missing']), dst, ['runs/a', 'runs/missing'])
     assert sorted(p.name for p in (dst / 'runs' / 'a').iterdir()) == ['new.txt']
     assert not (dst / 'runs' / 'missing').exists()
-    assert not [p for p in dst.iterdir() if p.name.startswith('.fanout_')]
+    assert not list(dst.rglob('.fanout_*'))
 
 
 def test_bad_input_gets_one_line(tmp_path):
@@ -113,8 +130,10 @@ class Cluster:
         self.roots = []
 
     def _start(self, name: str, *args: str) -> subprocess.Popen:
+        # The node's checkout: the repository without runs/ (which only the driver has).
         root = self.workdir / f'node_{name}'
         root.mkdir()
+        fanout.mirror_root(ROOT, root, {'runs'})
         self.roots.append(root)
         log = open(self.workdir / f'ray_{name}.log', 'w')
         env = {**os.environ, **self.env, 'CAN_FANOUT_ROOT': str(root)}
@@ -226,7 +245,7 @@ def test_jobs_land_on_both_nodes_and_match_a_local_run(cluster, tmp_path):
         assert 'trained 2 iterations' in (driver_root / 'runs' / 'fanout' / f'{run}.log'
                                           ).read_text()
     # The nodes' own roots were only read: the runs came back to the driver, nowhere else.
-    assert not any(any(root.iterdir()) for root in cluster.roots)
+    assert not any((root / 'runs').exists() for root in cluster.roots)
 
 
 @pytest.mark.slow
@@ -255,3 +274,48 @@ def test_a_killed_driver_resumes_from_the_last_synced_checkpoint(cluster, tmp_pa
     driver = _driver(tmp_path, cluster, [command])
     out, _ = driver.communicate(timeout=120)
     assert driver.returncode == 0 and 'long: done before' in out, out
+
+
+def _evaluation(kinds, base_only, out: str) -> str:
+    sys.path.insert(0, str(ROOT / 'tools'))
+    import make_results
+    argv = ['--task', make_results.task_of('point_mass', kinds), '--modules',
+            *make_results.module_args('point_mass', kinds, base_only), '--episodes', '3',
+            '--json', out]
+    return 'python -m can_policy.cli.evaluate ' + shlex.join(argv)
+
+
+@pytest.mark.slow
+def test_evaluations_on_ray_equal_the_same_commands_run_here(cluster, tmp_path, monkeypatch):
+    from can_policy.cli import evaluate
+    # The results document's evaluations, as tools/make_results.py --ray makes them jobs; the
+    # comparison arm's module lives in the driver's runs/ only, so it travels to the node.
+    random_module(tmp_path / 'runs' / 'comparison' / 'scratch_seed0', 'point_mass', 'task',
+                  seed=3, name='module')
+    commands = [_evaluation(['obstacle'], False, 'runs/results/eval/obstacle__can.json'),
+                _evaluation(['obstacle', 'door'], True, 'runs/results/eval/zero_shot__base.json'),
+                'python -m can_policy.cli.evaluate --task point_mass:reach+obstacle --modules '
+                'task=runs/comparison/scratch_seed0/module --episodes 3 --json '
+                'runs/results/eval/comparison__scratch_seed0.json']
+    fanout.mirror_root(ROOT, tmp_path, {'runs'})
+    driver = _driver(tmp_path, cluster, commands)
+    out, _ = driver.communicate(timeout=300)
+    assert driver.returncode == 0, out
+    nodes = set()
+    monkeypatch.chdir(tmp_path)
+    for command in commands:
+        job = fanout.job_from_command(command)
+        nodes.add(fanout._read_record(tmp_path, job)['node']['node_id'])
+        argv = shlex.split(command)[3:]
+        argv[-1] = str(tmp_path / 'reference.json')
+        assert evaluate.main(argv) == 0  # what `python -m can_policy.cli.evaluate` runs
+        assert json.loads((tmp_path / job.outputs[0]).read_text()) == json.loads(
+            (tmp_path / 'reference.json').read_text()), command
+    assert len(nodes) == 2, out
+
+
+def test_make_results_on_ray_needs_its_output_inside_the_repository(tmp_path):
+    proc = subprocess.run([sys.executable, str(ROOT / 'tools' / 'make_results.py'), '--ray',
+                           '--out', str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and 'needs --out inside the repository' in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr

@@ -22,6 +22,9 @@ trainer's run directory (``--out-dir``/``--run-name``), the evaluator's ``--json
   ``--sync-interval`` s, so a lost node or driver loses little) and when it ends. Its output
   goes to ``runs/fanout/<job>.log``; ``runs/fanout/<job>.json`` records the command, the node,
   the attempts and the outcome.
+* **Evaluations** run inside the Ray worker (``can_policy.cli.evaluate.main`` with the
+  command's arguments, what ``python -m`` would run): no new interpreter, torch and MuJoCo
+  import for each of many short jobs. Trainer commands run as child processes.
 * **Failures.** A job that exits non-zero, or whose worker or node dies, is retried
   (``--retries``, default 1; a trainer command resumes from what came back); one that still
   fails is reported with the end of its log, and the others go on. The exit status is 1 when
@@ -52,6 +55,7 @@ import tarfile
 import tempfile
 import threading
 import time
+import traceback
 from typing import Callable, Dict, Iterable, List, Optional, Sequence
 
 from can_bringup.supervise import parent_death_signal
@@ -198,7 +202,13 @@ def unpack(data: bytes, root: Path, paths: Iterable[str]) -> None:
     Each path is written beside its place and then renamed over it, so a reader never sees a
     half-written directory; a path that is not in the tar is left as it is.
     """
-    with tempfile.TemporaryDirectory(dir=root, prefix='.fanout_') as tmp:
+    paths = list(paths)
+    if not paths:
+        return
+    # Beside the places (one file system, for the renames), not in the root itself.
+    beside = root / PurePosixPath(paths[0]).parts[0]
+    beside.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=beside, prefix='.fanout_') as tmp:
         with tarfile.open(fileobj=io.BytesIO(data), mode='r') as tar:
             tar.extractall(tmp, filter='data')
         for path in paths:
@@ -246,7 +256,7 @@ class Collector:
         return self.attempts.get(name, 0)
 
 
-def _mirror(node_root: Path, scratch: Path, private: set) -> None:
+def mirror_root(node_root: Path, scratch: Path, private: set) -> None:
     """Link every top-level entry of the node's repository into ``scratch``, but ``private``."""
     for entry in node_root.iterdir():
         if entry.name not in private:
@@ -271,6 +281,56 @@ def _modified(root: Path, paths: Iterable[str]) -> float:
     return latest
 
 
+def _run_command(job: Job, scratch: Path, log: Path, sync_interval: float, back: List[str],
+                 send_back: Callable[[], None]) -> int:
+    """Run the job's command in ``scratch``; send its files back while it runs; return its code."""
+    with open(log, 'a') as stream:
+        # SIGTERM when the worker dies (its driver or node died): no orphaned trainer.
+        proc = subprocess.Popen(list(job.argv), cwd=scratch, stdout=stream,
+                                stderr=subprocess.STDOUT, preexec_fn=parent_death_signal())
+    done = threading.Event()
+
+    def sync() -> None:
+        sent = 0.0
+        while not done.wait(sync_interval):
+            changed = _modified(scratch, back)
+            if changed > sent:
+                sent = changed
+                send_back()
+
+    syncer = threading.Thread(target=sync, daemon=True)
+    syncer.start()
+    code = proc.wait()
+    done.set()
+    syncer.join()
+    return code
+
+
+def _evaluate_here(job: Job, scratch: Path, log: Path) -> int:
+    """
+    Run an evaluator command in this worker: ``can_policy.cli.evaluate.main`` with its arguments.
+
+    What ``python -m can_policy.cli.evaluate`` runs, without starting an interpreter and
+    importing torch and MuJoCo again for each of the many short evaluations (a Ray worker runs
+    one task at a time, so the working directory can be switched for it).
+    """
+    import contextlib
+    from can_policy.cli import evaluate
+    here = os.getcwd()
+    with open(log, 'a') as stream, contextlib.redirect_stdout(stream), \
+            contextlib.redirect_stderr(stream):
+        os.chdir(scratch)
+        try:
+            return evaluate.main(list(job.argv[3:]))
+        except SystemExit as exc:  # argparse
+            return exc.code if isinstance(exc.code, int) else 1
+        except Exception:  # what the interpreter would print before exiting 1
+            traceback.print_exc()
+            return 1
+        finally:
+            os.chdir(here)
+
+
 def execute(job: Job, root: str, collector, sync_interval: float) -> dict:
     """
     Run one job on this node (the body of the Ray task); return where and how it ran.
@@ -287,39 +347,26 @@ def execute(job: Job, root: str, collector, sync_interval: float) -> dict:
     _remove_stale_scratch()
     scratch = Path(tempfile.mkdtemp(prefix=f'{SCRATCH_PREFIX}{os.getpid()}_'))
     try:
-        _mirror(node_root, scratch, job.private)
+        mirror_root(node_root, scratch, job.private)
         unpack(ray.get(collector.fetch.remote([*job.inputs, *back])), scratch, [
             *job.inputs, *back])
+        for path in [*job.outputs, job.log]:  # the folders the job writes into, as the driver has
+            (scratch / path).parent.mkdir(parents=True, exist_ok=True)
         log = scratch / job.log
-        log.parent.mkdir(parents=True, exist_ok=True)
         node = {'node_id': ray.get_runtime_context().get_node_id(),
                 'address': ray.util.get_node_ip_address(), 'hostname': socket.gethostname()}
         start = time.monotonic()
         with open(log, 'a') as stream:
             stream.write(f'== attempt {attempt} on {node["hostname"]} ({node["address"]}, '
                          f'node {node["node_id"][:12]}): {job.command}\n')
-            stream.flush()
-            # SIGTERM when the worker dies (its driver or node died): no orphaned trainer.
-            proc = subprocess.Popen(list(job.argv), cwd=scratch, stdout=stream,
-                                    stderr=subprocess.STDOUT, preexec_fn=parent_death_signal())
-        done = threading.Event()
 
         def send_back() -> None:
             ray.get(collector.store.remote(pack(scratch, back), back))
 
-        def sync() -> None:
-            sent = 0.0
-            while not done.wait(sync_interval):
-                changed = _modified(scratch, back)
-                if changed > sent:
-                    sent = changed
-                    send_back()
-
-        syncer = threading.Thread(target=sync, daemon=True)
-        syncer.start()
-        code = proc.wait()
-        done.set()
-        syncer.join()
+        if tuple(job.argv[:3]) == EVALUATE:
+            code = _evaluate_here(job, scratch, log)
+        else:
+            code = _run_command(job, scratch, log, sync_interval, back, send_back)
         wall = time.monotonic() - start
         with open(log, 'a') as stream:
             stream.write(f'== exit {code} after {wall:.1f} s\n')
@@ -381,15 +428,23 @@ def _one_line(exc: BaseException) -> str:
     return f'{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""}'
 
 
+def ray_environment(address: Optional[str]) -> None:
+    """
+    Set the environment Ray reads when it is imported; call it before ``import ray``.
+
+    No usage statistics; for a local instance, token authentication with a token of this run
+    only (without one, Ray would write and later reuse ~/.ray/auth_token).
+    """
+    os.environ.setdefault('RAY_USAGE_STATS_ENABLED', '0')
+    auth = ('RAY_AUTH_TOKEN', 'RAY_AUTH_TOKEN_PATH', 'RAY_AUTH_MODE')
+    if not address and not any(os.environ.get(k) for k in auth) and 'ray' not in sys.modules:
+        os.environ['RAY_AUTH_MODE'] = 'token'
+        os.environ['RAY_AUTH_TOKEN'] = secrets.token_hex(32)
+
+
 def start_ray(address: Optional[str], num_cpus: Optional[int]) -> None:
     """Join the cluster at ``address``, or start a Ray instance on 127.0.0.1 here."""
     import ray
-    os.environ.setdefault('RAY_USAGE_STATS_ENABLED', '0')
-    if not address and not os.environ.get('RAY_AUTH_TOKEN'):
-        # Ray's token authentication, with a token of this run only: without one, Ray would
-        # write (and later reuse) ~/.ray/auth_token.
-        os.environ['RAY_AUTH_MODE'] = 'token'
-        os.environ['RAY_AUTH_TOKEN'] = secrets.token_hex(32)
     if address:
         ray.init(address=address, log_to_driver=False, configure_logging=False)
     else:
@@ -400,15 +455,21 @@ def start_ray(address: Optional[str], num_cpus: Optional[int]) -> None:
 
 def run_jobs(jobs: Sequence[Job], root: Path, address: Optional[str] = None,
              num_cpus: Optional[int] = None, retries: int = 1, sync_interval: float = 30.0,
-             report: Callable[[str], None] = print) -> List[Outcome]:
-    """Run ``jobs`` as Ray tasks; write their files and records under ``root``; return outcomes."""
+             report: Callable[[str], None] = print, resume: bool = True) -> List[Outcome]:
+    """
+    Run ``jobs`` as Ray tasks; write their files and records under ``root``; return outcomes.
+
+    With ``resume`` a job whose record says done with the same command is skipped; without,
+    every job runs.
+    """
+    ray_environment(address)
     import ray
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
     root = Path(root).resolve()
     outcomes: Dict[str, Outcome] = {}
     pending = []
     for job in jobs:
-        if already_done(root, job):
+        if resume and already_done(root, job):
             outcomes[job.name] = Outcome(job, 'skipped')
             report(f'== {job.name}: done before (runs/fanout/{job.name}.json), skipped')
         else:
