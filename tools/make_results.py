@@ -17,6 +17,10 @@ reads the training logs:
 
 The 0.2 columns evaluate the modules shipped at commit ``OLD_COMMIT`` (extracted from git)
 on the same episodes. ``--skip-eval`` reuses the JSON files of an earlier run.
+``--ray`` runs the evaluations (independent of each other) as Ray tasks, at once: on a local Ray
+instance (one per core), or with ``--address HEAD:PORT`` on that cluster (can_bringup.fanout;
+README "More than one machine"). Each is the printed ``python -m can_policy.cli.evaluate``
+command; the document is then built from their JSON files, as with ``--skip-eval``.
 """
 
 import argparse
@@ -28,10 +32,12 @@ import json
 import os
 from pathlib import Path
 import platform
+import shlex
 import subprocess
 import sys
 from typing import Optional, Sequence
 
+from can_bringup import fanout
 from can_policy.cli import evaluate as can_evaluate
 from can_policy.model.modules import load_cascade
 import can_sim
@@ -139,9 +145,21 @@ def module_args(robot: str, kinds: Sequence[str], base_only: bool,
     return args
 
 
-def evaluate_cached(argv: list[str], out: Path, skip: bool) -> dict:
-    """Run can_evaluate with ``argv`` (which writes ``out``) unless ``skip`` and out exists."""
+PLAN: Optional[list[list[str]]] = None
+"""While the evaluations are being planned for Ray (``--ray``): the argument lists of the
+evaluations the document needs; they are collected, not run, and the other rollouts skipped."""
+
+
+def evaluate_cached(argv: list[str], out: Path, skip: bool) -> Optional[dict]:
+    """
+    Run can_evaluate with ``argv`` (which writes ``out``) unless ``skip`` and out exists.
+
+    While planning (:data:`PLAN` is a list), append ``argv`` to it instead and return None.
+    """
     if not (skip and out.is_file()):
+        if PLAN is not None:
+            PLAN.append(argv)
+            return None
         out.parent.mkdir(parents=True, exist_ok=True)
         with contextlib.redirect_stdout(io.StringIO()):
             code = can_evaluate.main(argv)
@@ -248,6 +266,8 @@ def speed_limit_infeasible(episodes: int) -> tuple[int, int]:
     the episode; with the target zone's radius r an episode needs max(|dx|, |dy|) - r of travel
     on one axis. Same episodes as the evaluation (level 1.0, seed 0); returns (count, episodes).
     """
+    if PLAN is not None:
+        return 0, episodes
     env = can_sim.make_env('point_mass:reach+speed_limit', episodes)
     env.reset(seed=int(np.random.SeedSequence([EVAL_SEED, 0]).generate_state(1)[0]),
               random_level=1.0)
@@ -373,6 +393,8 @@ def train_command(name: str) -> str:
 
 def rejection_rates(draws: int = 4000) -> dict[str, float]:
     """Return the share of level-1 draws each single-attribute task redraws as infeasible."""
+    if PLAN is not None:
+        return {}
     rates = {}
     for robot in ROBOTS:
         for kind in ('obstacle', 'door', 'speed_limit'):
@@ -399,6 +421,8 @@ limits)."""
 
 def force_sweep_note(episodes: int = 200) -> str:
     """Return the base-alone success at each force scale (the issue-12 item-4 measurement)."""
+    if PLAN is not None:
+        return ''
     import dataclasses
     parts = []
     for robot, scales in FORCE_SCALES.items():
@@ -507,6 +531,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--out', default='',
                         help='write results.md, figures/ and eval/ under this directory '
                              'instead of docs/ and runs/results/ (a trial run)')
+    parser.add_argument('--ray', action='store_true',
+                        help='run the evaluations as Ray tasks (local Ray: one per core)')
+    parser.add_argument('--address', default='',
+                        help='with --ray: the Ray cluster to run them on (HEAD:PORT)')
     args = parser.parse_args(argv)
     os.chdir(ROOT)
     EVAL_SEED = args.seed
@@ -516,7 +544,62 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.out:
         out = Path(args.out).resolve()
         DOC, FIGURES, EVAL_DIR = out / 'results.md', out / 'figures', out / 'eval'
+        if args.ray or args.address:
+            if not out.is_relative_to(ROOT):
+                print(f'make_results: --ray needs --out inside the repository (e.g. runs/trial),'
+                      f' not {args.out}', file=sys.stderr)
+                return 2
+            EVAL_DIR = out.relative_to(ROOT) / 'eval'  # the jobs' --json, relative to ROOT
     FIGURES.mkdir(parents=True, exist_ok=True)
+    skip = args.skip_eval
+    if args.ray or args.address:
+        code = evaluations_on_ray(args)
+        if code:
+            return code
+        skip = True  # every evaluation is now in EVAL_DIR
+    lines = build_document(args, skip)
+    DOC.write_text('\n'.join(lines).rstrip() + '\n')
+    print(f'wrote {DOC} and {FIGURES}/', file=sys.stderr)
+    return 0
+
+
+def evaluations_on_ray(args: argparse.Namespace) -> int:
+    """
+    Run every evaluation the document needs as a Ray task (can_bringup.fanout); 0 on success.
+
+    The document is built once in planning mode (:data:`PLAN`) to list the evaluations; each
+    becomes the job ``python -m can_policy.cli.evaluate ARGS --json OUT``, the command the
+    document prints, and its JSON comes back under EVAL_DIR, where the second pass reads it.
+    """
+    global PLAN
+    PLAN = []
+    try:
+        build_document(args, args.skip_eval)
+        planned = PLAN
+    finally:
+        PLAN = None
+    unique = {' '.join(argv): argv for argv in planned}  # a cascade may appear twice
+    if not unique:
+        return 0
+    try:
+        jobs = fanout.read_commands('python -m can_policy.cli.evaluate ' + shlex.join(argv)
+                                    for argv in unique.values())
+    except fanout.FanoutError as exc:
+        print(f'make_results: {exc}', file=sys.stderr)
+        return 2
+    print(f'make_results: {len(jobs)} evaluations as Ray tasks', file=sys.stderr)
+    outcomes = fanout.run_jobs(jobs, ROOT, args.address or None, resume=args.skip_eval,
+                               report=lambda line: print(line, file=sys.stderr, flush=True))
+    failed = [o.job.name for o in outcomes if o.status == 'failed']
+    if failed:
+        print(f'make_results: {len(failed)} evaluations failed ({", ".join(failed)}); the '
+              'document is not written', file=sys.stderr)
+        return 1
+    return 0
+
+
+def build_document(args: argparse.Namespace, skip: bool) -> list[str]:
+    """Evaluate (or read the evaluations), plot the figures; return the document's lines."""
     info = machine()
     n = args.episodes
 
@@ -526,20 +609,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     eval_commands = []
     for robot in ROBOTS:
         for kind in KINDS:
-            can, can_cmd = run_eval(robot, [kind], False, n, args.skip_eval)
-            base, base_cmd = run_eval(robot, [kind], True, n, args.skip_eval)
+            can, can_cmd = run_eval(robot, [kind], False, n, skip)
+            base, base_cmd = run_eval(robot, [kind], True, n, skip)
             single[(robot, kind)] = (can, base)
-            old[(robot, kind)] = run_eval_old(robot, [kind], n, args.skip_eval)
+            old[(robot, kind)] = run_eval_old(robot, [kind], n, skip)
             eval_commands += [can_cmd, base_cmd]
     zero_shot = {}
     zs_old = {}
     zs_commands = []
     for robot in ROBOTS:
         for kinds, target in ZERO_SHOT:
-            can, can_cmd = run_eval(robot, kinds, False, n, args.skip_eval)
-            base, base_cmd = run_eval(robot, kinds, True, n, args.skip_eval)
+            can, can_cmd = run_eval(robot, kinds, False, n, skip)
+            base, base_cmd = run_eval(robot, kinds, True, n, skip)
             zero_shot[(robot, kinds, target)] = (can, base)
-            zs_old[(robot, kinds)] = run_eval_old(robot, kinds, n, args.skip_eval)
+            zs_old[(robot, kinds)] = run_eval_old(robot, kinds, n, skip)
             zs_commands += [can_cmd, base_cmd]
     sparse = {}
     for (robot, kind), (can, _) in single.items():
@@ -718,7 +801,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             run = meta.parent
             data = json.loads(meta.read_text())
             kind = data['kind']
-            result = run_eval_trial(run, kind, n, args.skip_eval)
+            result = run_eval_trial(run, kind, n, skip)
             lines.append(
                 f'| {run.name} | {data["training"]["task"]} | {trial_settings(data)} | '
                 f'{"yes" if data["training"]["reached_terminal_level"] else "no"} | '
@@ -747,7 +830,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             reach = steps_to_terminal(log, terminal_of(COMPARISON_DIR / name))
             by_method.setdefault(name.rsplit('_seed', 1)[0], []).append(reach)
             result, command = run_eval_scratch(COMPARISON_DIR / name, args.episodes,
-                                               args.skip_eval)
+                                               skip)
             cmp_commands.append(command)
             if result is not None:
                 final_success.setdefault(name.rsplit('_seed', 1)[0], []).append(
@@ -804,9 +887,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         lines += ['```', '']
     else:
         lines += ['No comparison run yet.', '']
-    DOC.write_text('\n'.join(lines).rstrip() + '\n')
-    print(f'wrote {DOC} and {FIGURES}/', file=sys.stderr)
-    return 0
+    return lines
 
 
 if __name__ == '__main__':
