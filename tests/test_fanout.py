@@ -233,7 +233,7 @@ def test_jobs_land_on_both_nodes_and_match_a_local_run(cluster, tmp_path):
     assert {r['status'] for r in records.values()} == {'done'}
     # The jobs landed on both nodes (SPREAD, one CPU per node): each attempt logs its node.
     logs = ''.join(p.read_text() for p in (driver_root / 'runs' / 'fanout').glob('*.log'))
-    assert len(set(re.findall(r'== attempt \d+ on .*, node (\w+)\)', logs))) == 2, logs
+    assert len(set(re.findall(r'== attempt \d+ on .* \(node (\w+)\)', logs))) == 2, logs
     for run in ('reach_s0', 'obstacle_s1'):
         got, want = driver_root / 'runs' / run, local_root / 'runs' / run
         assert (got / 'module.safetensors').read_bytes() == \

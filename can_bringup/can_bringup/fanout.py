@@ -354,11 +354,11 @@ def execute(job: Job, root: str, collector, sync_interval: float) -> dict:
             (scratch / path).parent.mkdir(parents=True, exist_ok=True)
         log = scratch / job.log
         node = {'node_id': ray.get_runtime_context().get_node_id(),
-                'address': ray.util.get_node_ip_address(), 'hostname': socket.gethostname()}
+                'hostname': socket.gethostname()}
         start = time.monotonic()
         with open(log, 'a') as stream:
-            stream.write(f'== attempt {attempt} on {node["hostname"]} ({node["address"]}, '
-                         f'node {node["node_id"][:12]}): {job.command}\n')
+            stream.write(f'== attempt {attempt} on {node["hostname"]} (node '
+                         f'{node["node_id"][:12]}): {job.command}\n')
 
         def send_back() -> None:
             ray.get(collector.store.remote(pack(scratch, back), back))
@@ -483,8 +483,8 @@ def run_jobs(jobs: Sequence[Job], root: Path, address: Optional[str] = None,
             num_cpus=0, scheduling_strategy=NodeAffinitySchedulingStrategy(here, soft=False)
         ).remote(str(root))
         task = ray.remote(execute)
-        nodes = len([n for n in ray.nodes() if n.get('Alive')])
-        report(f'== {len(pending)} jobs on {nodes} Ray node(s), '
+        addresses = {n['NodeID']: n['NodeManagerAddress'] for n in ray.nodes() if n.get('Alive')}
+        report(f'== {len(pending)} jobs on {len(addresses)} Ray node(s), '
                f'{ray.cluster_resources().get("CPU", 0):g} CPUs')
         refs = {}
         for job in pending:
@@ -503,10 +503,11 @@ def run_jobs(jobs: Sequence[Job], root: Path, address: Optional[str] = None,
                 report(f'== {job.name}: FAILED after {attempts} attempt(s): {outcome.error} '
                        f'(log: {job.log})')
             else:
-                node = {k: info[k] for k in ('node_id', 'address', 'hostname')}
+                node = {'node_id': info['node_id'], 'hostname': info['hostname'],
+                        'address': addresses.get(info['node_id'], '?')}
                 outcome = Outcome(job, 'done', node, attempts, info['wall_s'])
-                report(f'== {job.name}: done in {info["wall_s"]:.0f} s on {info["hostname"]} '
-                       f'({info["address"]}, node {info["node_id"][:8]}), attempt '
+                report(f'== {job.name}: done in {info["wall_s"]:.0f} s on {node["hostname"]} '
+                       f'({node["address"]}, node {node["node_id"][:8]}), attempt '
                        f'{info["attempt"]} (log: {job.log})')
             _write_record(root, outcome)
             outcomes[job.name] = outcome
