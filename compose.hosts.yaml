@@ -7,12 +7,14 @@
 # Each service belongs to one host's profile: robot_host (sim, recorder; the discovery server
 # is profile `discovery`), modules_host (base, obstacle_0; door_0 and speed_limit_0 keep their
 # profiles). Discovery does not need multicast between the hosts: every node is a client of
-# the Fast DDS discovery server (CAN_DISCOVERY_SERVER) or lists the other hosts as static peers
-# (CAN_STATIC_PEERS). Data goes over UDPv4 (FASTDDS_BUILTIN_TRANSPORTS of compose.yaml).
+# the Fast DDS discovery server (CAN_DISCOVERY_SERVER, ADDRESS:11811 of the robot host) or lists
+# the other hosts as static peers (CAN_STATIC_PEERS). The addresses are the hosts' own: set
+# them in the shell or the env files. Data goes over UDPv4 (FASTDDS_BUILTIN_TRANSPORTS).
 
 x-hosts-env: &hosts-env
   ROS_AUTOMATIC_DISCOVERY_RANGE: SUBNET
-  ROS_DISCOVERY_SERVER: ${CAN_DISCOVERY_SERVER:-}
+  # No default address: unset, compose stops and says so (empty: no discovery server).
+  ROS_DISCOVERY_SERVER: ${CAN_DISCOVERY_SERVER?set CAN_DISCOVERY_SERVER=ROBOT_ADDRESS:11811 (or empty, with CAN_STATIC_PEERS)}
   ROS_STATIC_PEERS: ${CAN_STATIC_PEERS:-}
 
 services:

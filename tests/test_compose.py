@@ -414,18 +414,22 @@ HOST_ENVS = sorted((ROOT / 'deploy' / 'hosts').glob('*.env'))
 
 def test_the_hosts_variant_gives_every_service_of_the_graph_one_host(validator):
     default = set(_plans())
+    environ = {'PATH': os.environ['PATH'], 'CAN_DISCOVERY_SERVER': '10.218.1.2:11811'}
     shares = {}
     for env_file in HOST_ENVS:
-        project = cl.load_project([COMPOSE, HOSTS_FILE], env_file=env_file, environ={
-            'PATH': os.environ['PATH']})
+        project = cl.load_project([COMPOSE, HOSTS_FILE], env_file=env_file, environ=environ)
         assert not list(validator.iter_errors(project.model)), env_file.name
         names = cl.select_services(project, cl.active_profiles(project))
         shares[env_file.stem] = names
         for name in names:
-            plan = cl.plan_service(project, name, {'PATH': os.environ['PATH']})
+            plan = cl.plan_service(project, name, environ)
             assert plan.env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET', name
-            assert plan.env['ROS_DISCOVERY_SERVER'] == '192.0.2.10:11811', name
+            assert plan.env['ROS_DISCOVERY_SERVER'] == '10.218.1.2:11811', name
             assert set(plan.depends_on) <= set(names), f'{name} waits for another host'
+        # No address is made up: without the server's (or an empty one) nothing starts.
+        with pytest.raises(cl.ComposeError, match='set CAN_DISCOVERY_SERVER'):
+            cl.load_project([COMPOSE, HOSTS_FILE], env_file=env_file,
+                            environ={'PATH': os.environ['PATH']})
     assert sorted(shares) == ['modules', 'robot']
     every = [n for names in shares.values() for n in names]
     assert sorted(every) == sorted(default | {'discovery'}), shares  # each exactly once
