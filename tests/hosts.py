@@ -125,6 +125,18 @@ class Hosts:
         self._procs[host].append(proc)
         return proc
 
+    def running_in_place(self) -> bool:
+        """Return whether every running process of every host is in its host's namespace."""
+        for host, procs in self._procs.items():
+            want = os.stat(f'/run/netns/{self._netns[host]}').st_ino
+            for proc in procs:
+                try:
+                    if proc.poll() is None and os.stat(f'/proc/{proc.pid}/ns/net').st_ino != want:
+                        return False
+                except FileNotFoundError:  # it has just exited
+                    pass
+        return True
+
     def stop(self, host: str, timeout: float = 15.0) -> None:
         """Stop every process of ``host``: SIGINT to its group, SIGKILL after ``timeout`` s."""
         leader = self._leaders.pop(host, None)

@@ -51,13 +51,14 @@ def test_lockstep_chain_across_hosts_equals_the_in_process_cascade(tmp_path, lay
         graph = hosts.SplitGraph(net, LAYOUTS[layout], mode, tmp_path)
         try:
             graph.start_cascade(paths, instances, topics)
+            # Every node runs in its host's namespace (the recorder has seen them all).
+            assert net.running_in_place()
             sim = graph.start_sim(TASK, len(instances), '-p', 'mode:=lockstep', '-p', 'seed:=3',
                                   '-p', 'max_episodes:=1', '-p', f'episode_steps:={STEPS}')
             code = sim.wait(timeout=120)
         finally:
             graph.stop()
-        # Every node ran in its host's namespace, none in this test's.
-        own = os.stat('/proc/self/ns/net').st_ino
+        own = os.stat('/proc/self/ns/net').st_ino  # and none of those is this test's
         assert own not in {os.stat(f'/run/netns/{net.netns(h)}').st_ino for h in net.names}
     log = Path(sim.log_path).read_text()
     assert code == 0, log
