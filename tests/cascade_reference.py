@@ -1,7 +1,7 @@
 """The in-process cascade as the reference of a chain of attribute_node processes."""
 
 import pathlib
-from typing import Dict, List, Sequence, Tuple
+from typing import Sequence
 
 from can_policy.model.inference import load_numpy_module, NumpyCascade
 from can_sim.env import make_env
@@ -10,7 +10,7 @@ import numpy as np
 
 
 def chain_modules(folder: pathlib.Path, robot: str,
-                  kinds: Sequence[str]) -> Tuple[List[pathlib.Path], List[str]]:
+                  kinds: Sequence[str]) -> tuple[list[pathlib.Path], list[str]]:
     """
     Return (checkpoint stems, instances): a random base, then one module per attribute kind.
 
@@ -19,7 +19,7 @@ def chain_modules(folder: pathlib.Path, robot: str,
     """
     paths = [random_module(folder, robot, 'reach', seed=1)]
     instances = ['reach']
-    by_kind: Dict[str, pathlib.Path] = {}
+    by_kind: dict[str, pathlib.Path] = {}
     for k, kind in enumerate(kinds):
         instances.append(f'{kind}_{list(kinds[:k]).count(kind)}')
         if kind not in by_kind:
@@ -28,7 +28,7 @@ def chain_modules(folder: pathlib.Path, robot: str,
     return paths, instances
 
 
-def stage_topics(namespace: str, instances: Sequence[str]) -> List[str]:
+def stage_topics(namespace: str, instances: Sequence[str]) -> list[str]:
     """Return each stage's action topic; the last stage's is the one sim applies."""
     topics = [f'{namespace}/{inst}/action' for inst in instances]
     topics[-1] = f'{namespace}/action'
@@ -51,7 +51,7 @@ def replay_in_process(task: str, paths, instances, seed: int, n_steps: int):
     return outputs
 
 
-def assert_chain_matches(seen: Dict[str, list], topics: Sequence[str], reference) -> None:
+def assert_chain_matches(seen: dict[str, list], topics: Sequence[str], reference) -> None:
     """
     Assert every stage's Action of every step equals the in-process cascade's to 1e-6.
 

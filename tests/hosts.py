@@ -18,7 +18,7 @@ from pathlib import Path
 import signal
 import subprocess
 import time
-from typing import Dict, List, Mapping, Optional, Sequence
+from typing import Mapping, Optional, Sequence
 
 import rosproc
 
@@ -71,8 +71,8 @@ class Hosts:
         tag = f'can{os.getpid()}'
         self._router = f'{tag}r'
         self._netns = {name: f'{tag}h{k}' for k, name in enumerate(self.names)}
-        self._leaders: Dict[str, subprocess.Popen] = {}
-        self._procs: Dict[str, List[subprocess.Popen]] = {name: [] for name in self.names}
+        self._leaders: dict[str, subprocess.Popen] = {}
+        self._procs: dict[str, list[subprocess.Popen]] = {name: [] for name in self.names}
 
     def address(self, host: str) -> str:
         """Return ``host``'s address."""
@@ -162,7 +162,7 @@ class Hosts:
             _ip('netns', 'del', ns, check=False)
 
 
-def discovery_env(mode: str, hosts: Hosts, host: str, server_host: str = '') -> Dict[str, str]:
+def discovery_env(mode: str, hosts: Hosts, host: str, server_host: str = '') -> dict[str, str]:
     """
     Return the ROS environment of a node on ``host``.
 
@@ -182,7 +182,7 @@ def discovery_env(mode: str, hosts: Hosts, host: str, server_host: str = '') -> 
     return env
 
 
-def discovery_server_argv(hosts: Hosts, host: str) -> List[str]:
+def discovery_server_argv(hosts: Hosts, host: str) -> list[str]:
     """Return the command of the Fast DDS discovery server on ``host`` (server id 0)."""
     return ['fastdds', 'discovery', '--server-id', '0', '--udp-address', hosts.address(host),
             '--udp-port', str(DISCOVERY_PORT)]
@@ -208,7 +208,7 @@ class SplitGraph:
         self.sim: Optional[subprocess.Popen] = None
         self.recorder: Optional[subprocess.Popen] = None
 
-    def env(self, host: str) -> Dict[str, str]:
+    def env(self, host: str) -> dict[str, str]:
         """Return the environment of a node on ``host``."""
         return {**os.environ, 'ROS_DOMAIN_ID': str(self.domain_id),
                 **discovery_env(self.mode, self.hosts, host, self.server_host)}

@@ -56,7 +56,7 @@ import tempfile
 import threading
 import time
 import traceback
-from typing import Callable, Dict, Iterable, List, Optional, Sequence
+from typing import Any, Callable, Iterable, Optional, Sequence
 
 from can_bringup.supervise import parent_death_signal
 
@@ -121,7 +121,7 @@ def _relative(path: str, what: str) -> str:
     return str(pure)
 
 
-def _checkpoint_files(stem: str) -> List[str]:
+def _checkpoint_files(stem: str) -> list[str]:
     if stem.endswith(CHECKPOINT_SUFFIXES):
         stem = stem.rsplit('.', 1)[0]
     return [stem + suffix for suffix in CHECKPOINT_SUFFIXES]
@@ -171,7 +171,7 @@ def job_from_command(line: str) -> Job:
                       f'{" ".join(EVALUATE)} ...): {line}')
 
 
-def read_commands(stream: Iterable[str]) -> List[Job]:
+def read_commands(stream: Iterable[str]) -> list[Job]:
     """Return the jobs of command lines (blank lines and ``#`` comments skipped)."""
     jobs = [job_from_command(line) for line in stream
             if line.strip() and not line.lstrip().startswith('#')]
@@ -236,13 +236,13 @@ class Collector:
 
     def __init__(self, root: str) -> None:
         self.root = Path(root)
-        self.attempts: Dict[str, int] = {}
+        self.attempts: dict[str, int] = {}
 
-    def fetch(self, paths: List[str]) -> bytes:
+    def fetch(self, paths: list[str]) -> bytes:
         """Return the tar of ``paths`` as the driver has them."""
         return pack(self.root, paths)
 
-    def store(self, data: bytes, paths: List[str]) -> None:
+    def store(self, data: bytes, paths: list[str]) -> None:
         """Write ``paths`` from the tar ``data`` into the driver's root."""
         unpack(data, self.root, paths)
 
@@ -281,7 +281,7 @@ def _modified(root: Path, paths: Iterable[str]) -> float:
     return latest
 
 
-def _run_command(job: Job, scratch: Path, log: Path, sync_interval: float, back: List[str],
+def _run_command(job: Job, scratch: Path, log: Path, sync_interval: float, back: list[str],
                  send_back: Callable[[], None]) -> int:
     """Run the job's command in ``scratch``; send its files back while it runs; return its code."""
     with open(log, 'a') as stream:
@@ -455,7 +455,7 @@ def start_ray(address: Optional[str], num_cpus: Optional[int]) -> None:
 
 def run_jobs(jobs: Sequence[Job], root: Path, address: Optional[str] = None,
              num_cpus: Optional[int] = None, retries: int = 1, sync_interval: float = 30.0,
-             report: Callable[[str], None] = print, resume: bool = True) -> List[Outcome]:
+             report: Callable[[str], None] = print, resume: bool = True) -> list[Outcome]:
     """
     Run ``jobs`` as Ray tasks; write their files and records under ``root``; return outcomes.
 
@@ -466,7 +466,7 @@ def run_jobs(jobs: Sequence[Job], root: Path, address: Optional[str] = None,
     import ray
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
     root = Path(root).resolve()
-    outcomes: Dict[str, Outcome] = {}
+    outcomes: dict[str, Outcome] = {}
     pending = []
     for job in jobs:
         if resume and already_done(root, job):
@@ -479,7 +479,7 @@ def run_jobs(jobs: Sequence[Job], root: Path, address: Optional[str] = None,
     start_ray(address, num_cpus)
     try:
         here = ray.get_runtime_context().get_node_id()
-        collector = ray.remote(Collector).options(
+        collector: Any = ray.remote(Collector).options(
             num_cpus=0, scheduling_strategy=NodeAffinitySchedulingStrategy(here, soft=False)
         ).remote(str(root))
         task = ray.remote(execute)
@@ -495,7 +495,7 @@ def run_jobs(jobs: Sequence[Job], root: Path, address: Optional[str] = None,
         while refs:
             ready, _ = ray.wait(list(refs), num_returns=1)
             job = refs.pop(ready[0])
-            attempts = ray.get(collector.count.remote(job.name))
+            attempts: int = ray.get(collector.count.remote(job.name))
             try:
                 info = ray.get(ready[0])
             except ray.exceptions.RayError as exc:
