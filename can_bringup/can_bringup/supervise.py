@@ -8,10 +8,11 @@ watches its children with :func:`failed_child` (a child that ends by itself is a
 with the last line of its log) and ends them all with :func:`stop_all`.
 """
 
+import ctypes
 from pathlib import Path
 import signal
 import subprocess
-from typing import Optional
+from typing import Callable, Optional
 
 from can_ros.run import find_executable
 
@@ -72,3 +73,21 @@ def stop_all(children: dict[str, subprocess.Popen], timeout: float = 15.0) -> No
             proc.send_signal(signal.SIGINT)
     for proc in children.values():
         stop_node(proc, timeout)
+
+
+PR_SET_PDEATHSIG = 1
+"""prctl(2) option: the signal a process gets when its parent dies."""
+
+
+def parent_death_signal() -> Optional[Callable[[], None]]:
+    """
+    Return a preexec_fn that makes the child get SIGTERM if its parent dies, or None.
+
+    Even a SIGKILLed parent then leaves no child running. libc is loaded here, in the parent:
+    between fork and exec the child only makes the one prctl call.
+    """
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):  # not Linux
+        return None
+    return lambda: prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
