@@ -6,7 +6,7 @@ CAN_ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 export CAN_ROOT
 if [[ ! -x $CAN_ROOT/.venv/bin/python ]]; then
   echo "env.sh: $CAN_ROOT/.venv is missing: run ./setup.sh first" >&2
-  return 1 2>/dev/null || exit 1
+  return 2 2>/dev/null || exit 2
 fi
 # shellcheck source=/dev/null
 source "$CAN_ROOT/.venv/bin/activate"
