@@ -28,7 +28,7 @@ def test_param_set_moves_and_refuses(tmp_path):
         assert code == 1 and 'read-only' in err, err
         code, _, err = _param_set('node:=/ps/no_such_node', 'name:=x', 'value:=1',
                                   'timeout:=2.0')
-        assert code == 1 and 'no set_parameters service' in err
+        assert code == 1 and 'set_parameters is not available' in err, err
         code, _, err = _param_set('name:=x')
         assert code == 2 and "'node'" in err
     finally:

@@ -1,36 +1,28 @@
 """
-topic_pub and topic_echo: publish and print any message, as `ros2 topic pub/echo` would.
+topic_pub and topic_echo: the ROS-parameter forms of ``ros2 topic pub`` and ``ros2 topic echo``.
 
-ros2cli is not installable from the PyPI wheels, so these two executables give the same
-service to users and tests here, and work the same on a full Jazzy install:
+Both are thin shells over the stand-in's verbs (:mod:`can_ros.cli.topic`), kept for scripts
+and tests that configure a node with parameters and remap its ``topic``:
 
     ros2 run can_ros topic_pub --ros-args -p type:=can_msgs/msg/Action \
         -p "values:='{step: 3, action: [0.1, -0.2]}'" -p count:=5 -r topic:=/can/action
     ros2 run can_ros topic_echo --ros-args -p type:=can_msgs/msg/Action -p count:=5 \
         -r topic:=/can/action
 
-topic_echo prints one JSON object per received message on stdout (a line each, flushed), so
-scripts can parse it. The topic name is ``topic``, changed by remapping. The ``values``
+Interactively, use ``ros2 topic pub`` / ``ros2 topic echo`` (``--json`` prints what
+topic_echo prints: one JSON object per message, a line each, flushed). The ``values``
 parameter is YAML text: quote it as above, so that rcl reads it as a string, not a mapping.
 """
 
 import dataclasses
-import json
 import sys
 import time
-from typing import Any
 
-from can_ros.convert import dict_to_message, get_interface_class, message_to_dict
+from can_ros.cli.common import build_message, CliError, CliNode, interface_class
+from can_ros.cli.topic import Echo, format_message, publish_loop, wait_for_subscriptions
 from can_ros.params import declare_config, param
-import rclpy
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-import yaml
-
-
-def _reliable(depth: int) -> QoSProfile:
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,119 +58,63 @@ class TopicEchoConfig:
     """Fail after this many seconds without ``count`` messages (0: never)."""
 
 
-class TopicPublisher(Node):
-    """Publish ``count`` copies of one message, built from YAML, at ``rate`` Hz."""
-
-    def __init__(self) -> None:
-        super().__init__('topic_pub')
-        config = declare_config(self, TopicPubConfig)
-        self.type_name = config.type
-        values_text = config.values
-        self.count = config.count
-        self.rate = config.rate
-        self.wait_subscribers = config.wait_subscribers
-        self.wait_timeout = config.wait_timeout
-        self.delay = config.delay
-        if not self.type_name:
-            raise ValueError("parameter 'type' is required, e.g. -p type:=can_msgs/msg/Action")
-        values = yaml.safe_load(values_text) or {}
-        if not isinstance(values, dict):
-            raise ValueError(f"parameter 'values' must be a YAML mapping, got {values_text!r}")
-        self.msg_class = get_interface_class(self.type_name)
-        self.message = dict_to_message(self.msg_class, values)
-        self.publisher = self.create_publisher(
-            self.msg_class, 'topic', _reliable(max(10, self.count)))
-
-    def wait_for_subscribers(self) -> bool:
-        """Spin until ``wait_subscribers`` subscriptions match, or the timeout passes."""
-        deadline = time.monotonic() + self.wait_timeout
-        while self.publisher.get_subscription_count() < self.wait_subscribers:
-            if time.monotonic() > deadline:
-                return False
-            rclpy.spin_once(self, timeout_sec=0.05)
-        return True
+def _reliable(depth: int) -> QoSProfile:
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
 
 
-class TopicEcho(Node):
-    """Print each message received on ``topic`` as one JSON line; stop after ``count``."""
+def _run(name: str, body, args: list[str] | None) -> int:
+    """Run ``body(cli, config)`` on a node ``name``; one line and exit 2 on bad parameters."""
+    cli = None
+    try:
+        cli = CliNode(name, sys.argv if args is None else args)
+        return body(cli)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    except CliError as exc:
+        print(f'{name}: {exc}', file=sys.stderr)
+        return exc.code
+    except ValueError as exc:  # a parameter of the wrong type (can_ros.params)
+        print(f'{name}: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if cli is not None:
+            cli.close()
 
-    def __init__(self) -> None:
-        super().__init__('topic_echo')
-        config = declare_config(self, TopicEchoConfig)
-        self.type_name = config.type
-        self.count = config.count
-        self.timeout = config.timeout
-        if not self.type_name:
-            raise ValueError("parameter 'type' is required, e.g. -p type:=can_msgs/msg/Action")
-        msg_class = get_interface_class(self.type_name)
-        self.received = 0
-        self.subscription = self.create_subscription(
-            msg_class, 'topic', self.on_message, _reliable(100))
 
-    def on_message(self, msg: Any) -> None:
-        """Print the message and count it."""
-        sys.stdout.write(json.dumps(message_to_dict(msg)) + '\n')
-        sys.stdout.flush()
-        self.received += 1
+def _publish(cli: CliNode) -> int:
+    config = declare_config(cli.node, TopicPubConfig)
+    if not config.type:
+        raise CliError("parameter 'type' is required, e.g. -p type:=can_msgs/msg/Action", 2)
+    msg_class = interface_class(config.type)
+    message = build_message(msg_class, config.values)
+    publisher = cli.node.create_publisher(msg_class, 'topic', _reliable(max(10, config.count)))
+    if not wait_for_subscriptions(cli, publisher, config.wait_subscribers, config.wait_timeout):
+        raise CliError(f'no subscriber on {publisher.topic_name} within '
+                       f'{config.wait_timeout} s')
+    publish_loop(cli, publisher, message, config.rate, config.count, keep_alive=0.5,
+                 settle=config.delay)
+    return 0
 
-    def done(self) -> bool:
-        """Return True once ``count`` messages arrived (never, when count is 0)."""
-        return 0 < self.count <= self.received
+
+def _echo(cli: CliNode) -> int:
+    config = declare_config(cli.node, TopicEchoConfig)
+    if not config.type:
+        raise CliError("parameter 'type' is required, e.g. -p type:=can_msgs/msg/Action", 2)
+    echo = Echo(cli.node, interface_class(config.type), 'topic', _reliable(100), config.count,
+                lambda msg: format_message(msg, 'json'))
+    timeout = config.timeout if config.timeout > 0 else None
+    start = time.monotonic()
+    if not cli.spin_until(echo.done, timeout) and config.count:
+        raise CliError(f'timeout: {echo.received} of {config.count} messages in '
+                       f'{time.monotonic() - start:.1f} s')
+    return 0
 
 
 def pub_main(args: list[str] | None = None) -> int:
     """Entry point of ``topic_pub``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = TopicPublisher()
-        if not node.wait_for_subscribers():
-            node.get_logger().error(
-                f'no subscriber on {node.publisher.topic_name} within {node.wait_timeout} s')
-            return 1
-        end = time.monotonic() + node.delay
-        while time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        period = 1.0 / node.rate if node.rate > 0 else 0.0
-        for _ in range(node.count):
-            node.publisher.publish(node.message)
-            rclpy.spin_once(node, timeout_sec=period)
-        # Give reliable delivery a moment to finish before the publisher goes away.
-        end = time.monotonic() + 0.5
-        while time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        return 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    except (ValueError, KeyError) as exc:
-        print(f'topic_pub: {exc}', file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return _run('topic_pub', _publish, args)
 
 
 def echo_main(args: list[str] | None = None) -> int:
     """Entry point of ``topic_echo``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = TopicEcho()
-        deadline = time.monotonic() + node.timeout if node.timeout > 0 else None
-        while not node.done():
-            if deadline is not None and time.monotonic() > deadline:
-                node.get_logger().error(
-                    f'timeout: {node.received} of {node.count} messages in {node.timeout} s')
-                return 1
-            rclpy.spin_once(node, timeout_sec=0.1)
-        return 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
-    except (ValueError, KeyError) as exc:
-        print(f'topic_echo: {exc}', file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return _run('topic_echo', _echo, args)
