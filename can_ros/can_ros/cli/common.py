@@ -243,8 +243,6 @@ class CliNode:
         self.settle(spin_time, until=lambda: full_name in self.full_node_names(True))
         if full_name not in self.full_node_names(True):
             raise CliError(f'Node not found: {full_name}')
-        # Its endpoints are announced after the participant: wait for them to settle too.
-        self.settle(min(spin_time, 2 * SETTLED_S))
         namespace, _, name = full_name.rpartition('/')
         return name, namespace or '/'
 

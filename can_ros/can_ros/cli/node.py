@@ -50,6 +50,7 @@ def info_main(args: argparse.Namespace) -> int:
     """``ros2 node info``: the node's subscribers, publishers, services and actions."""
     with CliNode() as cli:
         name, namespace = cli.require_node(args.node_name, args.spin_time)
+        cli.settle(args.spin_time)  # its endpoints are announced after the node itself
         node = cli.node
         sections = [
             ('Subscribers', node.get_subscriber_names_and_types_by_node(name, namespace)),
