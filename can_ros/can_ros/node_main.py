@@ -7,9 +7,10 @@ parameter as one line with exit code 2, and in ``finally`` print the node's coun
 and ``rclpy.try_shutdown()``.
 """
 
+import os
 import sys
 import time
-from typing import Callable
+from typing import Callable, Optional, Sequence
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -32,6 +33,30 @@ def _shutting_down(timeout: float) -> bool:
     return True
 
 
+def missing_params_files(args: Optional[Sequence[str]]) -> list[str]:
+    """Return the ``--params-file`` paths among ROS arguments that name no readable file."""
+    args = list(sys.argv if args is None else args)
+    missing = []
+    for flag, path in zip(args, args[1:]):
+        if flag == '--params-file' and not os.access(path, os.R_OK):
+            missing.append(path)
+    return missing
+
+
+def init_ros(name: str, args: Optional[Sequence[str]] = None) -> None:
+    """
+    ``rclpy.init(args=args)``; first, a missing ``--params-file`` is one line and exit 2.
+
+    rcl would fail with ``RCLError: failed to initialize rcl: Couldn't parse params file``
+    and a traceback; a relative path is relative to the directory the command runs in.
+    """
+    for path in missing_params_files(args):
+        where = '' if os.path.isabs(path) else f' (relative to {os.getcwd()})'
+        print(f'{name}: --params-file {path}: no such file{where}', file=sys.stderr)
+        raise SystemExit(2)
+    rclpy.init(args=args)
+
+
 def run_node(make_node: Callable[[], Node], name: str, spin: Callable[[Node], None],
              args: list[str] | None = None) -> int:
     """
@@ -41,7 +66,7 @@ def run_node(make_node: Callable[[], Node], name: str, spin: Callable[[Node], No
     (a ValueError, printed as ``name: reason``). The node's ``summary()`` line is printed on
     stderr when it stops.
     """
-    rclpy.init(args=args)
+    init_ros(name, args)
     node = None
     try:
         node = make_node()

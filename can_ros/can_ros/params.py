@@ -151,4 +151,4 @@ def declare_config(node: Node, cls: type[C], overrides: dict[str, Any] | None = 
     try:
         return cls(**values)
     except (TypeError, ValueError) as exc:
-        raise ParameterError(f'{node.get_name()}: {exc}') from exc
+        raise ParameterError(str(exc)) from exc  # run_node prints it after the node's name

@@ -56,6 +56,7 @@ from can_bag import BagError, BagMessage, BagReader, open_bag, parse_remaps
 from can_bag.qos import adapt_offer_to_recorded
 from can_bag.ros.qos import to_rclpy
 from can_ros.convert import get_interface_class, MessageTypeError
+from can_ros.node_main import init_ros
 from can_ros.params import declare_config, param
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -329,7 +330,7 @@ class Player(Node):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Entry point of ``player``."""
-    rclpy.init(args=args)
+    init_ros('player', args)
     node = None
     try:
         node = Player()

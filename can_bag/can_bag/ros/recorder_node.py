@@ -72,6 +72,7 @@ from can_bag import (
 from can_bag.qos import adapt_request_to_offers
 from can_bag.ros.qos import from_rclpy, to_rclpy
 from can_ros.convert import get_interface_class, MessageTypeError
+from can_ros.node_main import init_ros
 from can_ros.params import declare_config, param
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -380,7 +381,7 @@ class Recorder(Node):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Entry point of ``recorder``."""
-    rclpy.init(args=args)
+    init_ros('recorder', args)
     node = None
     try:
         node = Recorder()

@@ -169,7 +169,13 @@ def main(argv: Optional[list[str]] = None) -> int:
     args = build_parser().parse_args(argv)
     import can_sim
     from can_policy.model.modules import load_cascade
+    from can_policy.cli.train import check_task
     from can_policy.rl.trainer import parse_upstream
+    try:
+        check_task(args.task)
+    except ValueError as error:
+        print(f'can_evaluate: {error}', file=sys.stderr)
+        return 2
     probe = can_sim.make_env(args.task, 1)
     try:
         known = tuple(probe.instances) + (MONOLITHIC_KIND,)  # task=PATH: from scratch
@@ -179,7 +185,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         cascade = load_cascade(pairs, probe)
     except (CheckpointError, ValueError) as error:
         print(f'can_evaluate: {error}', file=sys.stderr)
-        return 1
+        return 2
     result = evaluate(cascade, can_sim.make_env, args.task, args.episodes, args.random_level,
                       args.seed, not args.stochastic, args.batch)
     print(f'{result.task}: {result.episodes} episodes at random level {result.random_level}')

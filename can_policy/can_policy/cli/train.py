@@ -75,7 +75,18 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     for field in dataclasses.fields(TrainConfig):
         value = getattr(args, field.name)
         values[field.name] = tuple(value) if isinstance(value, list) else value
-    return TrainConfig(**values)
+    config = TrainConfig(**values)
+    check_task(config.task)
+    return config
+
+
+def check_task(text: str) -> None:
+    """Raise ValueError naming the task when it does not parse (a typo in a kind, a robot)."""
+    from can_sim.task import TaskSpec
+    try:
+        TaskSpec.parse(text)
+    except ValueError as error:
+        raise ValueError(f'--task {text!r}: {error}') from None
 
 
 def main(argv: Optional[list[str]] = None) -> int:

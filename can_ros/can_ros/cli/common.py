@@ -161,6 +161,9 @@ class CliNode:
 
     def __init__(self, name: Optional[str] = None, args: Optional[list[str]] = None) -> None:
         """Start the node ``name`` (default: hidden); ``args``: ROS arguments (remaps, -p)."""
+        from can_ros.node_main import missing_params_files
+        for path in missing_params_files(args or []):
+            raise UsageError(f'--params-file {path}: no such file (relative to {os.getcwd()})')
         self.context = Context()
         rclpy.init(args=args or [], context=self.context)
         self.node: Node = rclpy.create_node(
