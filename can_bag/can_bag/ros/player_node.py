@@ -338,8 +338,12 @@ def main(args: Optional[list[str]] = None) -> int:
             node.get_logger().error(f'nothing to play in {node.config.bag}')
             return 1
         if not node.wait_for_subscribers():
-            node.get_logger().error(f'not every topic had {node.config.wait_subscribers} '
-                                    f'subscriber(s) within {node.config.wait_timeout} s')
+            short = sorted(t for t, p in node.publishers_by_topic.items()
+                           if p.get_subscription_count() < node.config.wait_subscribers)
+            node.get_logger().error(
+                f'not every topic had {node.config.wait_subscribers} subscriber(s) within '
+                f'{node.config.wait_timeout} s; short: {", ".join(short)} (play only the '
+                'topics you listen to with -p "topics:=[...]", or start a recorder)')
             return 1
         end = time.monotonic() + node.config.delay
         while time.monotonic() < end:
