@@ -56,5 +56,5 @@ cat <<TXT
 == setup done in $(( $(date +%s) - start )) s
 Use the environment:   source env.sh        (or prefix a command with ./can-env)
 Run the tests:         ./test.sh
-Run a node:            ./can-env ros2 run can_ros topic_echo --ros-args -p type:=can_msgs/msg/Action
+Look at the graph:     ./can-env ros2 topic list -t
 TXT

@@ -1,5 +1,8 @@
-"""A standard rclpy lifecycle node (ros2/demos lifecycle_py's talker, reduced): the test peer of
-`ros2 lifecycle`. It publishes on ``lifecycle_chatter`` only while active."""
+"""
+A standard rclpy lifecycle node (ros2/demos lifecycle_py's talker, reduced).
+
+The test peer of `ros2 lifecycle`: it publishes on ``lifecycle_chatter`` only while active.
+"""
 
 import sys
 

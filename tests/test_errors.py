@@ -32,8 +32,9 @@ def test_a_task_typo_in_train_and_evaluate():
 
 
 def test_a_missing_bag_in_train_from_bags(tmp_path):
+    init = str(ROOT / 'can_policy/models/point_mass_base')
     code, err = _run([rosproc.executable('can_policy', 'train_from_bags'), '--task',
-                      'point_mass:reach', '--init', str(ROOT / 'can_policy/models/point_mass_base'),
+                      'point_mass:reach', '--init', init,
                       '--bags', str(tmp_path / 'nope'), '--out', str(tmp_path / 'out')])
     assert code == 2 and 'no such bag' in _one_line(err)
 

@@ -1,4 +1,4 @@
-"""The `ros2` stand-in's verbs against real nodes in other processes: sim_node, a lifecycle node."""
+"""The `ros2` stand-in's verbs against real nodes in other processes: sim_node, lifecycle."""
 
 import pathlib
 import shutil
@@ -29,7 +29,7 @@ def run_all(*commands: tuple[str, ...], timeout: float = 60) -> list[tuple[int, 
 
 @pytest.fixture(scope='module')
 def graph(tmp_path_factory):
-    """A paused lockstep sim_node in /cli and an unconfigured lifecycle node."""
+    """Start a waiting lockstep sim_node in /cli and an unconfigured lifecycle node."""
     logs = tmp_path_factory.mktemp('cli')
     sim = rosproc.start('can_sim', 'sim_node', '-r', '__ns:=/cli', '-p', 'min_subscribers:=5',
                         '-p', 'task:=point_mass:reach+obstacle', log=str(logs / 'sim.log'))
@@ -62,8 +62,8 @@ def test_introspection_verbs_print_what_ros2cli_prints(graph):
     assert text.startswith('/cli/sim_node\n  Subscribers:\n    /cli/action: can_msgs/msg/Action')
     assert '  Publishers:\n' in text and '    /cli/reward: can_msgs/msg/StepReward' in text
     assert '  Service Servers:\n' in text and '    /cli/reset: can_msgs/srv/Reset' in text
-    assert topic_info[1].splitlines()[:2] == ['Type: can_msgs/msg/RobotState',
-                                             'Publisher count: 1']
+    assert topic_info[1].splitlines()[:2] == [
+        'Type: can_msgs/msg/RobotState', 'Publisher count: 1']
     assert '/cli/reset [can_msgs/srv/Reset]' in services[1].splitlines()
     assert '  mode' in params[1].splitlines() and '  action_topic' in params[1].splitlines()
     assert get[1] == 'String value is: lockstep\n'

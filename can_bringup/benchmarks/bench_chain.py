@@ -16,7 +16,7 @@ attribute_node process; random weights: the network size is the shipped one's) i
 
 Run it inside the environment, DDS on loopback:
 
-    ./can-env python can_bringup/benchmarks/bench_chain.py --duration 60
+    ./can-env --isolated python can_bringup/benchmarks/bench_chain.py --duration 60
 """
 
 import argparse

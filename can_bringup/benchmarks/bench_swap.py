@@ -5,7 +5,7 @@ Runs tests/swap_scenario.py ``--repeat`` times and prints, per phase, the fallba
 1.5 s window around the swap (target: at most one per swap), next to the steady-state count of
 the same run. Run it inside the environment, DDS on loopback:
 
-    ./can-env python can_bringup/benchmarks/bench_swap.py --repeat 3
+    ./can-env --isolated python can_bringup/benchmarks/bench_swap.py --repeat 3
 """
 
 import argparse

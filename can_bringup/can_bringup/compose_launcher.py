@@ -45,7 +45,8 @@ the same arguments and environment, on this machine:
 
 DDS stays on this machine: the launcher refuses to start a service whose environment does not
 hold ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, unless ``--allow-network-discovery`` is given.
-Run it through ``./can-env`` so the whole graph also sits in a private network namespace.
+Run it through ``./can-env`` (``./can-env --isolated``: the whole graph in a private network
+namespace).
 """
 
 import argparse

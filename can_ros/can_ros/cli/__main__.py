@@ -9,7 +9,7 @@ def make_parser() -> argparse.ArgumentParser:
     from can_ros.cli import lifecycle, node, param, service, topic
     parser = argparse.ArgumentParser(
         prog='ros2', description='ros2 is an extensible command-line tool for ROS 2 '
-        '(the CAN stack\'s stand-in for ros2cli: run, node, topic, param, service, lifecycle)')
+        "(the CAN stack's stand-in for ros2cli: run, node, topic, param, service, lifecycle)")
     sub = parser.add_subparsers(dest='command', metavar='Call `ros2 <command> -h`')
     sub.required = True
     sub.add_parser('run', help='Run a package specific executable', add_help=False)

@@ -191,7 +191,7 @@ class CliNode:
             self.executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
 
     def spin_until(self, condition: Callable[[], bool], timeout: Optional[float]) -> bool:
-        """Spin until ``condition()`` holds; False when ``timeout`` s passed first (None: never)."""
+        """Spin until ``condition()`` holds; False after ``timeout`` s first (None: never)."""
         deadline = None if timeout is None else time.monotonic() + timeout
         while not condition():
             if not self.context.ok() or (deadline is not None and time.monotonic() > deadline):

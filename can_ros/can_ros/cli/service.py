@@ -19,7 +19,7 @@ def add_arguments(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--include-hidden-services', action='store_true')
     p.add_argument('--spin-time', type=float, default=DEFAULT_SPIN_TIME_S)
     p.set_defaults(main=list_main)
-    p = verbs.add_parser('type', help='Output a service\'s type')
+    p = verbs.add_parser('type', help="Output a service's type")
     p.add_argument('service_name')
     p.add_argument('--spin-time', type=float, default=DEFAULT_SPIN_TIME_S)
     p.set_defaults(main=type_main)

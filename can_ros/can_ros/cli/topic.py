@@ -48,7 +48,7 @@ def add_arguments(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--spin-time', type=float, default=DEFAULT_SPIN_TIME_S)
     p.set_defaults(main=info_main)
 
-    p = verbs.add_parser('type', help='Print a topic\'s type')
+    p = verbs.add_parser('type', help="Print a topic's type")
     p.add_argument('topic_name')
     p.add_argument('--spin-time', type=float, default=DEFAULT_SPIN_TIME_S)
     p.set_defaults(main=type_main)
