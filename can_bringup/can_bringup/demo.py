@@ -31,7 +31,8 @@ from can_bringup.graph import cascade
 from can_bringup.supervise import start_node, stop_node
 from can_policy.offline.bag_transitions import decoded_messages
 from can_sim.env import make_env
-from can_sim.render import FrameRenderer, run_episode, save_trajectory_plot, save_video
+from can_sim.render import (FrameRenderer, label_frames, run_episode, save_trajectory_plot,
+                            save_video)
 from can_sim.task import TaskSpec
 import numpy as np
 
@@ -40,6 +41,10 @@ PHASES = (
     ('zero_shot_two_obstacles', 'point_mass:reach+obstacle+obstacle'),
 )
 NAMESPACE = '/can_demo'
+HOLD_FRAMES = 50
+"""The last frame of each episode is held this many frames (1 s) in the video."""
+LEGEND = 'green: target   red: obstacle   blue: robot'
+"""What the colours of the MuJoCo frames mean (can_sim/robots.py)."""
 
 
 def run_phase(name: str, task: str, out: Path, episodes: int, seed: int, level: float,
@@ -104,23 +109,52 @@ def read_episodes(bag: Path) -> dict[int, dict]:
     return report
 
 
-def render_first(task: str, episode: dict, seed: int, level: float, stem: Path) -> dict:
-    """Replay the first episode's recorded actions with the same seed; write MP4 and PNG."""
+def outcome(episode: dict) -> str:
+    """Return ``success in 84 steps, 0 contact steps`` (or FAILED ...) for a title."""
+    contacts = sum(episode['contact_steps'].values())
+    return (f'{"success" if episode["success"] else "FAILED"} in {episode["steps"]} steps, '
+            f'{contacts} contact step{"" if contacts == 1 else "s"}')
+
+
+def render_episodes(task: str, modules: str, episodes: dict, seed: int, level: float,
+                    stem: Path) -> dict:
+    """
+    Replay every recorded episode through the simulator; write one MP4 and the first's PNG.
+
+    sim_node seeds once and draws every later episode from the same generator, so the
+    episodes are replayed in order in one environment: reset with ``seed``, then without.
+    Each frame is labelled with the task, the modules, the episode, its time and outcome.
+    """
     env = make_env(task, num_envs=1)
-    actions = iter(episode['actions'])
     renderer = FrameRenderer(env)
+    frames, deviation, plot = [], 0.0, ''
     try:
-        trajectory, frames = run_episode(
-            env, policy=lambda e: np.asarray([next(actions)]), seed=seed, random_level=level,
-            renderer=renderer)
+        for k, (index, episode) in enumerate(sorted(episodes.items())):
+            actions = iter(episode['actions'])
+            trajectory, raw = run_episode(
+                env, policy=lambda e: np.asarray([next(actions)]),
+                seed=seed if k == 0 else None, random_level=level, renderer=renderer)
+            recorded = np.asarray([p for p in episode['end_effector'] if p is not None])
+            replayed = trajectory['end_effector'][:len(recorded)]
+            deviation = max(deviation, float(np.abs(recorded - replayed).max()))
+            raw = raw + [raw[-1]] * HOLD_FRAMES  # the outcome stays readable for a second
+
+            def lines(j: int, index=index, episode=episode, n=len(raw)) -> list[str]:
+                t = min(j, n - HOLD_FRAMES - 1) * env.control_dt
+                end = f': {outcome(episode)}' if j >= n - HOLD_FRAMES - 1 else ''
+                return [task, f'modules: {modules}', LEGEND,
+                        f'episode {index + 1} of {len(episodes)}, t = {t:4.2f} s{end}']
+            frames += label_frames(raw, lines)
+            if k == 0:
+                plot = save_trajectory_plot(
+                    env, trajectory, f'{stem}.png',
+                    title=f'{task}\nmodules: {modules}\nepisode 1 (seed {seed}, level '
+                          f'{level}): {outcome(episode)}')
     finally:
         renderer.close()
-    recorded = np.asarray([p for p in episode['end_effector'] if p is not None])
-    replayed = trajectory['end_effector'][:len(recorded)]
     video = save_video(frames, f'{stem}.mp4')
-    plot = save_trajectory_plot(env, trajectory, f'{stem}.png')
     return {'video': video, 'plot': plot, 'backend': renderer.backend,
-            'replay_max_deviation_m': float(np.abs(recorded - replayed).max())}
+            'rendered_episodes': len(episodes), 'replay_max_deviation_m': deviation}
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -155,8 +189,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f'   episode {index}: {outcome} in '
                   f'{ep["steps"]} steps, contact steps: {contacts}, return {ep["return"]:.2f}'
                   + (f', fallbacks {ep["fallbacks"]}' if ep['fallbacks'] else ''))
-        first = episodes[min(episodes)]
-        media = render_first(task, first, args.seed, args.random_level, args.out / name)
+        modules = ' + '.join([args.base] + [args.obstacle] * task.count('+obstacle'))
+        media = render_episodes(task, modules, episodes, args.seed, args.random_level,
+                                args.out / name)
         successes = sum(ep['success'] for ep in episodes.values())
         cleans = sum(ep['clean'] for ep in episodes.values())
         ok = ok and len(episodes) == args.episodes

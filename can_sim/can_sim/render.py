@@ -22,7 +22,8 @@ from can_sim.geometry import DOOR_HALF_LENGTH
 from can_sim.robots import build_model, capsules
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle, Rectangle
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Patch, Rectangle
 import mujoco
 import numpy as np
 
@@ -161,23 +162,57 @@ def save_video(frames: list[np.ndarray], path: str, fps: int = 50) -> str:
     return path
 
 
-def save_trajectory_plot(env: BatchedEnv, trajectory, path: str, env_index: int = 0) -> str:
-    """PNG of the end effector's path over the final scene (obstacle paths dotted)."""
-    fig = Figure(figsize=(5, 5), dpi=100)
+def save_trajectory_plot(env: BatchedEnv, trajectory, path: str, env_index: int = 0,
+                         title: str = '') -> str:
+    """
+    PNG of the end effector's path over the final scene, every element in the legend.
+
+    ``title`` (task, modules, outcome) goes above the plot; without it the scene's own.
+    """
+    fig = Figure(figsize=(5.6, 6.0), dpi=100)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     _draw_scene(ax, env, env_index)
     p = trajectory['end_effector']
-    ax.plot(p[:, 0], p[:, 1], '-', color='tab:orange', lw=1.5, label='end effector')
-    ax.plot(*p[0], 'o', color='k', label='start')
+    handles = [
+        Line2D([], [], color='tab:orange', lw=1.5, label='end-effector path'),
+        Line2D([], [], marker='o', color='k', lw=0, label='start'),
+        Patch(color='tab:green', alpha=0.4, label='target'),
+        Line2D([], [], color='tab:blue', lw=3, label='robot (final pose)')]
+    ax.plot(p[:, 0], p[:, 1], '-', color='tab:orange', lw=1.5)
+    ax.plot(*p[0], 'o', color='k')
     obs = trajectory['obstacles']
-    for k in range(obs.shape[1] if obs.ndim == 3 else 0):
-        ax.plot(obs[:, k, 0], obs[:, k, 1], ':', color='tab:red', lw=1)
-    ax.legend(loc='upper right', fontsize=7)
+    if obs.ndim == 3 and obs.shape[1]:
+        for k in range(obs.shape[1]):
+            ax.plot(obs[:, k, 0], obs[:, k, 1], ':', color='tab:red', lw=1)
+        handles += [Patch(color='tab:red', alpha=0.5, label='obstacle (final position)'),
+                    Line2D([], [], color='tab:red', ls=':', lw=1, label='obstacle path')]
+    if any(a.kind == 'door' for a in env.attributes):
+        handles += [Patch(color='0.35', label='wall'), Patch(color='tab:brown', label='door')]
+    ax.legend(handles=handles, loc='upper right', fontsize=7, framealpha=0.8)
     ax.set_xlabel('x [m]')
     ax.set_ylabel('y [m]')
+    if title:
+        ax.set_title(title, fontsize=8)
+    fig.tight_layout()  # keeps the axis labels inside the image
     fig.savefig(path)
     return path
+
+
+def label_frames(frames: list[np.ndarray], lines: Callable[[int], list[str]]) -> list[np.ndarray]:
+    """Return the frames with ``lines(k)`` written on a dark band at the top of frame k."""
+    from PIL import Image, ImageDraw, ImageFont
+    font = ImageFont.load_default(size=12)
+    out = []
+    for k, frame in enumerate(frames):
+        image = Image.fromarray(frame)
+        draw = ImageDraw.Draw(image)
+        text = lines(k)
+        draw.rectangle([0, 0, image.width, 6 + 15 * len(text)], fill=(20, 20, 20))
+        for row, line in enumerate(text):
+            draw.text((6, 4 + 15 * row), line, fill=(255, 255, 255), font=font)
+        out.append(np.asarray(image))
+    return out
 
 
 def main(argv=None) -> None:
