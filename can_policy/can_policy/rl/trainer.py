@@ -322,19 +322,39 @@ def _write_history(csv_path: Path, rows: list[IterationLog]) -> None:
         writer.writerows(rows)
 
 
-def plot_history(rows, path: Path) -> None:
-    """Plot episode reward and random level against env steps (the paper's Fig. 4)."""
+def plot_history(rows, path: Path, config: Optional[TrainConfig] = None) -> None:
+    """
+    Plot episode reward and random level against env steps (the paper's Fig. 4).
+
+    With ``config``: a title (module, task, instance, when the terminal level was reached) and
+    the curriculum's reward threshold and terminal level as dashed lines.
+    """
     import matplotlib
     matplotlib.use('Agg')
     from matplotlib import pyplot as plt
     steps = [r.env_steps for r in rows]
-    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
-    top.plot(steps, [r.episode_reward for r in rows])
+    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(7, 5.4))
+    top.plot(steps, [r.episode_reward for r in rows], label='episode reward')
     top.set_ylabel('episode reward')
-    bottom.plot(steps, [r.random_level for r in rows], color='tab:orange')
+    bottom.plot(steps, [r.random_level for r in rows], color='tab:orange', label='random level')
     bottom.set_ylabel('random level')
     bottom.set_xlabel('env steps')
     bottom.set_ylim(0.0, 1.05)
+    if config is not None:
+        top.axhline(config.reward_threshold, ls='--', color='0.4',
+                    label=f'curriculum threshold {config.reward_threshold:g}')
+        bottom.axhline(config.terminal_random_level, ls='--', color='0.4',
+                       label=f'terminal level {config.terminal_random_level:g}')
+        top.legend(loc='lower right', fontsize=8)
+        bottom.legend(loc='lower right', fontsize=8)
+        reached = next((r.env_steps for r in rows
+                        if r.random_level >= config.terminal_random_level - 1e-9), None)
+        when = f'terminal level at {reached:,} env steps' if reached is not None \
+            else 'terminal level not reached'
+        name = config.module_name or config.run_name or 'module'
+        instance = config.instance or ('reach' if not config.upstream else 'first unserved')
+        fig.suptitle(f'{name}: {config.task} (instance {instance})\n'
+                     f'{config.curriculum} curriculum; {when}', fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -584,6 +604,6 @@ def _finish(config: TrainConfig, learner: Learner, update: PPOUpdate,
                               config=config_to_dict(config), training=summary,
                               critic=learner.critic)
     if config.plot and history:
-        plot_history(history, run_dir / PLOT_NAME)
+        plot_history(history, run_dir / PLOT_NAME, config)
     return TrainResult(run_dir, module_path, final_iteration, env_steps, final_level, reached,
                        last_reward, steps_per_second, tuple(history))
