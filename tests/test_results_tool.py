@@ -34,3 +34,21 @@ def test_results_tool_writes_every_section_with_measured_numbers(tmp_path):
     assert '3 episodes per task' in text
     assert (out / 'figures' / 'training_point_mass.png').stat().st_size > 0
     assert len(list((out / 'eval').glob('*.json'))) >= 16
+
+
+def test_a_reproduction_is_compared_with_the_shipped_document_not_written_over_it(tmp_path):
+    import importlib.util
+    spec = importlib.util.spec_from_file_location('make_results', ROOT / 'tools/make_results.py')
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    assert tool.DOC == pathlib.Path('runs/results/results.md')  # the default: not docs/
+    new = tmp_path / 'results.md'
+    shipped = ROOT / 'docs' / 'results.md'
+    lines = shipped.read_text().splitlines()
+    new.write_text('\n'.join(lines[:2] + ['a changed line'] + lines[3:]) + '\n')
+    text = tool.compare_with_shipped(shipped, new)
+    assert text.startswith('--- docs/results.md\n+++ ')
+    assert f'-{lines[2]}' in text and '+a changed line' in text
+    assert text.endswith('2 lines differ from the shipped document; `--ship` replaces it')
+    new.write_text(shipped.read_text())
+    assert tool.compare_with_shipped(shipped, new).endswith('is the same as docs/results.md')
