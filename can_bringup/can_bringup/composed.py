@@ -19,6 +19,7 @@ import sys
 import time
 from typing import Any, Callable, Optional, Sequence
 
+from can_bag import BagError
 from can_bag.ros.recorder_node import Recorder
 from can_bringup.graph import cascade, Graph, NodeSpec
 from can_policy.ros.attribute_node import AttributeNode
@@ -119,7 +120,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                     recorder_parameters={'output': args.record} if args.record else {})
     try:
         composed = ComposedGraph(graph)
-    except ValueError as exc:
+    except (ValueError, BagError) as exc:  # a bad module, an existing --record bag
         print(f'composed: {exc}', file=sys.stderr)
         return 2
     try:
