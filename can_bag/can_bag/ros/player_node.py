@@ -56,6 +56,7 @@ from can_bag import BagError, BagMessage, BagReader, open_bag, parse_remaps
 from can_bag.qos import adapt_offer_to_recorded
 from can_bag.ros.qos import to_rclpy
 from can_ros.convert import get_interface_class, MessageTypeError
+from can_ros.node_main import init_ros
 from can_ros.params import declare_config, param
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -329,7 +330,7 @@ class Player(Node):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Entry point of ``player``."""
-    rclpy.init(args=args)
+    init_ros('player', args)
     node = None
     try:
         node = Player()
@@ -337,8 +338,12 @@ def main(args: Optional[list[str]] = None) -> int:
             node.get_logger().error(f'nothing to play in {node.config.bag}')
             return 1
         if not node.wait_for_subscribers():
-            node.get_logger().error(f'not every topic had {node.config.wait_subscribers} '
-                                    f'subscriber(s) within {node.config.wait_timeout} s')
+            short = sorted(t for t, p in node.publishers_by_topic.items()
+                           if p.get_subscription_count() < node.config.wait_subscribers)
+            node.get_logger().error(
+                f'not every topic had {node.config.wait_subscribers} subscriber(s) within '
+                f'{node.config.wait_timeout} s; short: {", ".join(short)} (play only the '
+                'topics you listen to with -p "topics:=[...]", or start a recorder)')
             return 1
         end = time.monotonic() + node.config.delay
         while time.monotonic() < end:
