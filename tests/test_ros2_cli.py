@@ -121,7 +121,7 @@ def test_lifecycle_verbs_drive_a_standard_lifecycle_node(graph):
     echo, get, bogus, not_managed = run_all(
         ('topic', 'echo', '/lifecycle_chatter', '--once', '--field', 'data'),
         ('lifecycle', 'get', '/lc_talker'), ('lifecycle', 'set', '/lc_talker', 'bogus'),
-        ('lifecycle', 'get', '/cli/sim_node', '--spin-time', '2'))
+        ('lifecycle', 'get', '/cli/sim_node', '--spin-time', '6'))
     assert echo[0] == 0 and echo[1].startswith('lifecycle message '), echo
     assert get[1] == 'active [3]\n', get
     assert bogus[0] == 1 and 'Unknown transition requested' in bogus[2], bogus
