@@ -41,6 +41,7 @@ token: a local instance gets one of its own; to join a cluster, set ``RAY_AUTH_T
 import argparse
 import dataclasses
 import datetime
+import hashlib
 import io
 import json
 import os
@@ -59,6 +60,7 @@ import traceback
 from typing import Any, Callable, Iterable, Optional, Sequence
 
 from can_bringup.supervise import parent_death_signal
+from can_policy.model.checkpoint import CHECKSUM_KEY
 
 JOURNAL = PurePosixPath('runs/fanout')
 """Where each job's record (``<job>.json``) and log (``<job>.log``) go, in the driver's root."""
@@ -183,16 +185,53 @@ def read_commands(stream: Iterable[str]) -> list[Job]:
 
 
 # -- moving files between the driver and the nodes -------------------------------------------
+PACK_ATTEMPTS = 20
+"""Tars taken before :func:`pack` gives up waiting for a checkpoint pair to be whole."""
+
+
 def pack(root: Path, paths: Iterable[str]) -> bytes:
-    """Return a tar of the existing ``paths`` under ``root`` (missing ones are left out)."""
-    buffer = io.BytesIO()
-    with tarfile.open(fileobj=buffer, mode='w') as tar:
-        for path in paths:
-            if (root / path).exists():
-                # Not a checkpoint's temporary file (it is renamed over the real one).
-                tar.add(root / path, arcname=path,
-                        filter=lambda info: None if info.name.endswith('.tmp') else info)
-    return buffer.getvalue()
+    """
+    Return a tar of the existing ``paths`` under ``root`` (missing ones are left out).
+
+    A checkpoint is written as two renames (weights, then JSON): a tar taken between them
+    would hold a torn pair, which ``--resume`` refuses, so the tar is taken again (a few ms
+    later) until every JSON's recorded weights checksum matches the weights beside it.
+    """
+    paths = list(paths)
+    data = b''
+    for _ in range(PACK_ATTEMPTS):
+        buffer = io.BytesIO()
+        with tarfile.open(fileobj=buffer, mode='w') as tar:
+            for path in paths:
+                if (root / path).exists():
+                    # Not a checkpoint's temporary file (it is renamed over the real one).
+                    tar.add(root / path, arcname=path,
+                            filter=lambda info: None if info.name.endswith('.tmp') else info)
+        data = buffer.getvalue()
+        if _pairs_whole(data):
+            break
+        time.sleep(0.05)
+    return data
+
+
+def _pairs_whole(data: bytes) -> bool:
+    """Return whether every NAME.json with a weights checksum matches its NAME.safetensors."""
+    with tarfile.open(fileobj=io.BytesIO(data), mode='r') as tar:
+        members = {m.name: m for m in tar.getmembers() if m.isfile()}
+        for name, member in members.items():
+            if not name.endswith('.json'):
+                continue
+            weights = members.get(name[:-len('.json')] + '.safetensors')
+            if weights is None:
+                continue
+            try:
+                recorded = json.loads(tar.extractfile(member).read()).get(CHECKSUM_KEY)
+            except (ValueError, AttributeError):
+                continue
+            if recorded and hashlib.sha256(
+                    tar.extractfile(weights).read()).hexdigest() != recorded:
+                return False
+    return True
 
 
 def unpack(data: bytes, root: Path, paths: Iterable[str]) -> None:
