@@ -1,10 +1,12 @@
 """The `ros2` stand-in's verbs against real nodes in other processes: sim_node, lifecycle."""
 
+import functools
 import pathlib
 import shutil
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 import rosproc
@@ -27,6 +29,25 @@ def run_all(*commands: tuple[str, ...], timeout: float = 60) -> list[tuple[int, 
     return [rosproc.finish(p, timeout) for p in procs]
 
 
+def discovery_retried(test):
+    """
+    Rerun a test up to 3 times when an assertion fails.
+
+    Each ros2 command discovers the graph on its own and answers from one look at it: on a
+    loaded machine an endpoint may not be announced yet (a CI run missed /cli/reset once).
+    """
+    @functools.wraps(test)
+    def run(*args, **kwargs):
+        for attempt in range(3):
+            try:
+                return test(*args, **kwargs)
+            except AssertionError:
+                if attempt == 2:
+                    raise
+                time.sleep(2.0)
+    return run
+
+
 @pytest.fixture(scope='module')
 def graph(tmp_path_factory):
     """Start a waiting lockstep sim_node in /cli and an unconfigured lifecycle node."""
@@ -45,6 +66,7 @@ def graph(tmp_path_factory):
     rosproc.finish(talker, 20)
 
 
+@discovery_retried
 def test_introspection_verbs_print_what_ros2cli_prints(graph):
     nodes, topics, info, topic_info, services, params, get = run_all(
         ('node', 'list'), ('topic', 'list', '-t'), ('node', 'info', '/cli/sim_node'),
@@ -69,6 +91,7 @@ def test_introspection_verbs_print_what_ros2cli_prints(graph):
     assert get[1] == 'String value is: lockstep\n'
 
 
+@discovery_retried
 def test_param_set_then_get_and_a_refusal(graph):
     code, out, err = rosproc.finish(ros2('param', 'set', '/cli/sim_node', 'paused', 'true'), 60)
     assert code == 0 and out == 'Set parameter successful\n', out + err
