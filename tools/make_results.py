@@ -407,18 +407,10 @@ def rejection_rates(draws: int = 4000) -> dict[str, float]:
     for robot in ROBOTS:
         for kind in ('obstacle', 'door', 'speed_limit'):
             env = can_sim.make_env(task_of(robot, [kind]), draws)
-            counts = [0, 0]
-            attribute = env.attributes[0]
-            check = attribute.feasible
-
-            def counted(ctx, check=check, counts=counts):
-                ok = check(ctx)
-                counts[0] += len(ok)
-                counts[1] += int((~ok).sum())
-                return ok
-            attribute.feasible = counted
             env.reset(seed=EVAL_SEED, random_level=1.0)
-            rates[task_of(robot, [kind])] = counts[1] / counts[0]
+            instance = f'{kind}_0'
+            rates[task_of(robot, [kind])] = (env.infeasible_draws[instance]
+                                             / env.feasibility_checks[instance])
     return rates
 
 

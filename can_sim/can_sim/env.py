@@ -122,6 +122,10 @@ class BatchedEnv:
             self.attributes.append(cls(instance, k, counts[kind], n, geom, self.config,
                                        **extra))
         self._by_instance = {a.instance: a for a in self.attributes}
+        self.feasibility_checks = {a.instance: 0 for a in self.attributes}
+        """Per attribute instance: episodes drawn and checked since the env was built."""
+        self.infeasible_draws = {a.instance: 0 for a in self.attributes}
+        """Per attribute instance: drawn episodes it found infeasible (and were drawn again)."""
         self._doors = [a for a in self.attributes if a.kind == 'door']
         self._forces = [a for a in self.attributes if a.kind == 'force']
         self._num_robot_uniforms = 2 * len(geom.state_joints) + 2
@@ -322,7 +326,10 @@ class BatchedEnv:
             for attribute in self.attributes:
                 attribute.reset(ctx, u_attr[:, col:col + attribute.num_uniforms])
                 col += attribute.num_uniforms
-                ok &= attribute.feasible(ctx)
+                feasible = attribute.feasible(ctx)
+                self.feasibility_checks[attribute.instance] += len(sub)
+                self.infeasible_draws[attribute.instance] += int((~feasible).sum())
+                ok &= feasible
             pending = pending[~ok & (level[pending] > 0.0)]
             if not pending.size:
                 break

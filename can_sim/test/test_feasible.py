@@ -8,25 +8,11 @@ import pytest
 N = 600
 
 
-def _count_rejections(env):
-    rejected = {}
-    for attribute in env.attributes:
-        original = attribute.feasible
-
-        def wrapped(ctx, original=original, name=attribute.instance):
-            ok = original(ctx)
-            rejected[name] = rejected.get(name, 0) + int((~ok).sum())
-            return ok
-        attribute.feasible = wrapped
-    return rejected
-
-
 @pytest.mark.parametrize('robot', ['point_mass', 'articulated'])
 def test_obstacle_episodes_start_clear_and_leave_the_target_free(robot):
     env = can_sim.make_env(f'{robot}:reach+obstacle', N)
-    rejected = _count_rejections(env)
     env.reset(seed=3, random_level=1.0)
-    assert rejected['obstacle_0'] > 0, 'level 1 draws some infeasible obstacles'
+    assert env.infeasible_draws['obstacle_0'] > 0, 'level 1 draws some infeasible obstacles'
     cfg = env.config.obstacle
     obs = env.observe('obstacle_0')
     clearance = obs[:, env.state_fields('obstacle_0').index('obstacle_clearance')]
@@ -82,9 +68,9 @@ def test_doors_are_closed_at_first_and_open_in_a_usable_slot(robot):
 
 def test_articulated_door_out_of_reach_through_the_doorway_is_infeasible():
     env = can_sim.make_env('articulated:reach+door', N)
-    rejected = _count_rejections(env)
     env.reset(seed=5, random_level=1.0)
-    assert rejected['door_0'] > 0
+    assert env.infeasible_draws['door_0'] > 0
+    assert env.feasibility_checks['door_0'] == N + env.infeasible_draws['door_0']
 
 
 @pytest.mark.parametrize('robot', ['point_mass', 'articulated'])
