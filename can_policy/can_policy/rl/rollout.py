@@ -216,9 +216,23 @@ def training_step_reward(terms: np.ndarray, reward_terms: Sequence[int],
     and ends as terminated (not bootstrapped): the timeout is a failure the return must see,
     not a cut of an endless task.
     """
+    return with_timeout(curriculum_reward(terms, reward_terms, violation_penalty), terminated,
+                        truncated, timeout_penalty)
+
+
+def curriculum_reward(terms: np.ndarray, reward_terms: Sequence[int],
+                      violation_penalty: float = 0.0) -> np.ndarray:
+    """Return the module's terms plus the violation penalty: what the curriculum reads."""
     reward = terms[:, list(reward_terms)].sum(1)
     if violation_penalty and len(reward_terms) > 1:
         reward = reward + violation_penalty * (terms[:, list(reward_terms[1:])] < 0.0).any(1)
+    return reward
+
+
+def with_timeout(reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
+                 timeout_penalty: float = 0.0
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return (reward, terminated, truncated) with a timeout made a penalized terminal step."""
     if not timeout_penalty:
         return reward, terminated.copy(), truncated.copy()
     return (reward + timeout_penalty * truncated, terminated | truncated,
@@ -275,13 +289,11 @@ def collect_rollout(env: Any, learner: Learner, policy: RolloutPolicy, weight: f
         else:
             action = buffers.outputs[t]
         result = env.step(action.astype(np.float64))
-        # What the curriculum reads: R_0 (+ R_i) and the violation penalty, without the
-        # timeout penalty and the shaping (which sum to 0 over an episode).
-        step_reward = training_step_reward(result.terms, reward_terms, result.terminated,
-                                           result.truncated, 0.0, violation_penalty)[0]
-        buffers.rewards[t], buffers.terminated[t], buffers.truncated[t] = training_step_reward(
-            result.terms, reward_terms, result.terminated, result.truncated,
-            timeout_penalty, violation_penalty)
+        # The curriculum reads R_0 (+ R_i) and the violation penalty, not the timeout
+        # penalty and the shaping (training_step_reward, computed once).
+        step_reward = curriculum_reward(result.terms, reward_terms, violation_penalty)
+        buffers.rewards[t], buffers.terminated[t], buffers.truncated[t] = with_timeout(
+            step_reward, result.terminated, result.truncated, timeout_penalty)
         obs = observe(env, needed)
         if shaping:
             # Potential-based shaping; the potential of a terminal state is 0.
