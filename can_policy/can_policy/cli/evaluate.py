@@ -93,10 +93,10 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
         length = np.zeros(n, np.int64)
         success = np.zeros(n, bool)
         violated = np.zeros(n, bool)
+        span = np.linalg.norm(env.action_high - env.action_low)
         while active.any():
             obs = {inst: env.observe(inst) for inst in cascade.observed_instances}
             out = cascade.act(obs, deterministic=deterministic, generator=generator)
-            span = np.linalg.norm(env.action_high - env.action_low)
             for (module, instance), prev, stage in zip(cascade.stages[1:], out.stages,
                                                        out.stages[1:]):
                 spec = module.spec
