@@ -9,10 +9,9 @@ largest absolute weight difference. Exits 0 either way; 2 when a checkpoint cann
 """
 
 import hashlib
-import json
-from pathlib import Path
 import sys
 
+from can_policy.model.checkpoint import CheckpointError, read_checkpoint
 import numpy as np
 
 SUMMARY_KEYS = ('iterations', 'env_steps', 'final_random_level', 'reached_terminal_level',
@@ -20,12 +19,9 @@ SUMMARY_KEYS = ('iterations', 'env_steps', 'final_random_level', 'reached_termin
 
 
 def _load(stem: str):
-    from safetensors.numpy import load_file
-    path = Path(stem)
-    meta_path = path.with_suffix('.json') if path.suffix != '.json' else path
-    tensors_path = meta_path.with_suffix('.safetensors')
-    meta = json.loads(meta_path.read_text())
-    return meta, load_file(str(tensors_path))
+    """Return (metadata, tensors) of a checkpoint, read as every loader does."""
+    checkpoint = read_checkpoint(stem)
+    return checkpoint.metadata, checkpoint.tensors
 
 
 def _digest(tensors) -> str:
@@ -44,12 +40,12 @@ def main(argv) -> int:
     new_stem, old_stem = argv
     try:
         new_meta, new_t = _load(new_stem)
-    except (OSError, ValueError) as error:
+    except CheckpointError as error:
         print(f'compare_module: cannot read {new_stem}: {error}', file=sys.stderr)
         return 2
     try:
         old_meta, old_t = _load(old_stem)
-    except (OSError, ValueError):
+    except CheckpointError:
         print(f'== {new_stem}: nothing shipped at {old_stem} to compare with')
         return 0
     print(f'--- {old_stem} (shipped)')
