@@ -164,6 +164,23 @@ def check_change(node: Node, cls: type, name: str, value: Any) -> tuple[Any, str
     return coerced, ''
 
 
+def check_changes(node: Node, cls: type, params: list) -> tuple[list[tuple[str, Any]], str]:
+    """
+    Check a set-parameters request against config ``cls`` (:func:`check_change` for each).
+
+    Return ([(name, coerced value), ...], '') when every change may be applied, else
+    ([], the first refusal's reason), logged as a warning: a node applies all or nothing.
+    """
+    changes = []
+    for item in params:
+        value, reason = check_change(node, cls, item.name, item.value)
+        if reason:
+            node.get_logger().warning(f'refused: {reason}')
+            return [], reason
+        changes.append((item.name, value))
+    return changes, ''
+
+
 def declare_config(node: Node, cls: type[C], overrides: dict[str, Any] | None = None) -> C:
     """
     Declare one parameter per field of ``cls`` on ``node`` and return the built dataclass.

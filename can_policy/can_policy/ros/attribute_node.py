@@ -39,7 +39,7 @@ from can_policy.model.shipped import resolve_module
 from can_policy.model.spec import instance_kind, ROLE_MONOLITHIC
 from can_ros.convert import get_interface_class
 from can_ros.node_main import ACTION_DRAIN_S, action_qos, control_qos, run_node, spin_events
-from can_ros.params import check_change, declare_config, param, ParameterError
+from can_ros.params import check_changes, declare_config, param, ParameterError
 from can_ros.publisher_watch import PublisherWatch
 from can_ros.step_gate import Rejections, StepPairer
 from can_ros.switchable import SwitchableSubscription
@@ -131,13 +131,9 @@ class AttributeNode(Node):
         A bad value (not a string, not a valid topic name) is refused with the reason and
         the node keeps its subscription.
         """
-        changes = []
-        for item in params:
-            value, reason = check_change(self, AttributeNodeConfig, item.name, item.value)
-            if reason:
-                self.get_logger().warning(f'refused: {reason}')
-                return SetParametersResult(successful=False, reason=reason)
-            changes.append((item.name, value))
+        changes, reason = check_changes(self, AttributeNodeConfig, params)
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
         for name, value in changes:
             if name == 'action_in':
                 self._subscribe_upstream(value)

@@ -37,7 +37,7 @@ from can_msgs.srv import Reset
 from can_ros.convert import get_interface_class
 from can_ros.node_main import (ACTION_DRAIN_S, action_qos, control_qos, events_executor,
                                run_node)
-from can_ros.params import check_change, declare_config, param
+from can_ros.params import check_changes, declare_config, param
 from can_ros.publisher_watch import PublisherWatch
 from can_ros.step_gate import Rejections, StepGate
 from can_ros.switchable import SwitchableSubscription
@@ -158,13 +158,9 @@ class SimNode(Node):
         Every value is checked first (type, topic name) and a refusal names the parameter and
         the reason; the node keeps running with what it had.
         """
-        changes = []
-        for item in params:
-            value, reason = check_change(self, SimNodeConfig, item.name, item.value)
-            if reason:
-                self.get_logger().warning(f'refused: {reason}')
-                return SetParametersResult(successful=False, reason=reason)
-            changes.append((item.name, value))
+        changes, reason = check_changes(self, SimNodeConfig, params)
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
         for name, value in changes:
             if name == 'paused':
                 self.paused = value
