@@ -227,8 +227,24 @@ class CliNode:
             if now != last:
                 last, changed = now, time.monotonic()
             elif until is None and time.monotonic() - changed >= SETTLED_S \
-                    and self.full_node_names(include_hidden=True):
+                    and self.full_node_names(include_hidden=True) and self._endpoints_known():
                 return
+
+    def _endpoints_known(self) -> bool:
+        """
+        Return whether every other node has an endpoint known.
+
+        A node's name (from the ros_discovery_info topic) can arrive a second or more before
+        its publishers and services on a loaded machine; every ROS node publishes /rosout.
+        """
+        own = self.node.get_fully_qualified_name()
+        for name, namespace in self.node.get_node_names_and_namespaces():
+            if namespace.rstrip('/') + '/' + name == own:
+                continue
+            if not (self.node.get_publisher_names_and_types_by_node(name, namespace)
+                    or self.node.get_service_names_and_types_by_node(name, namespace)):
+                return False
+        return True
 
     def full_node_names(self, include_hidden: bool = False) -> list[str]:
         """Return the fully qualified names of the other nodes, sorted."""
