@@ -24,10 +24,18 @@ import yaml
 
 DEFAULT_SPIN_TIME_S = 3.0
 """Longest a listing waits for discovery to settle, s (ros2cli's --spin-time)."""
+NAMED_NODE_WAIT_S = 10.0
+"""Least time a verb that names one node (``param get``, ``node info``) waits for it, s: it
+returns as soon as the node is known, and on a loaded machine a node's name can come several
+seconds after its endpoints."""
 SETTLED_S = 1.0
 """A graph that has not changed for this long counts as discovered, s: node names arrive on
 ros_discovery_info after the participants, and half a second missed one of three nodes on a
 loaded machine."""
+
+
+UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
+"""What rmw reports as the node of an endpoint whose participant has not yet named its nodes."""
 
 
 class CliError(Exception):
@@ -232,10 +240,12 @@ class CliNode:
 
     def _endpoints_known(self) -> bool:
         """
-        Return whether every other node has an endpoint known.
+        Return whether every other node has an endpoint known, and every endpoint its node.
 
         A node's name (from the ros_discovery_info topic) can arrive a second or more before
-        its publishers and services on a loaded machine; every ROS node publishes /rosout.
+        its publishers and services on a loaded machine; every ROS node publishes /rosout. The
+        other way round, a participant's endpoints can arrive before the ros_discovery_info
+        message that names its nodes: rmw then reports them under an unknown node name.
         """
         own = self.node.get_fully_qualified_name()
         for name, namespace in self.node.get_node_names_and_namespaces():
@@ -244,6 +254,11 @@ class CliNode:
             if not (self.node.get_publisher_names_and_types_by_node(name, namespace)
                     or self.node.get_service_names_and_types_by_node(name, namespace)):
                 return False
+        for topic, _ in self.node.get_topic_names_and_types():
+            for info in (self.node.get_publishers_info_by_topic(topic)
+                         + self.node.get_subscriptions_info_by_topic(topic)):
+                if info.node_name == UNKNOWN_NODE_NAME:
+                    return False
         return True
 
     def full_node_names(self, include_hidden: bool = False) -> list[str]:
@@ -259,7 +274,8 @@ class CliNode:
     def require_node(self, full_name: str, spin_time: float) -> tuple[str, str]:
         """Wait for node ``full_name`` to be discovered; return (name, namespace)."""
         full_name = absolute_name(full_name)
-        self.settle(spin_time, until=lambda: full_name in self.full_node_names(True))
+        self.settle(max(spin_time, NAMED_NODE_WAIT_S),
+                    until=lambda: full_name in self.full_node_names(True))
         if full_name not in self.full_node_names(True):
             raise CliError(f'Node not found: {full_name}')
         namespace, _, name = full_name.rpartition('/')
