@@ -20,6 +20,7 @@ import subprocess
 import time
 from typing import Mapping, Optional, Sequence
 
+from can_bringup.graph import Graph, NodeSpec
 import rosproc
 
 SUBNET = '10.218'
@@ -190,21 +191,25 @@ def discovery_server_argv(hosts: Hosts, host: str) -> list[str]:
 
 class SplitGraph:
     """
-    The cascade split across hosts: sim_node, one attribute_node per stage, the recorder.
+    A cascade graph (:func:`can_bringup.graph.cascade`) with its nodes spread over hosts.
 
-    ``layout`` maps each host to what it runs: ``'sim'``, ``'recorder'`` and stage instances
-    (``'reach'``, ``'obstacle_0'``, ...). With ``mode='server'`` the discovery server runs on
-    the host of ``'sim'``. Every node lives in ``namespace``; the recorder writes ``bag``.
+    ``layout`` maps each host to the names of the nodes it runs (``sim_node``, ``recorder``,
+    ``base``, ``obstacle_0``, ...). With ``mode='server'`` the discovery server runs on the host
+    of ``sim_node``. The recorder writes ``workdir/bag``.
     """
 
     def __init__(self, hosts: Hosts, layout: Mapping[str, Sequence[str]], mode: str,
-                 workdir: Path, namespace: str = '/split', domain_id: int = 7) -> None:
-        self.hosts, self.layout, self.mode = hosts, dict(layout), mode
-        self.workdir, self.namespace = workdir, namespace
+                 graph: Graph, workdir: Path, domain_id: int = 7) -> None:
+        self.hosts, self.layout, self.mode, self.workdir = hosts, dict(layout), mode, workdir
         self.where = {item: host for host, items in layout.items() for item in items}
-        self.server_host = self.where['sim']
+        missing = {node.name for node in graph.nodes} - set(self.where)
+        if missing:
+            raise ValueError(f'the layout places no host for {sorted(missing)}')
+        self.server_host = self.where['sim_node']
         self.domain_id = domain_id
         self.bag = workdir / 'bag'
+        self.graph = graph.replace(graph['recorder'].with_parameters(
+            output=str(self.bag), discovery_interval=0.1))
         self.sim: Optional[subprocess.Popen] = None
         self.recorder: Optional[subprocess.Popen] = None
 
@@ -213,16 +218,14 @@ class SplitGraph:
         return {**os.environ, 'ROS_DOMAIN_ID': str(self.domain_id),
                 **discovery_env(self.mode, self.hosts, host, self.server_host)}
 
-    def _node(self, item: str, package: str, executable: str, *ros_args: str,
-              extra_env: Optional[Mapping[str, str]] = None):
-        host = self.where[item]
-        argv = [rosproc.executable(package, executable), '--ros-args', '-r',
-                f'__ns:={self.namespace}', *ros_args]
-        return self.hosts.start(host, argv, self.workdir / f'{item}.log',
+    def _start(self, node: NodeSpec, extra_env: Optional[Mapping[str, str]] = None):
+        host = self.where[node.name]
+        argv = [rosproc.executable(node.package, node.executable), '--ros-args',
+                *node.ros_args(self.graph.namespace)]
+        return self.hosts.start(host, argv, self.workdir / f'{node.name}.log',
                                 {**self.env(host), **(extra_env or {})})
 
-    def start_cascade(self, paths: Sequence, instances: Sequence[str],
-                      topics: Sequence[str], timeout: float = 90.0) -> None:
+    def start_cascade(self, timeout: float = 90.0) -> None:
         """
         Start the discovery server, the recorder and the modules; wait until they see each other.
 
@@ -235,15 +238,10 @@ class SplitGraph:
         # A discovery server tells a client only of the endpoints that match its own; the
         # recorder lists the whole graph to find its topics, so it is a super client (as
         # `ros2 topic list` must be).
-        self.recorder = self._node('recorder', 'can_bag', 'recorder', '-p',
-                                   f'output:={self.bag}', '-p', 'discovery_interval:=0.1',
-                                   extra_env={'ROS_SUPER_CLIENT': 'TRUE'})
-        for k, (path, inst) in enumerate(zip(paths, instances)):
-            args = ['-r', f'__node:={inst}_module', '-p', f'module:={path}',
-                    '-p', f'instance:={inst}', '-r', f'action_out:={topics[k]}']
-            if k:
-                args += ['-r', f'action_in:={topics[k - 1]}']
-            self._node(inst, 'can_policy', 'attribute_node', *args)
+        self.recorder = self._start(self.graph['recorder'], {'ROS_SUPER_CLIENT': 'TRUE'})
+        for node in self.graph.modules:
+            self._start(node)
+        topics = [self.graph.action_topic(inst) for inst in self.graph.instances]
         log = Path(self.recorder.log_path)
         deadline = time.monotonic() + timeout
         while not all(f'recording {t} ' in log.read_text() for t in topics):
@@ -252,16 +250,14 @@ class SplitGraph:
                                    f' ({self.mode}):\n{log.read_text()[-2000:]}')
             time.sleep(0.2)
 
-    def start_sim(self, task: str, n_modules: int, *params: str) -> subprocess.Popen:
+    def start_sim(self) -> subprocess.Popen:
         """Start sim_node; it waits for the modules and the recorder to subscribe."""
-        self.sim = self._node('sim', 'can_sim', 'sim_node', '-p', f'task:={task}',
-                              '-p', f'min_subscribers:={n_modules + 1}',
-                              '-p', 'start_delay:=1.0', *params)
+        self.sim = self._start(self.graph['sim_node'])
         return self.sim
 
     def stop(self) -> None:
         """Stop the hosts: sim's first, the recorder's last (it closes the bag)."""
-        order = sorted(self.layout, key=lambda h: ('sim' not in self.layout[h],
+        order = sorted(self.layout, key=lambda h: ('sim_node' not in self.layout[h],
                                                    'recorder' in self.layout[h]))
         for host in order:
             self.hosts.stop(host)

@@ -11,9 +11,9 @@ import os
 from pathlib import Path
 import re
 
+from can_bringup.graph import cascade
 from can_policy.offline.bag_transitions import decoded_messages
-from cascade_reference import assert_chain_matches, chain_modules, replay_in_process, \
-    stage_topics
+from cascade_reference import assert_chain_matches, chain_modules, replay_in_process
 import hosts
 import pytest
 
@@ -26,12 +26,13 @@ STEPS = 25
 LAYOUTS = {
     # sim | base + obstacle | door + speed limit + force + recorder: every hop of the chain
     # but one crosses hosts (state to the modules, obstacle to door, the final action back).
-    'three_hosts': {'sim': ['sim'], 'front': ['reach', 'obstacle_0'],
+    'three_hosts': {'sim': ['sim_node'], 'front': ['base', 'obstacle_0'],
                     'back': ['door_0', 'speed_limit_0', 'force_0', 'recorder']},
     # The simulator (and the recorder) on the robot's computer, every module on another.
-    'two_hosts': {'robot': ['sim', 'recorder'],
-                  'modules': ['reach', 'obstacle_0', 'door_0', 'speed_limit_0', 'force_0']},
+    'two_hosts': {'robot': ['sim_node', 'recorder'],
+                  'modules': ['base', 'obstacle_0', 'door_0', 'speed_limit_0', 'force_0']},
 }
+"""Node names (those of can_bringup.graph.cascade) on each host."""
 
 
 def actions_by_topic(bag: Path, topics) -> dict:
@@ -46,15 +47,17 @@ def actions_by_topic(bag: Path, topics) -> dict:
 @pytest.mark.parametrize('layout, mode', [('three_hosts', 'server'), ('two_hosts', 'peers')])
 def test_lockstep_chain_across_hosts_equals_the_in_process_cascade(tmp_path, layout, mode):
     paths, instances = chain_modules(tmp_path, 'point_mass', KINDS)
-    topics = stage_topics('/split', instances)
+    description = cascade(TASK, dict(zip(instances, map(str, paths))), '/split', sim={
+        'mode': 'lockstep', 'seed': 3, 'max_episodes': 1, 'episode_steps': STEPS,
+        'start_delay': 1.0})
+    topics = [description.action_topic(inst) for inst in instances]
     with hosts.Hosts(list(LAYOUTS[layout])) as net:
-        graph = hosts.SplitGraph(net, LAYOUTS[layout], mode, tmp_path)
+        graph = hosts.SplitGraph(net, LAYOUTS[layout], mode, description, tmp_path)
         try:
-            graph.start_cascade(paths, instances, topics)
+            graph.start_cascade()
             # Every node runs in its host's namespace (the recorder has seen them all).
             assert net.running_in_place()
-            sim = graph.start_sim(TASK, len(instances), '-p', 'mode:=lockstep', '-p', 'seed:=3',
-                                  '-p', 'max_episodes:=1', '-p', f'episode_steps:={STEPS}')
+            sim = graph.start_sim()
             code = sim.wait(timeout=120)
         finally:
             graph.stop()

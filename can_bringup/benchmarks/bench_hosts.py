@@ -24,18 +24,20 @@ import time
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / 'tests'))
 
+from can_bringup.graph import cascade  # noqa: E402
 from can_policy.offline.bag_transitions import decoded_messages  # noqa: E402
-from cascade_reference import chain_modules, stage_topics  # noqa: E402
+from cascade_reference import chain_modules  # noqa: E402
 import hosts  # noqa: E402
 
 TASK = 'point_mass:reach+obstacle+door+speed_limit+force'
 KINDS = ['obstacle', 'door', 'speed_limit', 'force']
-STAGES = ['reach', 'obstacle_0', 'door_0', 'speed_limit_0', 'force_0']
+STAGES = ['base', 'obstacle_0', 'door_0', 'speed_limit_0', 'force_0']
 LAYOUTS = {
-    'one_host': {'host': ['sim', 'recorder', *STAGES]},
-    'two_hosts': {'robot': ['sim', 'recorder'], 'modules': STAGES},
-    'three_hosts': {'sim': ['sim'], 'front': STAGES[:2], 'back': [*STAGES[2:], 'recorder']},
+    'one_host': {'host': ['sim_node', 'recorder', *STAGES]},
+    'two_hosts': {'robot': ['sim_node', 'recorder'], 'modules': STAGES},
+    'three_hosts': {'sim': ['sim_node'], 'front': STAGES[:2], 'back': [*STAGES[2:], 'recorder']},
 }
+"""Node names (can_bringup.graph.cascade's) on each host, as in tests/test_hosts.py."""
 WARMUP_S = 2.0
 """Steps of the first seconds after the first one are not counted (the chain warms up)."""
 
@@ -43,13 +45,13 @@ WARMUP_S = 2.0
 def fallbacks(workdir: pathlib.Path, layout: str, mode: str, duration: float, rate: float):
     """Run one layout; return (counted steps, fallbacks among them, fallback reasons)."""
     paths, instances = chain_modules(workdir, 'point_mass', KINDS)
-    topics = stage_topics('/split', instances)
+    description = cascade(TASK, dict(zip(instances, map(str, paths))), '/split', sim={
+        'mode': 'realtime', 'rate_hz': rate, 'episode_steps': 1000000, 'start_delay': 1.0})
     with hosts.Hosts(list(LAYOUTS[layout])) as net:
-        graph = hosts.SplitGraph(net, LAYOUTS[layout], mode, workdir)
+        graph = hosts.SplitGraph(net, LAYOUTS[layout], mode, description, workdir)
         try:
-            graph.start_cascade(paths, instances, topics)
-            sim = graph.start_sim(TASK, len(instances), '-p', 'mode:=realtime',
-                                  '-p', f'rate_hz:={rate}', '-p', 'episode_steps:=1000000')
+            graph.start_cascade()
+            sim = graph.start_sim()
             bag_file = graph.bag / 'bag_0.mcap'
             deadline = time.monotonic() + 120
             while not (bag_file.exists() and bag_file.stat().st_size > 4096):
