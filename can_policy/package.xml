@@ -11,6 +11,9 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>can_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>can_sim</exec_depend>
   <exec_depend>can_ros</exec_depend>
   <exec_depend>can_bag</exec_depend>

@@ -39,6 +39,8 @@ def sample_message(cls: type, seed: int = 0) -> Any:
         elif type_name.endswith(']'):
             inner, size = type_name[:-1].split('[')
             value = [_value(inner, rng) for _ in range(int(size))]
+        elif '/' in type_name:  # a nested message (std_msgs/Header)
+            value = sample_message(type(getattr(msg, field)), int(rng.integers(0, 2**31)))
         else:
             value = _value(type_name, rng)
         setattr(msg, field, value)
@@ -60,6 +62,9 @@ def to_plain(msg: Any) -> dict:
     out = {}
     for field in msg.get_fields_and_field_types():
         value = getattr(msg, field)
+        if hasattr(type(value), 'get_fields_and_field_types'):
+            out[field] = to_plain(value)
+            continue
         out[field] = value.tolist() if hasattr(value, 'tolist') else (
             list(value) if isinstance(value, (list, tuple)) else value)
     return out

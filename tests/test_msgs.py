@@ -43,6 +43,19 @@ def test_every_step_message_carries_episode_and_step(name):
     assert fields['episode'] == 'uint32'
     assert fields['step'] == 'uint64'
     assert fields['stamp_ns'] == 'int64'
+    assert fields['header'] == 'std_msgs/Header'
+    assert list(fields)[0] == 'header'  # first, as in every standard message
+
+
+SPATIAL = {'RobotState', 'ObstacleState', 'DoorState'}
+
+
+@pytest.mark.parametrize('name', MSG_NAMES)
+def test_header_comment_names_the_frame(name):
+    text = (ROOT / 'can_msgs' / 'msg' / f'{name}.msg').read_text()
+    line = next(x for x in text.splitlines() if x.startswith('std_msgs/Header header'))
+    assert ("frame_id 'world'" in line) == (name in SPATIAL), line
+    assert 'use_sim_time' in text  # the header comment says what the stamp is
 
 
 @pytest.mark.parametrize('path', sorted((ROOT / 'can_msgs').glob('*/*.*')),

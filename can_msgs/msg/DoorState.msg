@@ -8,7 +8,16 @@
 #
 # Units: metres, seconds. Invariants: opening_low < opening_high; 0 < open_duration < period;
 # 0 < time_to_change <= period.
+#
+# Stamps: header.stamp is the time of step k and equal in every message of step k (states,
+# actions, reward), so exact-time pairing by header.stamp and pairing by (episode, step)
+# agree: the simulated clock that sim_node publishes on /clock when the graph runs with
+# use_sim_time:=true, else the wall time at which sim_node published the step's state.
+# stamp_ns stays the wall-clock time of publication (latency in either mode).
+#
+# Frame 'world': MuJoCo's world frame, x and y span the plane the robot moves in, z up, m.
 
+std_msgs/Header header      # stamp: the step's time (see above); frame_id 'world'
 string instance             # attribute instance name, e.g. 'door_0'
 uint32 episode              # as RobotState.episode
 uint64 step                 # as RobotState.step: pairs this message with that step

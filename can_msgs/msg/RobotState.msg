@@ -16,12 +16,18 @@
 #   is published (with its attribute states) so that logs hold s' of the last transition, the
 #   state a time-limit truncation bootstraps from; modules do not answer it
 #
-# This package uses its own stamp (stamp_ns) instead of std_msgs/Header: see the README,
-# section "Messages", for why.
+# Stamps: header.stamp is the time of step k and equal in every message of step k (states,
+# actions, reward), so exact-time pairing by header.stamp and pairing by (episode, step)
+# agree: the simulated clock that sim_node publishes on /clock when the graph runs with
+# use_sim_time:=true, else the wall time at which sim_node published the step's state.
+# stamp_ns stays the wall-clock time of publication (latency in either mode).
+#
+# Frame 'world': MuJoCo's world frame, x and y span the plane the robot moves in, z up, m.
 
 string ROBOT_POINT_MASS=point_mass      # 2-D force action [f_x, f_y]
 string ROBOT_ARTICULATED=articulated    # 5-D action [tau_1, tau_2, tau_3, tau_4, f_base]
 
+std_msgs/Header header      # stamp: the step's time (see above); frame_id 'world'
 uint32 episode              # episode index since the simulator started, from 0
 uint64 step                 # control step within the episode, from 0
 int64 stamp_ns              # wall-clock time of publication, ns since the Unix epoch

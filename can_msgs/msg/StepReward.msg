@@ -9,7 +9,14 @@
 #   named by the instance ('obstacle_0', 'obstacle_1', 'door_0', 'speed_limit_0', 'force_0')
 # - terminated and truncated are never both true; success implies terminated
 # - 0 <= random_level <= 1
+#
+# Stamps: header.stamp is the time of step k and equal in every message of step k (states,
+# actions, reward), so exact-time pairing by header.stamp and pairing by (episode, step)
+# agree: the simulated clock that sim_node publishes on /clock when the graph runs with
+# use_sim_time:=true, else the wall time at which sim_node published the step's state.
+# stamp_ns stays the wall-clock time of publication (latency in either mode).
 
+std_msgs/Header header      # stamp: the step's time (see above); frame_id '' (not spatial)
 uint32 episode              # as RobotState.episode
 uint64 step                 # as RobotState.step
 int64 stamp_ns              # wall-clock time of publication, ns since the Unix epoch

@@ -44,6 +44,7 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.node import Node
+from std_msgs.msg import Header
 
 LOG_EVERY_FIRST = 10
 """The first this many malformed messages are each logged, later ones throttled."""
@@ -193,7 +194,8 @@ class AttributeNode(Node):
         action, comp, weight, log_prob = self.module.act(
             s_i, upstream_action, deterministic=not self.config.explore, rng=self.rng)
         out = Action(
-            episode=state.episode, step=state.step, stamp_ns=time.time_ns(),
+            header=Header(stamp=state.header.stamp), episode=state.episode, step=state.step,
+            stamp_ns=time.time_ns(),
             state_stamp_ns=state.stamp_ns, module=self.module.spec.name,
             instance='' if self.is_base else self.config.instance,
             depth=0 if self.is_base else upstream.depth + 1,

@@ -15,6 +15,15 @@ Two modes:
 - ``realtime``: a timer at ``rate_hz`` steps the physics. An action for step k must arrive before
   the tick that follows the state of step k.
 
+Time: sim_node publishes ``/clock`` (rosgraph_msgs/Clock) with the simulated time of each step,
+in both modes: the control period times the steps taken since the node started, plus one
+control period per reset (so that the last state of an episode and the first of the next have
+distinct stamps). In lockstep the clock advances only when the physics steps: a slow module
+stops time instead of missing it. Every message of step k carries ``header.stamp`` = the time
+of step k: that simulated time under ``use_sim_time:=true``, else the wall time at which the
+state of step k was published. sim_node's own timers run on the steady clock, never on /clock
+(which it drives itself).
+
 When no valid action for the current step is there in time, sim_node applies the fallback
 action (``fallback``: ``zero``, the default, applies no force; ``hold`` repeats the last applied
 action), sets ``fallback`` and ``fallback_reason`` in that step's StepReward, and counts it.
@@ -33,6 +42,7 @@ from can_msgs.srv import Reset
 from can_ros.convert import get_interface_class
 from can_ros.node_main import control_qos, run_node
 from can_ros.params import declare_config, param
+from can_ros.stamps import header, steady_clock, time_msg, uses_sim_time, WORLD_FRAME
 from can_ros.switchable import SwitchableSubscription
 from can_sim.config import default_config
 from can_sim.env import make_env
@@ -43,10 +53,18 @@ from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
 
 STATE_MESSAGES = {kind: get_interface_class(state.message)
                   for kind, state in ATTRIBUTE_STATES.items()}
 """Message class of each add-on attribute kind's state topic (can_sim.interfaces)."""
+
+SPATIAL_KINDS = ('obstacle', 'door')
+"""Attribute kinds whose state lies in the world frame (header.frame_id 'world')."""
+
+CLOCK_TOPIC = '/clock'
+"""The simulated clock (absolute, as every use_sim_time subscriber expects it)."""
 
 MODES = ('lockstep', 'realtime')
 FALLBACKS = ('zero', 'hold')
@@ -145,8 +163,17 @@ class SimNode(Node):
         self.connected_since: float | None = None
         self.wait_started = time.monotonic()
         self.episode_index = 0
+        self.sim_time_stamps = uses_sim_time(self)
+        self.dt_ns = int(round(self.env.control_dt * 1e9))
+        self.clock_ns = 0
+        """The simulated clock: ns since the node started (steps and resets)."""
+        self.step_stamp_ns = 0
+        """header.stamp of the current step's messages, ns."""
 
         qos = control_qos()
+        # rclpy's TimeSource subscribes best effort, keep last 1; a reliable offer matches it
+        # and a reliable subscriber (a recorder) too.
+        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, QoSProfile(depth=1))
         self.robot_pub = self.create_publisher(RobotState, 'state/robot', qos)
         self.attr_pubs: dict[str, Any] = {}
         self._make_attribute_publishers()
@@ -156,12 +183,17 @@ class SimNode(Node):
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.reset_srv = self.create_service(Reset, 'reset', self.on_reset)
         self.env.reset(seed=self.config.seed, random_level=self.random_level)
-        self.start_timer = self.create_timer(0.05, self.on_start_timer)
+        # Steady-clock timers: under use_sim_time the node's clock follows /clock, which only
+        # moves when these timers step the physics.
+        steady = steady_clock()
+        self.start_timer = self.create_timer(0.05, self.on_start_timer, clock=steady)
         if self.config.mode == 'realtime':
-            self.tick_timer = self.create_timer(1.0 / self.config.rate_hz, self.on_tick)
+            self.tick_timer = self.create_timer(1.0 / self.config.rate_hz, self.on_tick,
+                                                clock=steady)
         else:
             self.tick_timer = self.create_timer(
-                min(0.01, self.config.action_timeout / 10), self.on_deadline_check)
+                min(0.01, self.config.action_timeout / 10), self.on_deadline_check,
+                clock=steady)
         self.get_logger().info(
             f'{self.config.task} in {self.config.mode} mode; action on '
             f'{self.action_sub.topic_name}, state on {self.robot_pub.topic_name}')
@@ -246,16 +278,22 @@ class SimNode(Node):
         With ``final`` the states are those reached by the episode's last step: published for
         the logs (s' of the last transition), with no action awaited.
         """
-        stamp = self.get_clock().now().nanoseconds
+        self.clock_pub.publish(Clock(clock=time_msg(self.clock_ns)))
+        stamp = time.time_ns()
+        self.step_stamp_ns = self.clock_ns if self.sim_time_stamps else stamp
         fields = self.env.robot_record().to_single(0)
         fields['episode'] = self.episode
-        self.robot_pub.publish(RobotState(stamp_ns=stamp, final=final, **fields))
+        self.robot_pub.publish(RobotState(
+            header=header(self.step_stamp_ns, WORLD_FRAME), stamp_ns=stamp, final=final,
+            **fields))
         for instance, pub in self.attr_pubs.items():
             if instance not in self.env.instances:
                 continue
             rec = self.env.attribute_record(instance).to_single(0)
             rec['episode'] = self.episode
-            pub.publish(pub.msg_type(stamp_ns=stamp, **rec))
+            frame = WORLD_FRAME if self.env.spec.kind_of(instance) in SPATIAL_KINDS else ''
+            pub.publish(pub.msg_type(header=header(self.step_stamp_ns, frame), stamp_ns=stamp,
+                                     **rec))
         if final:
             return
         self.awaiting = (self.episode, self.step_index)
@@ -323,10 +361,12 @@ class SimNode(Node):
                 f'episode {episode} step {step}: fallback ({self.config.fallback}), {reason}',
                 throttle_duration_sec=1.0)
         result = self.env.step(action[None, :])
+        self.clock_ns += self.dt_ns
         self.last_applied = result.applied_action[0].copy()
         self.counters['steps'] += 1
         self.reward_pub.publish(StepReward(
-            episode=episode, step=step, stamp_ns=self.get_clock().now().nanoseconds,
+            header=header(self.step_stamp_ns), episode=episode, step=step,
+            stamp_ns=time.time_ns(),
             sim_time=float(self.env.sim_time[0]), terms=list(self.env.term_names),
             rewards=result.terms[0].tolist(), total=float(result.reward[0]),
             terminated=bool(result.terminated[0]), truncated=bool(result.truncated[0]),
@@ -344,6 +384,7 @@ class SimNode(Node):
                 return
             self.env.reset_envs(np.ones(1, bool), self.random_level)
             self.episode_index += 1
+            self.clock_ns += self.dt_ns
         self.publish_state()
 
     # -- reset service -------------------------------------------------------------------------
@@ -373,6 +414,7 @@ class SimNode(Node):
         else:
             self.env.reset_envs(np.ones(1, bool), level)
         self.episode_index += 1
+        self.clock_ns += self.dt_ns
         self.random_level = level
         response.success = True
         response.episode = self.episode
