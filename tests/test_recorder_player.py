@@ -181,7 +181,8 @@ def test_player_plays_a_rosbag2_fixture_and_a_truncated_bag(tmp_path):
     _write_actions(tmp_path / 'bag', '/cut/action', 40, 0.01)
     mcap = tmp_path / 'bag' / 'bag_0.mcap'
     (tmp_path / 'cut').mkdir()
-    (tmp_path / 'cut' / 'cut_0.mcap').write_bytes(mcap.read_bytes()[:mcap.stat().st_size // 2])
+    # A third: the summary (schemas, chunk indexes) fills the second half of so small a file.
+    (tmp_path / 'cut' / 'cut_0.mcap').write_bytes(mcap.read_bytes()[:mcap.stat().st_size // 3])
     with pytest.warns(TruncatedBagWarning):
         complete = len(list(open_bag(tmp_path / 'cut').messages()))
     assert 0 < complete < 40

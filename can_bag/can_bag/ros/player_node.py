@@ -29,18 +29,25 @@ topic whose type is not installed (e.g. the fixtures' ``test_msgs``) is skipped 
 Each publisher offers the reliability and durability its topic's publishers offered when
 recorded, where they agreed (:func:`can_bag.qos.adapt_offer_to_recorded`). The send
 time of a replayed message is the replay time: rclpy cannot set a source timestamp.
+
+A topic recorded under another definition of its type than the one installed now (its type
+hash differs, e.g. a bag recorded before the step messages gained a ``std_msgs/Header``) is
+decoded with the definition the bag stores and published as the installed type, field by
+field (:mod:`can_bag.upgrade`; a header the old messages lacked is filled from ``stamp_ns``).
 """
 
 import dataclasses
 import sys
 import time
-from typing import Optional
+from typing import Callable, Optional
 import warnings
 
 from can_bag import BagError, BagMessage, BagReader, open_bag, parse_remaps, schedule
+from can_bag.definitions import type_hash
 from can_bag.qos import adapt_offer_to_recorded
 from can_bag.ros.qos import to_rclpy
-from can_ros.convert import get_interface_class, MessageTypeError
+from can_bag.upgrade import decoder_for, DefinitionError, to_plain, upgrade_values
+from can_ros.convert import dict_to_message, get_interface_class, MessageTypeError
 from can_ros.params import declare_config, param
 import rclpy
 from rclpy.exceptions import InvalidTopicNameException
@@ -95,6 +102,7 @@ class Player(Node):
         for line in self.reader.warnings:
             self.get_logger().warning(line)
         self.publishers_by_topic: dict[str, Publisher] = {}
+        self.converters: dict[str, Callable[[bytes], object]] = {}
         remaps = self.config.remaps
         counts = self.reader.message_counts
         for name, topic in self.reader.topics.items():
@@ -105,6 +113,15 @@ class Player(Node):
             except MessageTypeError as exc:
                 self.get_logger().warning(f'skipping {name} ({counts[name]} messages): {exc}')
                 continue
+            recorded_hash = topic.type_description_hash
+            installed_hash = type_hash(topic.type_name)
+            if recorded_hash and installed_hash and recorded_hash != installed_hash:
+                try:
+                    self.converters[name] = self._converter(name, topic.type_name, msg_class)
+                except DefinitionError as exc:
+                    self.get_logger().warning(f'skipping {name} ({counts[name]} messages): '
+                                              f'recorded with another definition and {exc}')
+                    continue
             qos = to_rclpy(adapt_offer_to_recorded(topic.offered_qos_profiles))
             self.publishers_by_topic[name] = self.create_publisher(
                 msg_class, remaps.get(name, name), qos)
@@ -112,6 +129,24 @@ class Player(Node):
         if missing:
             self.get_logger().warning(f'not in the bag: {", ".join(sorted(missing))}')
         self.published = 0
+
+    def _converter(self, topic: str, type_name: str, msg_class: type) -> Callable:
+        """Return bytes -> installed message, decoding with the bag's definition."""
+        decode = decoder_for(self.reader.definitions[type_name])
+        fields = msg_class.get_fields_and_field_types()
+        logged = []
+
+        def convert(data: bytes) -> object:
+            values, missing = upgrade_values(type_name, to_plain(decode(data)), fields)
+            if not logged:
+                logged.append(True)
+                self.get_logger().info(
+                    f'{topic}: recorded with an older definition of {type_name}; converting'
+                    + (f' (left at their defaults: {", ".join(sorted(missing))})'
+                       if missing else ''))
+            return dict_to_message(msg_class, values)
+
+        return convert
 
     def wait_for_subscribers(self) -> bool:
         """Spin until each publisher has ``wait_subscribers`` matches, or the timeout passes."""
@@ -125,7 +160,9 @@ class Player(Node):
 
     def publish(self, message: BagMessage) -> None:
         """Publish one recorded message's bytes on its (remapped) topic."""
-        self.publishers_by_topic[message.topic].publish(message.data)
+        convert = self.converters.get(message.topic)
+        self.publishers_by_topic[message.topic].publish(
+            message.data if convert is None else convert(message.data))
         self.published += 1
 
     def play_once(self) -> None:

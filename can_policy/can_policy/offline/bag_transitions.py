@@ -24,10 +24,9 @@ import os
 from typing import Any, NamedTuple, Optional, Sequence, Union
 
 from can_bag import open_bag
+from can_bag.upgrade import decoder_for, DefinitionError
 from can_sim.interfaces import KIND_OF_MESSAGE, observation_from_messages, ROBOT_STATE
 from can_sim.task import BASE, TaskSpec
-from mcap.records import Schema
-from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 
 Key = tuple[int, int]
@@ -95,7 +94,6 @@ class Transitions:
 
 def decoded_messages(paths: Sequence[Union[str, os.PathLike]]):
     """Yield (topic, type name, log time, decoded message) of every message of the bags."""
-    factory = DecoderFactory()
     decoders: dict[tuple[str, str], Any] = {}
     for path in paths:
         reader = open_bag(path)
@@ -103,14 +101,10 @@ def decoded_messages(paths: Sequence[Union[str, os.PathLike]]):
         for message in reader.messages():
             decoder = decoders.get((str(path), message.type_name))
             if decoder is None:
-                definition = definitions[message.type_name]
-                schema = Schema(id=len(decoders) + 1, name=message.type_name,
-                                encoding=definition.encoding,
-                                data=definition.text.encode())
-                decoder = factory.decoder_for('cdr', schema)
-                if decoder is None:
-                    raise TransitionError(
-                        f'{path}: topic {message.topic} has no ros2msg schema to decode')
+                try:
+                    decoder = decoder_for(definitions[message.type_name])
+                except DefinitionError as exc:
+                    raise TransitionError(f'{path}: topic {message.topic}: {exc}') from None
                 decoders[(str(path), message.type_name)] = decoder
             yield message.topic, message.type_name, message.log_time_ns, decoder(message.data)
 
