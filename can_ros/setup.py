@@ -16,10 +16,13 @@ setup(
     zip_safe=False,
     maintainer='CAN stack developers',
     maintainer_email='can-stack@example.org',
-    description='Node plumbing of the CAN stack (run_node, QoS, parameters) and topic tools.',
+    description='Node plumbing of the CAN stack (run_node, QoS, parameters, stamps, '
+                'diagnostics) and the topic, param and lifecycle tools.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'lifecycle_get = can_ros.lifecycle_tools:get_main',
+            'lifecycle_set = can_ros.lifecycle_tools:set_main',
             'param_set = can_ros.param_tools:main',
             'topic_echo = can_ros.topic_tools:echo_main',
             'topic_pub = can_ros.topic_tools:pub_main',

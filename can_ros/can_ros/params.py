@@ -141,13 +141,32 @@ def declare_config(node: Node, cls: type[C], overrides: dict[str, Any] | None = 
         if overrides and field.name in overrides:
             default = overrides[field.name]
         try:
-            value = node.declare_parameter(field.name, default, descriptor).value
+            values[field.name] = node.declare_parameter(field.name, default, descriptor).value
         except InvalidParameterValueException as exc:
             # rclpy checked the descriptor's range: one line, as for every refused parameter.
             raise ParameterError(f'parameter {field.name!r}: {exc}') from None
+    return _build(node, cls, values)
+
+
+def read_config(node: Node, cls: type[C]) -> C:
+    """
+    Build ``cls`` again from the current values of the parameters declare_config declared.
+
+    A lifecycle node reads its parameters on ``configure``, so a value set while it was
+    unconfigured takes effect then.
+    """
+    return _build(node, cls, {field.name: node.get_parameter(field.name).value
+                              for field in dataclasses.fields(cls)})  # type: ignore[arg-type]
+
+
+def _build(node: Node, cls: type[C], raw: dict[str, Any]) -> C:
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    values = {}
+    for name, value in raw.items():
         if value is None:
-            raise ParameterError(f'parameter {field.name!r} has no value')
-        values[field.name] = _check_range(field, _coerce(field.name, value, hints[field.name]))
+            raise ParameterError(f'parameter {name!r} has no value')
+        values[name] = _check_range(fields[name], _coerce(name, value, hints[name]))
     try:
         return cls(**values)
     except (TypeError, ValueError) as exc:

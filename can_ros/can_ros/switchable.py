@@ -61,3 +61,8 @@ class SwitchableSubscription:
         self.previous = self.current
         self.switched_at = time.monotonic()
         self.current = self._subscribe(topic)
+
+    def destroy(self) -> None:
+        """Destroy the subscription (and the one being replaced, if any)."""
+        self._drop_previous()
+        self.node.destroy_subscription(self.current)

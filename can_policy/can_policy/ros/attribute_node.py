@@ -20,8 +20,19 @@ and publishes the log-probability, so that logged runs can feed PPO.
 ROS 2 has no live remapping: to move a running node to another upstream, set its ``action_in``
 parameter (``ros2 param set /obstacle_0 action_in /can/door_0/action``); the node then
 re-subscribes. A malformed upstream action (wrong size, NaN or inf) is not passed on: the node
-logs why and counts it. Wrong parameters (an unknown module, a checkpoint that does not fit the
-robot or the attribute) stop the node at start with a message and exit code 2.
+logs why and counts it.
+
+A managed (lifecycle) node, as ros2/demos ``lifecycle_py`` shows: ``configure`` reads the
+parameters, loads the checkpoint and checks it against the instance and robot (a bad one fails
+the transition; the reason is logged and reported on /diagnostics), and creates the
+subscriptions and the publisher; ``activate`` starts publishing; ``deactivate`` stops
+publishing while the subscriptions stay matched and keep pairing, so a later ``activate``
+answers at once; ``cleanup`` and ``shutdown`` release the module, the publisher and the
+subscriptions. With ``autostart`` (the default) the node configures and activates itself at
+start, one command as before: then wrong parameters (an unknown module, a checkpoint that
+does not fit the robot or the attribute) stop it with a message and exit code 2.
+``lifecycle_set`` (can_ros) drives the transitions of a node started with
+``autostart:=false``; the README's swap procedure uses it for make-before-break swaps.
 """
 
 import dataclasses
@@ -34,8 +45,9 @@ from can_policy.model.inference import load_numpy_module, NumpyModule
 from can_policy.model.shipped import resolve_module
 from can_policy.model.spec import instance_kind, ROLE_MONOLITHIC
 from can_ros.convert import get_interface_class
+from can_ros.diagnostics import Diagnostics, ERROR, OK, Report, WARN, Window, worst
 from can_ros.node_main import control_qos, run_node
-from can_ros.params import declare_config, param, ParameterError
+from can_ros.params import declare_config, param, ParameterError, read_config
 from can_ros.switchable import SwitchableSubscription
 from can_sim.interfaces import ATTRIBUTE_STATES, observation_from_messages
 from can_sim.observations import state_fields
@@ -43,8 +55,11 @@ from can_sim.robots import robot_geometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleState, Node as LifecycleNode, TransitionCallbackReturn
 from std_msgs.msg import Header
+
+LATENCY_WARN_S = 0.02
+"""Diagnostics WARN when the state -> action latency p99 exceeds this (one 50 Hz period), s."""
 
 LOG_EVERY_FIRST = 10
 """The first this many malformed messages are each logged, later ones throttled."""
@@ -57,11 +72,11 @@ BUFFER_STEPS = 64
 class AttributeNodeConfig:
     """Parameters of attribute_node (see can_policy/config/attribute_node.yaml)."""
 
-    module: str = ''
+    module: str = param('', runtime=True)
     """Shipped module name (e.g. 'point_mass_obstacle') or a checkpoint path."""
-    instance: str = 'reach'
+    instance: str = param('reach', runtime=True)
     """Attribute instance served: 'reach' for the base, else '<kind>_<k>'."""
-    robot: str = ''
+    robot: str = param('', runtime=True)
     """Robot of the graph; '' takes the module's. A different robot stops the node."""
     state_topic: str = 'state/robot'
     """Topic of the robot state."""
@@ -69,49 +84,155 @@ class AttributeNodeConfig:
     """Topic of the attribute's state; '' means state/<instance>."""
     action_in: str = param('action_in', runtime=True)
     """Topic of the upstream action a_{i-1} (unused by the base); settable at runtime."""
-    explore: bool = False
+    explore: bool = param(False, runtime=True)
     """Sample from the Gaussian and publish the log-probability, instead of the mean."""
-    seed: int = param(0, low=0, high=2**63 - 1)
+    seed: int = param(0, low=0, high=2**63 - 1, runtime=True)
     """Seed of the sampling generator (explore)."""
+    autostart: bool = True
+    """Configure and activate at start, as one command (a failed configure stops the node,
+    exit code 2); false: stay unconfigured until ``lifecycle_set`` drives it."""
 
 
-class AttributeNode(Node):
+class AttributeNode(LifecycleNode):
     """Runs one CAN module on paired (state, attribute state, upstream action) messages."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('attribute_node', **kwargs)
         self.config: AttributeNodeConfig = declare_config(self, AttributeNodeConfig)
-        self.module: NumpyModule = load_for_instance(self.config)
-        self.kind = instance_kind(self.config.instance)
-        self.is_base = not self.module.spec.is_attribute
-        self.robot = self.module.spec.robot
-        self.rng = np.random.default_rng(self.config.seed)
+        self.module: NumpyModule | None = None
+        self.configure_error = ''
         self.counters = {'published': 0, 'malformed_upstream': 0, 'dropped': 0}
+        self.reported = dict(self.counters)
+        self.latency = Window()
+        self._release()
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.diagnostics = Diagnostics(self)
+        self.diagnostics.add('module', self.report)
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Load and check the checkpoint, create the publisher and subscriptions."""
+        try:
+            self.config = read_config(self, AttributeNodeConfig)
+            module = load_for_instance(self.config)
+        except ParameterError as exc:
+            self.configure_error = str(exc)
+            self.get_logger().error(f'configure failed: {exc}')
+            return TransitionCallbackReturn.FAILURE
+        self.configure_error = ''
+        self.module = module
+        self.kind = instance_kind(self.config.instance)
+        self.is_base = not module.spec.is_attribute
+        self.robot = module.spec.robot
+        self.rng = np.random.default_rng(self.config.seed)
+        qos = control_qos()
+        self.action_pub = self.create_lifecycle_publisher(Action, 'action_out', qos)
+        self.subscriptions_held = [self.create_subscription(
+            RobotState, self.config.state_topic, self.on_robot_state, qos)]
+        if not self.is_base:
+            msg_type = get_interface_class(ATTRIBUTE_STATES[self.kind].message)
+            topic = self.config.attribute_topic or f'state/{self.config.instance}'
+            self.subscriptions_held.append(
+                self.create_subscription(msg_type, topic, self.on_attribute_state, qos))
+        self._subscribe_upstream(self.config.action_in)
+        upstream = '' if self.is_base else f', upstream {self.action_in_sub.topic_name}'
+        self.get_logger().info(
+            f'module {module.spec.name!r} serving {self.config.instance!r} '
+            f'({"explore" if self.config.explore else "deterministic"}){upstream}, '
+            f'action on {self.action_pub.topic_name}')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start publishing; answer the newest step at once if its messages are all here."""
+        result = super().on_activate(state)
+        self.active = True
+        self._try(self.newest)
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop publishing; the subscriptions stay matched and keep pairing (warm)."""
+        self.active = False
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Release the module, the publisher and the subscriptions."""
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Release everything, from whichever state."""
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Release everything and go back to unconfigured."""
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _release(self) -> None:
+        self.active = False
+        for sub in getattr(self, 'subscriptions_held', []):
+            self.destroy_subscription(sub)
+        if getattr(self, 'action_in_sub', None) is not None:
+            self.action_in_sub.destroy()
+        if getattr(self, 'action_pub', None) is not None:
+            self.destroy_lifecycle_publisher(self.action_pub)
+        self.subscriptions_held = []
+        self.action_in_sub = None
+        self.action_pub = None
+        self.module = None
+        self.is_base = True
         self.robot_msgs: dict[tuple[int, int], RobotState] = {}
         self.attr_msgs: dict[tuple[int, int], Any] = {}
         self.upstream: dict[tuple[int, int], Action] = {}
         self.newest = (-1, -1)
 
-        qos = control_qos()
-        self.action_pub = self.create_publisher(Action, 'action_out', qos)
-        self.create_subscription(RobotState, self.config.state_topic, self.on_robot_state, qos)
-        if not self.is_base:
-            msg_type = get_interface_class(ATTRIBUTE_STATES[self.kind].message)
-            topic = self.config.attribute_topic or f'state/{self.config.instance}'
-            self.create_subscription(msg_type, topic, self.on_attribute_state, qos)
-        self.action_in_sub = None
-        self._subscribe_upstream(self.config.action_in)
-        self.add_on_set_parameters_callback(self.on_set_parameters)
-        upstream = '' if self.is_base else f', upstream {self.action_in_sub.topic_name}'
-        self.get_logger().info(
-            f'module {self.module.spec.name!r} serving {self.config.instance!r} '
-            f'({"explore" if self.config.explore else "deterministic"}){upstream}, '
-            f'action on {self.action_pub.topic_name}')
+    @property
+    def lifecycle_state(self) -> str:
+        """Label of the current lifecycle state ('unconfigured', 'inactive', 'active', ...)."""
+        return self._state_machine.current_state[1]
+
+    def report(self) -> Report:
+        """
+        Report the module's health: latency, drops, malformed upstream actions, lifecycle state.
+
+        WARN: a dropped or malformed message in the last second, or a state -> action latency
+        p99 above one 50 Hz period (20 ms); also when configure failed (the reason is the
+        message). ERROR: more than half of the last second's steps were dropped.
+        """
+        delta = {k: v - self.reported[k] for k, v in self.counters.items()}
+        self.reported = dict(self.counters)
+        p50, p99 = self.latency.percentile(50), self.latency.percentile(99)
+        values = {'lifecycle state': self.lifecycle_state,
+                  'module': self.module.spec.name if self.module is not None else '',
+                  'instance': self.config.instance,
+                  'published': self.counters['published'],
+                  'dropped': self.counters['dropped'],
+                  'malformed upstream': self.counters['malformed_upstream'],
+                  'published last s': delta['published'],
+                  'latency p50 ms': '' if p50 is None else round(p50 * 1e3, 3),
+                  'latency p99 ms': '' if p99 is None else round(p99 * 1e3, 3)}
+        checks = [(OK, 'ok')]
+        if self.configure_error:
+            checks.append((WARN, f'configure failed: {self.configure_error}'))
+        if delta['dropped'] and delta['dropped'] > delta['published']:
+            checks.append((ERROR, f"{delta['dropped']} messages dropped in the last second"))
+        elif delta['dropped']:
+            checks.append((WARN, f"{delta['dropped']} messages dropped in the last second"))
+        if delta['malformed_upstream']:
+            checks.append((WARN, f"{delta['malformed_upstream']} malformed upstream actions "
+                                 'in the last second'))
+        if p99 is not None and p99 > LATENCY_WARN_S:
+            checks.append((WARN, f'state -> action latency p99 {p99 * 1e3:.1f} ms'))
+        level, message = worst(*checks)
+        if level == OK:
+            message = self.lifecycle_state
+        return Report(level, message, values)
 
     # -- subscriptions ---------------------------------------------------------------------
     def _subscribe_upstream(self, topic: str) -> None:
-        if self.is_base:
-            return
+        if self.is_base or self.module is None:
+            return  # unconfigured: configure subscribes to the parameter's value
         if self.action_in_sub is None:
             self.action_in_sub = SwitchableSubscription(
                 self, Action, topic, self.on_upstream_action, control_qos())
@@ -120,10 +241,10 @@ class AttributeNode(Node):
 
     def on_set_parameters(self, params: list) -> SetParametersResult:
         """
-        Re-subscribe when ``action_in`` changes.
+        Re-subscribe when ``action_in`` changes; the module's parameters wait for configure.
 
-        The other parameters are read-only (fixed at start): rclpy refuses them before this,
-        with the reason 'Trying to set a read-only parameter'.
+        ``module``, ``instance``, ``robot`` and ``explore`` can change only while the node is
+        unconfigured (after ``cleanup``, or with ``autostart:=false``): configure reads them.
         """
         for parameter in params:
             if parameter.name == 'action_in':
@@ -132,6 +253,12 @@ class AttributeNode(Node):
                                                reason='action_in must be a topic name')
                 self._subscribe_upstream(parameter.value)
                 self.get_logger().info(f'upstream moves to {parameter.value}')
+            elif parameter.name in ('module', 'instance', 'robot', 'explore', 'seed') \
+                    and self.module is not None:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'{parameter.name} is fixed while configured: cleanup first, or '
+                           'start a new node')
         return SetParametersResult(successful=True)
 
     def on_robot_state(self, msg: RobotState) -> None:
@@ -180,6 +307,8 @@ class AttributeNode(Node):
         if key > self.newest:
             self.newest = key
             self._prune()
+        if not self.active:
+            return  # inactive: pair (warm) but neither compute nor publish
         state = self.robot_msgs.get(key)
         if state is None:
             return
@@ -203,6 +332,7 @@ class AttributeNode(Node):
             sampled=bool(self.config.explore), log_prob=float(log_prob))
         self.action_pub.publish(out)
         self.counters['published'] += 1
+        self.latency.add((out.stamp_ns - state.stamp_ns) * 1e-9)
         self.robot_msgs.pop(key, None)
         self.attr_msgs.pop(key, None)
         self.upstream.pop(key, None)
@@ -217,6 +347,15 @@ class AttributeNode(Node):
     def summary(self) -> str:
         """One line of counters, printed when the node stops."""
         return ' '.join(f'{k}={v}' for k, v in self.counters.items())
+
+
+def _spin(node: AttributeNode) -> None:
+    """With ``autostart`` configure (a failure stops the node) and activate; then spin."""
+    if node.config.autostart:
+        if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            raise ParameterError(node.configure_error)
+        node.trigger_activate()
+    rclpy.spin(node)
 
 
 def load_for_instance(config: AttributeNodeConfig) -> NumpyModule:
@@ -254,4 +393,4 @@ def load_for_instance(config: AttributeNodeConfig) -> NumpyModule:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run can_policy attribute_node``."""
-    return run_node(AttributeNode, 'attribute_node', rclpy.spin, args)
+    return run_node(AttributeNode, 'attribute_node', _spin, args)
