@@ -31,6 +31,11 @@ class SwitchableSubscription:
         self.switched_at = 0.0
 
     @property
+    def previous_topic_name(self) -> str:
+        """Topic still held while a switch waits for the new one's first message, else ''."""
+        return '' if self.previous is None else self.previous.topic_name
+
+    @property
     def topic_name(self) -> str:
         """Fully qualified name of the topic now subscribed to."""
         return self.current.topic_name

@@ -28,6 +28,24 @@ When no valid action for the current step is there in time, sim_node applies the
 action (``fallback``: ``zero``, the default, applies no force; ``hold`` repeats the last applied
 action), sets ``fallback`` and ``fallback_reason`` in that step's StepReward, and counts it.
 
+The scene, for RViz and Foxglove (frame ``world``, stamped as the step's messages), at
+``scene_rate_hz`` of simulated time (default: every step in lockstep, 30 Hz in realtime):
+``scene/markers`` (visualization_msgs/MarkerArray: target zone, robot, obstacles with their
+radii, the door and its state, the speed limit as text, the force as an arrow),
+``scene/joint_states`` (sensor_msgs/JointState, joint names from the MJCF) and the end
+effector as ``scene/end_effector_pose`` (geometry_msgs/PoseStamped) and
+``scene/end_effector_tf`` (geometry_msgs/TransformStamped, ``world`` -> ``end_effector``).
+
+Simulator control, as the MuJoCo and Gazebo bridges offer it: besides ``reset``, the
+std_srvs/Trigger services ``pause``, ``unpause`` and ``step`` (one control step while paused,
+in either mode; in lockstep it waits for that step's action, as ever up to ``action_timeout``).
+``pause``/``unpause`` set the ``paused`` parameter, so both ways agree.
+
+/diagnostics (1 Hz, component ``simulation``): step rate, fallbacks, rejections by reason,
+episodes, the action topic. WARN: a fallback or a rejected action in the last second. ERROR:
+more than half of the last second's steps fell back, or no step for a second while running
+(started, not paused, not finished: a lockstep graph waiting on a module).
+
 Bad input never reaches the physics: an action of the wrong length, with NaN or inf, or for a
 step other than the current one is rejected with a logged reason and counted.
 """
@@ -40,6 +58,7 @@ from typing import Any
 from can_msgs.msg import Action, RobotState, StepReward
 from can_msgs.srv import Reset
 from can_ros.convert import get_interface_class
+from can_ros.diagnostics import Diagnostics, ERROR, OK, Report, WARN, worst
 from can_ros.node_main import control_qos, run_node
 from can_ros.params import declare_config, param
 from can_ros.stamps import header, steady_clock, time_msg, uses_sim_time, WORLD_FRAME
@@ -47,14 +66,21 @@ from can_ros.switchable import SwitchableSubscription
 from can_sim.config import default_config
 from can_sim.env import make_env
 from can_sim.interfaces import ATTRIBUTE_STATES
+from can_sim.scene import ARROW, CUBE, CYLINDER, LINE_STRIP, Scene, scene_of, SPHERE, TEXT
 from can_sim.task import TaskSpec
+from geometry_msgs.msg import Point, PoseStamped, TransformStamped
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import ColorRGBA
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker, MarkerArray
 
 STATE_MESSAGES = {kind: get_interface_class(state.message)
                   for kind, state in ATTRIBUTE_STATES.items()}
@@ -62,6 +88,17 @@ STATE_MESSAGES = {kind: get_interface_class(state.message)
 
 SPATIAL_KINDS = ('obstacle', 'door')
 """Attribute kinds whose state lies in the world frame (header.frame_id 'world')."""
+
+MARKER_TYPES = {SPHERE: Marker.SPHERE, CYLINDER: Marker.CYLINDER, CUBE: Marker.CUBE,
+                LINE_STRIP: Marker.LINE_STRIP, ARROW: Marker.ARROW,
+                TEXT: Marker.TEXT_VIEW_FACING}
+"""can_sim.scene shape kind -> visualization_msgs/Marker type."""
+
+REALTIME_SCENE_HZ = 30.0
+"""Default scene rate in realtime mode, Hz."""
+
+END_EFFECTOR_FRAME = 'end_effector'
+"""child_frame_id of scene/end_effector_tf."""
 
 CLOCK_TOPIC = '/clock'
 """The simulated clock (absolute, as every use_sim_time subscriber expects it)."""
@@ -106,6 +143,9 @@ class SimNodeConfig:
     """Hold the simulation between two steps from the start; settable at runtime (e.g. while
     modules are swapped or retrained). An action that arrives while paused is applied on
     resume."""
+    scene_rate_hz: float = param(-1.0, low=-1.0, high=1000.0)
+    """Rate of the scene topics in simulated time, Hz: -1 for the default (every step in
+    lockstep, 30 Hz in realtime), 0 for no scene."""
 
     def __post_init__(self) -> None:
         TaskSpec.parse(self.task)
@@ -113,6 +153,8 @@ class SimNodeConfig:
             raise ValueError(f'mode {self.mode!r} is not one of {MODES}')
         if self.fallback not in FALLBACKS:
             raise ValueError(f'fallback {self.fallback!r} is not one of {FALLBACKS}')
+        if -1.0 < self.scene_rate_hz < 0.0:
+            raise ValueError(f'scene_rate_hz must be >= 0 or -1, got {self.scene_rate_hz}')
 
 
 class ActionRejected(ValueError):
@@ -178,10 +220,35 @@ class SimNode(Node):
         self.attr_pubs: dict[str, Any] = {}
         self._make_attribute_publishers()
         self.reward_pub = self.create_publisher(StepReward, 'reward', qos)
+        rate = self.config.scene_rate_hz
+        if rate == -1.0:
+            rate = 0.0 if self.config.mode == 'lockstep' else REALTIME_SCENE_HZ
+            self.scene_period_ns = int(round(1e9 / rate)) if rate else 0
+        else:
+            self.scene_period_ns = int(round(1e9 / rate)) if rate else -1
+        """Simulated ns between two scenes: 0 every step, -1 never."""
+        self.next_scene_ns = 0
+        if self.scene_period_ns >= 0:
+            self.scene_pubs = (self.create_publisher(MarkerArray, 'scene/markers', qos),
+                               self.create_publisher(JointState, 'scene/joint_states', qos),
+                               self.create_publisher(PoseStamped, 'scene/end_effector_pose',
+                                                     qos),
+                               self.create_publisher(TransformStamped, 'scene/end_effector_tf',
+                                                     qos))
         self.action_sub = SwitchableSubscription(self, Action, self.config.action_topic,
                                                  self.on_action, qos)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.reset_srv = self.create_service(Reset, 'reset', self.on_reset)
+        self.single_step = False
+        """A ``step`` call while paused: let exactly the awaited step through."""
+        self.control_srvs = [self.create_service(Trigger, name, callback) for name, callback in (
+            ('pause', self.on_pause), ('unpause', self.on_unpause), ('step', self.on_step))]
+        self.reported = dict(self.counters)
+        self.reported_rejections: dict[str, int] = {}
+        self.reported_at = time.monotonic()
+        self.last_step_at = time.monotonic()
+        self.diagnostics = Diagnostics(self)
+        self.diagnostics.add('simulation', self.report)
         self.env.reset(seed=self.config.seed, random_level=self.random_level)
         # Steady-clock timers: under use_sim_time the node's clock follows /clock, which only
         # moves when these timers step the physics.
@@ -267,6 +334,7 @@ class SimNode(Node):
             self.connected_since = None
             return
         self.started = True
+        self.last_step_at = now
         self.start_timer.cancel()
         self.publish_state()
 
@@ -294,12 +362,49 @@ class SimNode(Node):
             frame = WORLD_FRAME if self.env.spec.kind_of(instance) in SPATIAL_KINDS else ''
             pub.publish(pub.msg_type(header=header(self.step_stamp_ns, frame), stamp_ns=stamp,
                                      **rec))
+        if self.scene_period_ns >= 0 and self.clock_ns >= self.next_scene_ns:
+            self.publish_scene(scene_of(self.env, 0))
+            self.next_scene_ns = max(self.next_scene_ns + self.scene_period_ns, self.clock_ns) \
+                if self.scene_period_ns else 0
         if final:
             return
         self.awaiting = (self.episode, self.step_index)
         self.deadline = time.monotonic() + self.config.action_timeout
         self.pending = None
         self.last_rejection = ''
+
+    def publish_scene(self, scene: Scene) -> None:
+        """Publish markers, joint state and end-effector pose of the current step."""
+        markers_pub, joints_pub, pose_pub, tf_pub = self.scene_pubs
+        stamped = header(self.step_stamp_ns, WORLD_FRAME)
+        # DELETEALL first: instances a reset removed disappear; the rest is drawn again.
+        markers = [Marker(header=stamped, action=Marker.DELETEALL)]
+        for shape in scene.shapes:
+            marker = Marker(header=stamped, ns=shape.namespace, id=shape.index,
+                            type=MARKER_TYPES[shape.kind], action=Marker.ADD, text=shape.text,
+                            color=ColorRGBA(r=shape.rgba[0], g=shape.rgba[1], b=shape.rgba[2],
+                                            a=shape.rgba[3]),
+                            points=[Point(x=p[0], y=p[1], z=p[2]) for p in shape.points])
+            marker.pose.position = Point(x=shape.position[0], y=shape.position[1],
+                                         z=shape.position[2])
+            marker.pose.orientation.w = 1.0
+            marker.scale.x, marker.scale.y, marker.scale.z = shape.scale
+            markers.append(marker)
+        markers_pub.publish(MarkerArray(markers=markers))
+        joints_pub.publish(JointState(
+            header=header(self.step_stamp_ns), name=list(scene.joint_names),
+            position=list(scene.joint_positions), velocity=list(scene.joint_velocities)))
+        x, y, z = scene.end_effector
+        qz, qw = math.sin(scene.end_effector_yaw / 2), math.cos(scene.end_effector_yaw / 2)
+        pose = PoseStamped(header=stamped)
+        pose.pose.position = Point(x=x, y=y, z=z)
+        pose.pose.orientation.z, pose.pose.orientation.w = qz, qw
+        pose_pub.publish(pose)
+        tf = TransformStamped(header=stamped, child_frame_id=END_EFFECTOR_FRAME)
+        tf.transform.translation.x, tf.transform.translation.y = x, y
+        tf.transform.translation.z = z
+        tf.transform.rotation.z, tf.transform.rotation.w = qz, qw
+        tf_pub.publish(tf)
 
     def on_action(self, msg: Action) -> None:
         """Validate an incoming action; in lockstep, step at once when it is the awaited one."""
@@ -310,7 +415,7 @@ class SimNode(Node):
         except ActionRejected as exc:
             self._reject(exc)
             return
-        if self.config.mode == 'lockstep' and not self.paused:
+        if self.config.mode == 'lockstep' and (not self.paused or self.single_step):
             self.advance(action, '')
         else:
             self.pending = action
@@ -328,7 +433,7 @@ class SimNode(Node):
 
     def on_deadline_check(self) -> None:
         """Lockstep: apply the fallback when the awaited action is late."""
-        if self.paused:
+        if self.paused and not self.single_step:
             return
         if self.awaiting is not None and not self.finished and time.monotonic() > self.deadline:
             self.advance(None, self._fallback_reason())
@@ -336,6 +441,7 @@ class SimNode(Node):
     def _resume(self) -> None:
         """Leave the pause: the deadline restarts; a lockstep action already there is applied."""
         self.deadline = time.monotonic() + self.config.action_timeout
+        self.last_step_at = time.monotonic()
         if self.config.mode == 'lockstep' and self.awaiting is not None \
                 and self.pending is not None and not self.finished:
             self.advance(self.pending, '')
@@ -353,6 +459,8 @@ class SimNode(Node):
         """Integrate one control step, publish its reward, then the next state."""
         episode, step = self.awaiting
         self.awaiting = None
+        self.single_step = False
+        self.last_step_at = time.monotonic()
         if action is None:
             self.counters['fallbacks'] += 1
             action = np.zeros(self.action_dim) if self.config.fallback == 'zero' \
@@ -386,6 +494,95 @@ class SimNode(Node):
             self.episode_index += 1
             self.clock_ns += self.dt_ns
         self.publish_state()
+
+    # -- simulator control -------------------------------------------------------------------
+    def on_pause(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """Hold the simulation between two steps (sets the ``paused`` parameter)."""
+        self.set_parameters([Parameter('paused', value=True)])
+        response.success = True
+        response.message = f'paused at {self._where()}'
+        return response
+
+    def on_unpause(self, request: Trigger.Request,
+                   response: Trigger.Response) -> Trigger.Response:
+        """Resume the simulation (clears the ``paused`` parameter)."""
+        self.set_parameters([Parameter('paused', value=False)])
+        response.success = True
+        response.message = f'running from {self._where()}'
+        return response
+
+    def on_step(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """
+        Take one control step while paused.
+
+        Realtime: at once, with the action that arrived for the step or the fallback.
+        Lockstep: at once when the step's action is already here, else as soon as it arrives
+        (or the fallback after ``action_timeout``).
+        """
+        if not self.paused:
+            response.success = False
+            response.message = 'not paused: call pause first (step takes one step while paused)'
+            return response
+        if self.awaiting is None or self.finished:
+            response.success = False
+            response.message = ('finished' if self.finished else
+                                'not started: the cascade is not connected yet')
+            return response
+        where = self._where()
+        if self.config.mode == 'realtime' or self.pending is not None:
+            self.advance(self.pending, '' if self.pending is not None
+                         else self._fallback_reason())
+            response.message = f'stepped {where}'
+        else:
+            self.single_step = True
+            self.deadline = time.monotonic() + self.config.action_timeout
+            response.message = f'{where} steps when its action arrives'
+        response.success = True
+        return response
+
+    def _where(self) -> str:
+        return f'episode {self.episode} step {self.step_index}'
+
+    # -- diagnostics ---------------------------------------------------------------------------
+    def report(self) -> Report:
+        """Report the step rate, fallbacks, rejections by reason and episodes (see module doc)."""
+        now = time.monotonic()
+        elapsed = max(now - self.reported_at, 1e-9)
+        delta = {k: v - self.reported[k] for k, v in self.counters.items()}
+        new_rejections = {k: v - self.reported_rejections.get(k, 0)
+                          for k, v in self.rejections.items()}
+        self.reported, self.reported_at = dict(self.counters), now
+        self.reported_rejections = dict(self.rejections)
+        values = {'mode': self.config.mode, 'paused': self.paused,
+                  'episode': self.episode, 'step': self.step_index,
+                  'episodes': self.counters['episodes'], 'steps': self.counters['steps'],
+                  'step rate hz': round(delta['steps'] / elapsed, 2),
+                  'fallbacks': self.counters['fallbacks'],
+                  'fallbacks last s': delta['fallbacks'],
+                  'rejected': self.counters['rejected'],
+                  'sim time s': self.clock_ns / 1e9,
+                  'action topic': self.action_sub.topic_name,
+                  'switching from': self.action_sub.previous_topic_name}
+        values.update({f'rejected: {k}': v for k, v in sorted(self.rejections.items())})
+        checks = [(OK, 'ok')]
+        running = self.started and not self.finished and not self.paused
+        if delta['fallbacks'] * 2 > delta['steps'] > 0:
+            checks.append((ERROR, f"{delta['fallbacks']} of {delta['steps']} steps fell back "
+                                  'in the last second'))
+        elif delta['fallbacks']:
+            checks.append((WARN, f"{delta['fallbacks']} fallbacks in the last second"))
+        if running and now - self.last_step_at > 1.0:
+            checks.append((ERROR, f'no step for {now - self.last_step_at:.1f} s: waiting for '
+                                  f'the action of {self._where()}'))
+        if delta['rejected']:
+            reasons = ', '.join(f'{k}: {v}' for k, v in sorted(new_rejections.items()) if v)
+            checks.append((WARN, f"{delta['rejected']} actions rejected in the last second "
+                                 f'({reasons})'))
+        level, message = worst(*checks)
+        if level == OK:
+            message = ('finished' if self.finished else 'paused' if self.paused
+                       else 'running' if self.started else 'waiting for the cascade to connect')
+        return Report(level, message, values)
 
     # -- reset service -------------------------------------------------------------------------
     def on_reset(self, request: Reset.Request, response: Reset.Response) -> Reset.Response:
