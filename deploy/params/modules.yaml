@@ -3,16 +3,20 @@
 # documented in can_policy/config/attribute_node.yaml and AttributeNodeConfig.
 /can/base:
   ros__parameters:
+    use_sim_time: true
     instance: reach
 /can/obstacle_0:
   ros__parameters:
+    use_sim_time: true
     instance: obstacle_0
     explore: false
 /can/door_0:
   ros__parameters:
+    use_sim_time: true
     instance: door_0
     explore: false
 /can/speed_limit_0:
   ros__parameters:
+    use_sim_time: true
     instance: speed_limit_0
     explore: false

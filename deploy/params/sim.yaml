@@ -4,6 +4,7 @@
 # CAN_* variables of compose.yaml; every parameter is documented in can_sim/config/sim_node.yaml.
 /can/sim_node:
   ros__parameters:
+    use_sim_time: true      # stamps from the simulated clock this node publishes on /clock
     mode: lockstep          # lockstep | realtime
     rate_hz: 50.0           # realtime control rate
     action_timeout: 5.0     # lockstep: wait this long for each action, s

@@ -20,13 +20,19 @@ Parameters (all optional):
 
 Each message is stored with log time = the time rmw received it and publish time = the time
 the publisher sent it (rmw's ``received_timestamp`` and ``source_timestamp`` from the
-subscription's MessageInfo, ns since the Unix epoch). Messages arrive serialized
+subscription's MessageInfo, ns since the Unix epoch). Under ``use_sim_time:=true`` the log time
+is the node's (simulated) clock at reception instead, as ``ros2 bag record --use-sim-time``
+does; the recorder's own timers run on the steady clock either way. Messages arrive serialized
 (``raw=True``) and are stored as they came, never deserialized.
 
 SIGINT or SIGTERM (rclpy's signal handlers) end the recording: the MCAP file gets its summary
 and footer and the directory its metadata.yaml. SIGKILL leaves a file without a footer whose
 complete chunks :func:`can_bag.open_bag` reads (and :func:`can_bag.reindex`
 repairs).
+
+/diagnostics (1 Hz, component ``recording``): messages written and lost, in all and per topic.
+WARN: a message lost in the last second; ERROR: more than half of the last second's messages
+lost.
 
 Counts: the recorder counts the messages it recorded, and estimates how many were published
 since it subscribed from the publishers' sequence numbers (``publication_sequence_number``;
@@ -50,7 +56,9 @@ from can_bag import (
 from can_bag.qos import adapt_request_to_offers
 from can_bag.ros.qos import from_rclpy, to_rclpy
 from can_ros.convert import get_interface_class, MessageTypeError
+from can_ros.diagnostics import Diagnostics, ERROR, OK, Report, WARN, worst
 from can_ros.params import declare_config, param
+from can_ros.stamps import steady_clock, uses_sim_time
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -116,10 +124,16 @@ class Recorder(Node):
         self.subscriptions_by_topic: dict[str, Subscription] = {}
         self._refused: set[str] = set()
         self._started = time.monotonic()
+        self.sim_time = uses_sim_time(self)
+        steady = steady_clock()
         self.discovery_timer = self.create_timer(self.config.discovery_interval,
-                                                 self.on_discovery_timer)
+                                                 self.on_discovery_timer, clock=steady)
         if self.config.flush_interval > 0:
-            self.flush_timer = self.create_timer(self.config.flush_interval, self.on_flush_timer)
+            self.flush_timer = self.create_timer(self.config.flush_interval, self.on_flush_timer,
+                                                 clock=steady)
+        self.reported: dict[str, tuple[int, int]] = {}
+        self.diagnostics = Diagnostics(self)
+        self.diagnostics.add('recording', self.report)
         self.get_logger().info(
             f'recording to {self.writer.path / self.writer.file_name}: '
             + (', '.join(self.config.topics) if self.config.topics else
@@ -159,7 +173,8 @@ class Recorder(Node):
 
     def on_message(self, topic: str, data: bytes, info: dict[str, Any]) -> None:
         """Write one serialized message with its receive and send times."""
-        log_time = info.get('received_timestamp') or time.time_ns()
+        log_time = self.get_clock().now().nanoseconds if self.sim_time \
+            else info.get('received_timestamp') or time.time_ns()
         publish_time = info.get('source_timestamp') or log_time
         sequence = info.get('publication_sequence_number') or 0
         self.writer.write(topic, data, log_time, publish_time, sequence)
@@ -169,6 +184,29 @@ class Recorder(Node):
             counts.lost += sequence - counts.last_sequence - 1
         if sequence:
             counts.last_sequence = sequence
+
+    def report(self) -> Report:
+        """Report messages written and lost, per topic (see the module docstring)."""
+        recorded = sum(c.recorded for c in self.counts.values())
+        lost = sum(c.lost for c in self.counts.values())
+        before = self.reported.get('', (0, 0))
+        new_recorded, new_lost = recorded - before[0], lost - before[1]
+        self.reported[''] = (recorded, lost)
+        values: dict[str, Any] = {'bag': str(self.writer.path), 'written': recorded,
+                                  'lost': lost, 'topics': len(self.counts)}
+        for name, c in sorted(self.counts.items()):
+            values[f'{name} written'] = c.recorded
+            values[f'{name} lost'] = c.lost
+        checks = [(OK, 'ok')]
+        if new_lost * 2 > new_lost + new_recorded > 0:
+            checks.append((ERROR, f'{new_lost} of {new_lost + new_recorded} messages lost in '
+                                  'the last second'))
+        elif new_lost:
+            checks.append((WARN, f'{new_lost} messages lost in the last second'))
+        level, message = worst(*checks)
+        if level == OK:
+            message = f'recording {len(self.counts)} topics'
+        return Report(level, message, values)
 
     def on_flush_timer(self) -> None:
         """Hand the open chunk to the OS, so that a SIGKILL loses at most this period."""
