@@ -12,6 +12,12 @@ the base module and an obstacle module, each in its own process; then
 3. remove the door module (move ``action_topic`` back, stop the door node);
 4. kill the obstacle module with SIGKILL mid-episode, let sim_node fall back, start a
    replacement and check that full control returns.
+
+:func:`run_lifecycle_swaps` measures the managed swap of the README instead: start the
+replacement with ``autostart:=false`` and its own ``action_out``, ``configure`` it, then (the
+window measured) ``activate`` it, point sim_node's ``action_topic`` at it, wait until sim_node's
+/diagnostics show the switch done (``switching from`` empty), ``deactivate`` the old one, and
+stop the old process (``shutdown`` first).
 """
 
 import dataclasses
@@ -22,6 +28,8 @@ import time
 
 from can_bringup.graph import cascade, NodeSpec
 from can_msgs.msg import Action, StepReward
+from can_ros.lifecycle_tools import lifecycle_set
+from diagnostic_msgs.msg import DiagnosticArray
 from modules_fixture import random_module
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -52,6 +60,14 @@ class SwapReport:
 def _start(node: NodeSpec, workdir: pathlib.Path) -> subprocess.Popen:
     return rosproc.start(node.package, node.executable, *node.ros_args(NS),
                          log=str(workdir / f'{node.name}.log'))
+
+
+def _module(path, instance, name, action_in, action_out, *params):
+    remaps = ['-r', f'action_in:={action_in}'] if action_in else []
+    return rosproc.start('can_policy', 'attribute_node', '-r', f'__ns:={NS}',
+                         '-r', f'__node:={name}', '-p', f'module:={path}',
+                         '-p', f'instance:={instance}', '-r', f'action_out:={action_out}',
+                         *remaps, *params, log=str(path.parent / f'{name}.log'))
 
 
 def _param_set(graph, probe, node, name, value):
@@ -147,6 +163,79 @@ def run(workdir: pathlib.Path, rate_hz: float = 50.0, window: float = 1.5) -> Sw
             lambda: None, steps=int(2 * rate_hz))
         assert procs['sim'].poll() is None, 'sim_node died'
         return report
+    finally:
+        for proc in procs.values():
+            _stop(proc)
+        graph.close()
+
+
+def run_lifecycle_swaps(workdir: pathlib.Path, swaps: int, rate_hz: float = 50.0,
+                        settle: float = 1.0) -> tuple[list[int], list[int], int, int]:
+    """
+    Swap the obstacle module ``swaps`` times, make-before-break through its lifecycle.
+
+    Return (fallbacks in each swap's window, steps in each window, steady-state fallbacks,
+    steady-state steps); a window runs from ``activate`` of the new module to ``settle`` s
+    after the old one's process ended.
+    """
+    task = 'point_mass:reach+obstacle'
+    base = random_module(workdir, 'point_mass', 'reach', 1, name='base_a')
+    obstacle = random_module(workdir, 'point_mass', 'obstacle', 2, name='obstacle_a')
+    procs: dict[str, subprocess.Popen] = {}
+    graph = PrivateGraph()
+    try:
+        probe = graph.add(rclpy.create_node('lifecycle_swap_probe', context=graph.context))
+        rewards: list[StepReward] = []
+        probe.create_subscription(StepReward, f'{NS}/reward', rewards.append, QOS)
+        reports: list[dict] = []
+        probe.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: reports.extend(
+            {v.key: v.value for v in s.values} for s in msg.status
+            if s.name == f'{NS}/sim_node: simulation'), 10)
+
+        def transition(name, label):
+            ok, text = lifecycle_set(probe, f'{NS}/{name}', label, timeout=30,
+                                     executor=graph.executor)
+            assert ok, text + _logs(workdir)
+
+        procs['base'] = _module(base, 'reach', 'base', '', f'{NS}/base/action')
+        current = 'obstacle_0'
+        procs[current] = _module(obstacle, 'obstacle_0', current, f'{NS}/base/action',
+                                 f'{NS}/{current}/action')
+        procs['sim'] = rosproc.start(
+            'can_sim', 'sim_node', '-r', f'__ns:={NS}', '-p', f'task:={task}',
+            '-p', 'mode:=realtime', '-p', f'rate_hz:={rate_hz}', '-p', 'min_subscribers:=2',
+            '-p', 'episode_steps:=100000', '-p', f'action_topic:={NS}/{current}/action',
+            log=str(workdir / 'sim.log'))
+        assert graph.spin_until(lambda: len(rewards) > rate_hz, timeout=60), _logs(workdir)
+        first = len(rewards)
+        graph.spin_until(lambda: False, timeout=2.0)
+        steady = sum(r.fallback for r in rewards[first:]), len(rewards) - first
+        fallbacks, steps = [], []
+        for k in range(1, swaps + 1):
+            new = f'obstacle_{k}'
+            # Preparation (not measured): a Python process starting takes a core for a second.
+            procs[new] = _module(obstacle, 'obstacle_0', new, f'{NS}/base/action',
+                                 f'{NS}/{new}/action', '-p', 'autostart:=false')
+            transition(new, 'configure')
+            graph.spin_until(lambda: False, timeout=0.5)
+            start = len(rewards)
+            transition(new, 'activate')
+            since = len(reports)
+            _param_set(graph, probe, f'{NS}/sim_node', 'action_topic', f'{NS}/{new}/action')
+            # Break only once the downstream has made: sim_node's diagnostics say it takes
+            # its action from the new topic and holds no subscription to the old one.
+            assert graph.spin_until(lambda: any(
+                r.get('action topic') == f'{NS}/{new}/action' and not r.get('switching from')
+                for r in reports[since:]), timeout=30), _logs(workdir)
+            transition(current, 'deactivate')
+            transition(current, 'shutdown')
+            _stop(procs.pop(current))
+            graph.spin_until(lambda: False, timeout=settle)
+            fallbacks.append(sum(r.fallback for r in rewards[start:]))
+            steps.append(len(rewards) - start)
+            current = new
+        assert procs['sim'].poll() is None, 'sim_node died'
+        return fallbacks, steps, steady[0], steady[1]
     finally:
         for proc in procs.values():
             _stop(proc)
