@@ -1,6 +1,7 @@
 """Training runs: determinism, artifacts, resume, attribute modules, and learning progress."""
 
 import csv
+import importlib.util
 
 from can_policy.cli.evaluate import evaluate
 from can_policy.cli.train import main as train_main
@@ -170,3 +171,14 @@ def test_short_run_improves_reach_at_low_level(tmp_path):
                                random_level=level, seed=1).success_rate)
     assert trained.spec.robot == 'point_mass'
     assert scores[1] >= scores[0] + 0.3, scores
+
+
+def test_tensorboard_is_off_by_default_and_refused_without_the_package(monkeypatch, capsys):
+    assert TrainConfig().tensorboard is False
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, 'find_spec',
+                        lambda name, *a: None if name == 'tensorboard' else real(name, *a))
+    with pytest.raises(ValueError, match='tensorboard package is not installed'):
+        TrainConfig(tensorboard=True)
+    assert train_main(['--task', 'point_mass:reach', '--tensorboard']) == 2
+    assert 'tensorboard package is not installed' in capsys.readouterr().err

@@ -9,6 +9,7 @@ follow from the fields (batch size, minibatches, iterations) are computed once, 
 """
 
 import dataclasses
+import importlib.util
 from typing import Any, Mapping, NamedTuple, Optional
 
 CURRICULUM_MODES = ('random_level', 'reverse', 'none')
@@ -185,8 +186,11 @@ class TrainConfig:
     networks)."""
     progress: bool = True
     """Show a tqdm progress bar."""
-    tensorboard: bool = True
-    """Also log to TensorBoard when ``torch.utils.tensorboard`` is importable."""
+    tensorboard: bool = False
+    """Also write every progress.csv column (return, success rate, random level, losses, KL,
+    entropy, env-steps/s, ...) as TensorBoard scalars under ``<run>/tb``. Off by default: the
+    ``tensorboard`` package is not in requirements.txt; asking for it without the package
+    installed is refused with a message (never a silent no-op)."""
     plot: bool = True
     """Write PNG plots of episode reward and random level against env steps at the end."""
 
@@ -213,6 +217,10 @@ class TrainConfig:
             raise ValueError('level_increase_rate must be positive')
         if self.weight_ramp_iterations < 0:
             raise ValueError('weight_ramp_iterations must be >= 0')
+        if self.tensorboard and importlib.util.find_spec('tensorboard') is None:
+            raise ValueError('tensorboard: the tensorboard package is not installed '
+                             '(pip install tensorboard, then --tensorboard); it is off by '
+                             'default')
         if self.scratch and (self.upstream or self.instance not in ('', 'task')):
             raise ValueError('a policy trained from scratch (scratch) takes no upstream '
                              'modules and serves the whole task (no instance)')

@@ -343,10 +343,10 @@ def plot_history(rows, path: Path) -> None:
 def _open_tensorboard(config: TrainConfig, run_dir: Path):
     if not config.tensorboard:
         return None
-    try:
-        from torch.utils.tensorboard import SummaryWriter
-    except ImportError:
-        return None
+    # TrainConfig refused tensorboard=True without the package: this import succeeds.
+    from torch.utils.tensorboard import SummaryWriter
+    print(f'TensorBoard scalars in {run_dir / "tb"} (tensorboard --logdir {run_dir.parent})',
+          flush=True)
     return SummaryWriter(str(run_dir / 'tb'))
 
 
