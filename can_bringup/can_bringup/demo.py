@@ -10,11 +10,13 @@ module, the recorder), run for ``--episodes`` episodes:
 2. zero-shot: ``point_mass:reach+obstacle+obstacle`` with the base and *two copies* of the same
    obstacle module, one per obstacle instance (no module was trained on two obstacles).
 
-Each phase is recorded to ``bags/demo/<phase>`` (a rosbag2 MCAP bag). From the bags the demo
-reports per episode success, steps and obstacle contact steps, and renders the first episode of
-each phase: it replays the recorded actions through the simulator with the same seed
-(lockstep runs are exact, so the replay must reproduce the recorded states; the report says how
-closely it did) into an MP4 and a PNG trajectory plot under ``bags/demo/``.
+Every node runs with ``use_sim_time:=true`` on the clock sim_node publishes. Each phase is
+recorded to ``bags/demo/<phase>`` (a rosbag2 MCAP bag) with the scene (markers, joint states,
+end-effector pose and transform), /clock and /diagnostics beside the step messages. From the
+bags the demo reports per episode success, steps and obstacle contact steps, and renders the
+first episode of each phase: it replays the recorded actions through the simulator with the
+same seed (lockstep runs are exact, so the replay must reproduce the recorded states; the report
+says how closely it did) into an MP4 and a PNG trajectory plot under ``bags/demo/``.
 """
 
 import argparse
@@ -39,6 +41,12 @@ PHASES = (
     ('zero_shot_two_obstacles', 'point_mass:reach+obstacle+obstacle'),
 )
 NAMESPACE = '/can_demo'
+RECORDED_TYPES = ('can_msgs', 'visualization_msgs', 'sensor_msgs', 'geometry_msgs',
+                  'rosgraph_msgs', 'diagnostic_msgs')
+"""The recorder's type packages: the step messages, the scene, /clock and /diagnostics, so
+that a bag opened in Foxglove Studio or RViz shows the episode without project code."""
+SIM_TIME = {'use_sim_time': True}
+"""Every node of the demo runs on the simulated clock sim_node publishes."""
 
 
 def run_phase(name: str, task: str, out: Path, episodes: int, seed: int, level: float,
@@ -54,8 +62,10 @@ def run_phase(name: str, task: str, out: Path, episodes: int, seed: int, level: 
         task, {inst: base if k == 0 else obstacle for k, inst in enumerate(chain)},
         f'{NAMESPACE}/{name}',
         sim={'mode': 'lockstep', 'seed': seed, 'random_level': level,
-             'max_episodes': episodes, 'start_delay': 1.5},
-        recorder_parameters={'output': str(bag), 'discovery_interval': 0.1})
+             'max_episodes': episodes, 'start_delay': 1.5, **SIM_TIME},
+        module_parameters={inst: SIM_TIME for inst in chain},
+        recorder_parameters={'output': str(bag), 'discovery_interval': 0.1,
+                             'type_packages': list(RECORDED_TYPES), **SIM_TIME})
     # The recorder subscribes to every topic it discovers; sim_node starts once the modules
     # and the recorder subscribe to its state (min_subscribers), so the bag misses no step.
     procs = [start_node(node.package, node.executable, node.ros_args(graph.namespace),
