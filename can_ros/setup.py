@@ -26,6 +26,7 @@ setup(
             'param_set = can_ros.param_tools:main',
             'topic_echo = can_ros.topic_tools:echo_main',
             'topic_pub = can_ros.topic_tools:pub_main',
+            'trigger = can_ros.trigger_tool:main',
         ],
     },
 )

@@ -122,10 +122,13 @@ def test_sim_time_stamps_scene_diagnostics_and_single_stepping(tmp_path):
         assert graph.spin_until(lambda: all(probe.statuses(f'{NS}/{n}') for n in (
             'sim_node: simulation', 'base: module', 'obstacle_0: module',
             'recorder: recording')), timeout=10)
-        recording = {v.key: v.value
-                     for v in probe.statuses(f'{NS}/recorder: recording')[-1].values}
-        assert int(recording[f'{NS}/scene/markers written']) > 0
-        assert recording[f'{NS}/state/robot lost'] == '0'
+
+        def recording():
+            return [{v.key: v.value for v in s.values}
+                    for s in probe.statuses(f'{NS}/recorder: recording')]
+        assert graph.spin_until(lambda: any(
+            int(r.get(f'{NS}/scene/markers written', 0)) > 0 for r in recording()), timeout=10)
+        assert recording()[-1][f'{NS}/state/robot lost'] == '0'
 
         def module_values():
             return [{v.key: v.value for v in s.values}
@@ -166,6 +169,10 @@ def test_sim_time_stamps_scene_diagnostics_and_single_stepping(tmp_path):
             graph.spin_until(lambda: False, timeout=0.3)
             assert len(got[f'{NS}/reward']) == count + k  # exactly one step each
         assert call('unpause').success
+        # The command-line stand-in for `ros2 service call ... std_srvs/srv/Trigger`.
+        code, _, err = rosproc.finish(rosproc.start(
+            'can_ros', 'trigger', '-p', f'service:={NS}/step'), timeout=60)
+        assert code == 1 and 'not paused' in err, err
         assert graph.spin_until(lambda: len(got[f'{NS}/reward']) > count + 10, timeout=20)
 
         # A module that stops answering: the lockstep graph stands still (ERROR), then falls

@@ -22,6 +22,7 @@ done, 1 refused or no answer, 2 usage error.
 import sys
 import time
 
+from can_ros.service_call import call_service
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
 from rcl_interfaces.msg import Log
@@ -34,25 +35,6 @@ LABELS = ('configure', 'activate', 'deactivate', 'cleanup', 'shutdown')
 """The labels of the primary transitions (design.ros2.org, "Managed nodes")."""
 
 
-def _call(node: Node, service_type: type, name: str, request, deadline: float,
-          executor: Executor | None = None):
-    """Call ``name`` and spin ``node`` until it answers; raise TimeoutError past ``deadline``."""
-    client = node.create_client(service_type, name)
-    try:
-        while not client.service_is_ready():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'no {name} service (is the node a lifecycle node?)')
-            rclpy.spin_once(node, executor=executor, timeout_sec=0.05)
-        future = client.call_async(request)
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'{name} did not answer')
-            rclpy.spin_once(node, executor=executor, timeout_sec=0.05)
-        return future.result()
-    finally:
-        node.destroy_client(client)
-
-
 def lifecycle_get(node: Node, target: str, timeout: float = 10.0,
                   executor: Executor | None = None) -> tuple[bool, str]:
     """
@@ -61,8 +43,8 @@ def lifecycle_get(node: Node, target: str, timeout: float = 10.0,
     ``node`` makes the calls; it is spun on ``executor`` (the global one when None).
     """
     try:
-        response = _call(node, GetState, f'{target}/get_state', GetState.Request(),
-                         time.monotonic() + timeout, executor)
+        response = call_service(node, GetState, f'{target}/get_state', GetState.Request(),
+                                time.monotonic() + timeout, executor)
     except TimeoutError as exc:
         return False, f'{target}: {exc}'
     return True, response.current_state.label
@@ -97,10 +79,10 @@ def lifecycle_set(node: Node, target: str, transition: str, timeout: float = 10.
         Log, '/rosout', on_log,
         QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     try:
-        available = _call(node, GetAvailableTransitions,
-                          f'{target}/get_available_transitions',
-                          GetAvailableTransitions.Request(), deadline,
-                          executor).available_transitions
+        available = call_service(node, GetAvailableTransitions,
+                                 f'{target}/get_available_transitions',
+                                 GetAvailableTransitions.Request(), deadline,
+                                 executor).available_transitions
         matches = [t.transition for t in available if t.transition.label == transition]
         if not matches:
             _, state = lifecycle_get(node, target, max(0.1, deadline - time.monotonic()), executor)
@@ -108,8 +90,9 @@ def lifecycle_set(node: Node, target: str, transition: str, timeout: float = 10.
             return False, (f'{target}: transition {transition!r} is not available in state '
                            f'{state!r} (available: {offered})')
         called_ns = time.time_ns()
-        response = _call(node, ChangeState, f'{target}/change_state', ChangeState.Request(
-            transition=Transition(id=matches[0].id, label=transition)), deadline, executor)
+        response = call_service(node, ChangeState, f'{target}/change_state', ChangeState.Request(
+            transition=Transition(id=matches[0].id, label=transition)), deadline, executor,
+            query=False)
         _, state = lifecycle_get(node, target, max(0.1, deadline - time.monotonic()), executor)
         if response.success:
             return True, state
