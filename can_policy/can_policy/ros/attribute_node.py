@@ -342,7 +342,8 @@ class AttributeNode(LifecycleNode):
         for buffer in (self.robot_msgs, self.attr_msgs, self.upstream):
             for key in [k for k in buffer if k[0] < episode or k[1] < step - BUFFER_STEPS]:
                 del buffer[key]
-                self.counters['dropped'] += 1
+                if self.active:  # a standby (inactive) module pairs and lets go, by design
+                    self.counters['dropped'] += 1
 
     def summary(self) -> str:
         """One line of counters, printed when the node stops."""
