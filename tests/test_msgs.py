@@ -73,3 +73,12 @@ def test_robot_constants():
     cls = msg_class('RobotState')
     assert cls.ROBOT_POINT_MASS == 'point_mass'
     assert cls.ROBOT_ARTICULATED == 'articulated'
+
+
+def test_byte_fields_convert_to_numbers_and_back():
+    from can_ros.convert import dict_to_message, message_to_dict
+    from diagnostic_msgs.msg import DiagnosticStatus
+    status = DiagnosticStatus(level=DiagnosticStatus.WARN, name='x')
+    plain = message_to_dict(status)
+    assert plain['level'] == 1
+    assert dict_to_message(DiagnosticStatus, plain).level == DiagnosticStatus.WARN

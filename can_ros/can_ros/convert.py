@@ -52,6 +52,8 @@ def message_to_dict(msg: Any) -> dict[str, Any]:
 def _to_plain(value: Any) -> Any:
     if _is_message(value):
         return message_to_dict(value)
+    if isinstance(value, bytes):  # a ``byte`` field (DiagnosticStatus.level): its number
+        return value[0] if len(value) == 1 else list(value)
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, (list, tuple)):
@@ -70,7 +72,9 @@ def dict_to_message(cls: type, values: dict[str, Any]) -> Any:
         raise KeyError(f'{cls.__name__} has no field(s) {unknown}; fields: {sorted(fields)}')
     for field, value in values.items():
         current = getattr(msg, field)
-        if _is_message(current) and isinstance(value, dict):
+        if isinstance(current, bytes) and isinstance(value, int):
+            value = bytes([value])
+        elif _is_message(current) and isinstance(value, dict):
             value = dict_to_message(type(current), value)
         elif isinstance(value, list) and value and isinstance(value[0], dict):
             slot_type = fields[field]
