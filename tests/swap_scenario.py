@@ -170,14 +170,17 @@ def run(workdir: pathlib.Path, rate_hz: float = 50.0, window: float = 1.5) -> Sw
 
 
 def run_lifecycle_swaps(workdir: pathlib.Path, swaps: int, rate_hz: float = 50.0,
-                        settle: float = 1.0) -> tuple[list[int], list[int], int, int]:
+                        settle: float = 1.0, phases: list | None = None
+                        ) -> tuple[list[int], list[int], int, int]:
     """
     Swap the obstacle module ``swaps`` times, make-before-break through its lifecycle.
 
     Return (fallbacks in each swap's window, steps in each window, steady-state fallbacks,
     steady-state steps); a window runs from ``activate`` of the new module to ``settle`` s
-    after the old one's process ended.
+    after the old one's process ended. ``phases``, when given, receives per swap the fallbacks
+    of each phase (activate, action_topic, switched, deactivate, stop, settle).
     """
+    phases = [] if phases is None else phases
     task = 'point_mass:reach+obstacle'
     base = random_module(workdir, 'point_mass', 'reach', 1, name='base_a')
     obstacle = random_module(workdir, 'point_mass', 'obstacle', 2, name='obstacle_a')
@@ -211,6 +214,7 @@ def run_lifecycle_swaps(workdir: pathlib.Path, swaps: int, rate_hz: float = 50.0
         graph.spin_until(lambda: False, timeout=2.0)
         steady = sum(r.fallback for r in rewards[first:]), len(rewards) - first
         fallbacks, steps = [], []
+        phases.clear()
         for k in range(1, swaps + 1):
             new = f'obstacle_{k}'
             # Preparation (not measured): a Python process starting takes a core for a second.
@@ -219,18 +223,30 @@ def run_lifecycle_swaps(workdir: pathlib.Path, swaps: int, rate_hz: float = 50.0
             transition(new, 'configure')
             graph.spin_until(lambda: False, timeout=0.5)
             start = len(rewards)
+            marks = []
+
+            def mark(phase):
+                marks.append((phase, sum(r.fallback for r in rewards[start:])))
             transition(new, 'activate')
+            mark('activate')
             since = len(reports)
             _param_set(graph, probe, f'{NS}/sim_node', 'action_topic', f'{NS}/{new}/action')
+            mark('action_topic')
             # Break only once the downstream has made: sim_node's diagnostics say it takes
             # its action from the new topic and holds no subscription to the old one.
             assert graph.spin_until(lambda: any(
                 r.get('action topic') == f'{NS}/{new}/action' and not r.get('switching from')
                 for r in reports[since:]), timeout=30), _logs(workdir)
+            mark('switched')
             transition(current, 'deactivate')
+            mark('deactivate')
             transition(current, 'shutdown')
             _stop(procs.pop(current))
+            mark('stop')
             graph.spin_until(lambda: False, timeout=settle)
+            mark('settle')
+            phases.append({name: n - prev for (name, n), (_, prev)
+                           in zip(marks, [('', 0)] + marks[:-1])})
             fallbacks.append(sum(r.fallback for r in rewards[start:]))
             steps.append(len(rewards) - start)
             current = new

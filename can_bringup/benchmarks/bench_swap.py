@@ -52,10 +52,15 @@ def lifecycle(swaps: int, rate: float) -> int:
           "sim_node's action_topic, deactivate + stop old; window until 1 s after)", flush=True)
     print(f'load before: {os.getloadavg()[0]:.2f}', flush=True)
     with tempfile.TemporaryDirectory() as tmp:
+        phases: list = []
         fallbacks, steps, steady, steady_steps = swap_scenario.run_lifecycle_swaps(
-            pathlib.Path(tmp), swaps, rate_hz=rate)
+            pathlib.Path(tmp), swaps, rate_hz=rate, phases=phases)
     print('fallbacks per swap:', ' '.join(map(str, fallbacks)))
     print('steps per window:  ', ' '.join(map(str, steps)))
+    totals = collections.Counter()
+    for swap in phases:
+        totals.update(swap)
+    print('fallbacks by phase (all swaps):', ', '.join(f'{k} {v}' for k, v in totals.items()))
     counts = collections.Counter(fallbacks)
     print('distribution:', ', '.join(f'{n} fallback(s): {counts[n]} swaps'
                                      for n in sorted(counts)))
