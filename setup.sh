@@ -42,6 +42,14 @@ else
 fi
 .venv/bin/python tools/fix_ros_wheel_prefix.py
 
+if command -v npm >/dev/null 2>&1; then
+  # The MCAP and ROS 2 CDR libraries Foxglove Studio uses, pinned by package-lock.json: the
+  # outside reader of tests/test_foreign_readers.py (skipped where npm or the registry is not).
+  echo '== Foxglove reader libraries (tools/foxglove_reader)'
+  npm ci --prefix tools/foxglove_reader --no-audit --no-fund --silent \
+    || echo 'setup.sh: npm ci failed; the Foxglove reader test will be skipped' >&2
+fi
+
 echo '== building the colcon workspace ros_ws/'
 # shellcheck source=/dev/null
 source "$root/env.sh"
