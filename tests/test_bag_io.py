@@ -1,5 +1,6 @@
 """The bag I/O core: round trips, rosbag2 fixtures, truncated files, rosbags compatibility."""
 
+import dataclasses
 import pathlib
 import shutil
 
@@ -201,6 +202,9 @@ def test_reindex_repairs_a_truncated_bag_for_rosbags(tmp_path):
 def _plain(value):
     if isinstance(value, np.ndarray):
         return value.tolist()
+    if dataclasses.is_dataclass(value):  # a nested rosbags message (std_msgs/Header)
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if f.name != '__msgtype__'}
     return value
 
 

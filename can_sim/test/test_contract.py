@@ -137,5 +137,6 @@ def test_record_fields_are_the_message_fields(record_type):
             if m:
                 fields.add(m.group(1))
     mine = {f.name for f in dataclasses.fields(record_type)}
-    # stamp_ns and final are the node's: the wall-clock stamp, and the end-of-episode state.
-    assert mine == fields - {'stamp_ns', 'final'}
+    # header, stamp_ns and final are the node's: the step's stamp, the wall-clock stamp, and
+    # the end-of-episode state.
+    assert mine == fields - {'header', 'stamp_ns', 'final'}
