@@ -12,15 +12,14 @@ shapes into visualization_msgs/Marker messages one to one. All positions are in 
 
 import dataclasses
 import math
-from typing import Tuple
 
 from can_sim.env import BatchedEnv
 from can_sim.geometry import DOOR_HALF_LENGTH
 from can_sim.robots import capsules
 import numpy as np
 
-Vec3 = Tuple[float, float, float]
-RGBA = Tuple[float, float, float, float]
+Vec3 = tuple[float, float, float]
+RGBA = tuple[float, float, float, float]
 
 SPHERE, CYLINDER, CUBE, LINE_STRIP, ARROW, TEXT = (
     'sphere', 'cylinder', 'cube', 'line_strip', 'arrow', 'text')
@@ -49,7 +48,7 @@ class Shape:
     length; TEXT: z is the letter height), m."""
     rgba: RGBA = (1.0, 1.0, 1.0, 1.0)
     """Colour and opacity, each in [0, 1]."""
-    points: Tuple[Vec3, ...] = ()
+    points: tuple[Vec3, ...] = ()
     """LINE_STRIP: the vertices; ARROW: tail and head."""
     text: str = ''
     """TEXT: what it says."""
@@ -59,12 +58,12 @@ class Shape:
 class Scene:
     """Everything a visualiser needs of one step."""
 
-    shapes: Tuple[Shape, ...]
-    joint_names: Tuple[str, ...]
+    shapes: tuple[Shape, ...]
+    joint_names: tuple[str, ...]
     """Joints in robot-state order, names from the MJCF (point mass: root_x, root_y)."""
-    joint_positions: Tuple[float, ...]
+    joint_positions: tuple[float, ...]
     """m or rad."""
-    joint_velocities: Tuple[float, ...]
+    joint_velocities: tuple[float, ...]
     """m/s or rad/s."""
     end_effector: Vec3
     """Tip (point mass: the mass) position, world frame, m."""
@@ -85,8 +84,9 @@ def scene_of(env: BatchedEnv, i: int = 0) -> Scene:
     """Return the scene of env ``i`` at its current step."""
     robot = env.robot_record()
     geom = env.geometry
-    shapes = [Shape('target', 0, CYLINDER, (*map(float, robot.target[i]), 0.0),
-                    (2 * float(robot.target_radius[i]),) * 2 + (0.01,), _color('target'))]
+    target, diameter = robot.target[i], 2 * float(robot.target_radius[i])
+    shapes = [Shape('target', 0, CYLINDER, (float(target[0]), float(target[1]), 0.0),
+                    (diameter, diameter, 0.01), _color('target'))]
     a, b = capsules(geom, robot.joint_positions[i:i + 1], robot.base_position[i:i + 1])
     a, b = a[0], b[0]
     joints = [float(x) for x in robot.joint_positions[i]]
