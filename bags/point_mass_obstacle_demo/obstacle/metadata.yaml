@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 1080000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 579
+  message_count: 523
   topics_with_message_count:
     - topic_metadata:
         name: /clock
@@ -35,14 +35,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-      message_count: 32
-    - topic_metadata:
-        name: /can_demo/obstacle/action
-        type: can_msgs/msg/Action
-        serialization_format: cdr
-        offered_qos_profiles: []
-        type_description_hash: RIHS01_fd59fcaac59a89b27060bda55beccc7d03a0128c814089d879c58c9ad7db5c92
-      message_count: 54
+      message_count: 16
     - topic_metadata:
         name: /can_demo/obstacle/reward
         type: can_msgs/msg/StepReward
@@ -64,6 +57,79 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_011954f2e1e0e743b0c6beeff04c20e3b77da03a4c37b617e8afe40738324dbf
+      message_count: 54
+    - topic_metadata:
+        name: /can_demo/obstacle/state/obstacle_0
+        type: can_msgs/msg/ObstacleState
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: reliable
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_17d25d2e3afb336c53668d117f821c5a0e33976b6deca23cc24004286df6befd
+      message_count: 55
+    - topic_metadata:
+        name: /can_demo/obstacle/state/robot
+        type: can_msgs/msg/RobotState
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: reliable
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_c20588081e243844cbb807bd351e73f7e9b66c409a0b901cde81dc8ccbdc15ed
+      message_count: 55
+    - topic_metadata:
+        name: /can_demo/obstacle/base/action
+        type: can_msgs/msg/Action
+        serialization_format: cdr
+        offered_qos_profiles: []
+        type_description_hash: RIHS01_fd59fcaac59a89b27060bda55beccc7d03a0128c814089d879c58c9ad7db5c92
+      message_count: 14
+    - topic_metadata:
+        name: /can_demo/obstacle/obstacle_0/action
+        type: can_msgs/msg/Action
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: reliable
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_fd59fcaac59a89b27060bda55beccc7d03a0128c814089d879c58c9ad7db5c92
       message_count: 54
     - topic_metadata:
         name: /can_demo/obstacle/scene/end_effector_pose
@@ -153,72 +219,6 @@ rosbag2_bagfile_information:
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
       message_count: 55
-    - topic_metadata:
-        name: /can_demo/obstacle/state/obstacle_0
-        type: can_msgs/msg/ObstacleState
-        serialization_format: cdr
-        offered_qos_profiles:
-          - history: unknown
-            depth: 0
-            reliability: reliable
-            durability: volatile
-            deadline:
-              sec: 9223372036
-              nsec: 854775807
-            lifespan:
-              sec: 9223372036
-              nsec: 854775807
-            liveliness: automatic
-            liveliness_lease_duration:
-              sec: 9223372036
-              nsec: 854775807
-            avoid_ros_namespace_conventions: false
-        type_description_hash: RIHS01_17d25d2e3afb336c53668d117f821c5a0e33976b6deca23cc24004286df6befd
-      message_count: 55
-    - topic_metadata:
-        name: /can_demo/obstacle/state/robot
-        type: can_msgs/msg/RobotState
-        serialization_format: cdr
-        offered_qos_profiles:
-          - history: unknown
-            depth: 0
-            reliability: reliable
-            durability: volatile
-            deadline:
-              sec: 9223372036
-              nsec: 854775807
-            lifespan:
-              sec: 9223372036
-              nsec: 854775807
-            liveliness: automatic
-            liveliness_lease_duration:
-              sec: 9223372036
-              nsec: 854775807
-            avoid_ros_namespace_conventions: false
-        type_description_hash: RIHS01_c20588081e243844cbb807bd351e73f7e9b66c409a0b901cde81dc8ccbdc15ed
-      message_count: 55
-    - topic_metadata:
-        name: /can_demo/obstacle/reach/action
-        type: can_msgs/msg/Action
-        serialization_format: cdr
-        offered_qos_profiles:
-          - history: unknown
-            depth: 0
-            reliability: reliable
-            durability: volatile
-            deadline:
-              sec: 9223372036
-              nsec: 854775807
-            lifespan:
-              sec: 9223372036
-              nsec: 854775807
-            liveliness: automatic
-            liveliness_lease_duration:
-              sec: 9223372036
-              nsec: 854775807
-            avoid_ros_namespace_conventions: false
-        type_description_hash: RIHS01_fd59fcaac59a89b27060bda55beccc7d03a0128c814089d879c58c9ad7db5c92
-      message_count: 54
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -229,10 +229,10 @@ rosbag2_bagfile_information:
         nanoseconds_since_epoch: 0
       duration:
         nanoseconds: 1080000000
-      message_count: 579
+      message_count: 523
   custom_data:
-    recorder.recorded: '579'
-    recorder.published: '582'
-    recorder.lost: '3'
-    recorder.topics: '{"/can_demo/obstacle/action": {"lost": 0, "published": 54, "recorded": 54}, "/can_demo/obstacle/reach/action": {"lost": 0, "published": 54, "recorded": 54}, "/can_demo/obstacle/reward": {"lost": 0, "published": 54, "recorded": 54}, "/can_demo/obstacle/scene/end_effector_pose": {"lost": 0, "published": 55, "recorded": 55}, "/can_demo/obstacle/scene/end_effector_tf": {"lost": 0, "published": 55, "recorded": 55}, "/can_demo/obstacle/scene/joint_states": {"lost": 0, "published": 55, "recorded": 55}, "/can_demo/obstacle/scene/markers": {"lost": 0, "published": 55, "recorded": 55}, "/can_demo/obstacle/state/obstacle_0": {"lost": 0, "published": 55, "recorded": 55}, "/can_demo/obstacle/state/robot": {"lost": 0, "published": 55, "recorded": 55}, "/clock": {"lost": 0, "published": 55, "recorded": 55}, "/diagnostics": {"lost": 3, "published": 35, "recorded": 32}}'
+    recorder.recorded: '523'
+    recorder.published: '524'
+    recorder.lost: '1'
+    recorder.topics: '{"/can_demo/obstacle/base/action": {"lost": 0, "published": 14, "recorded": 14}, "/can_demo/obstacle/obstacle_0/action": {"lost": 0, "published": 54, "recorded": 54}, "/can_demo/obstacle/reward": {"lost": 0, "published": 54, "recorded": 54}, "/can_demo/obstacle/scene/end_effector_pose": {"lost": 0, "published": 55, "recorded": 55}, "/can_demo/obstacle/scene/end_effector_tf": {"lost": 0, "published": 55, "recorded": 55}, "/can_demo/obstacle/scene/joint_states": {"lost": 0, "published": 55, "recorded": 55}, "/can_demo/obstacle/scene/markers": {"lost": 0, "published": 55, "recorded": 55}, "/can_demo/obstacle/state/obstacle_0": {"lost": 0, "published": 55, "recorded": 55}, "/can_demo/obstacle/state/robot": {"lost": 0, "published": 55, "recorded": 55}, "/clock": {"lost": 0, "published": 55, "recorded": 55}, "/diagnostics": {"lost": 1, "published": 17, "recorded": 16}}'
   ros_distro: jazzy

@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 1900000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 1187
+  message_count: 1179
   topics_with_message_count:
     - topic_metadata:
         name: /clock
@@ -35,9 +35,9 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-      message_count: 39
+      message_count: 31
     - topic_metadata:
-        name: /can_demo/zero_shot_two_obstacles/action
+        name: /can_demo/zero_shot_two_obstacles/base/action
         type: can_msgs/msg/Action
         serialization_format: cdr
         offered_qos_profiles:
@@ -59,20 +59,6 @@ rosbag2_bagfile_information:
         type_description_hash: RIHS01_fd59fcaac59a89b27060bda55beccc7d03a0128c814089d879c58c9ad7db5c92
       message_count: 95
     - topic_metadata:
-        name: /can_demo/zero_shot_two_obstacles/obstacle_0/action
-        type: can_msgs/msg/Action
-        serialization_format: cdr
-        offered_qos_profiles: []
-        type_description_hash: RIHS01_fd59fcaac59a89b27060bda55beccc7d03a0128c814089d879c58c9ad7db5c92
-      message_count: 95
-    - topic_metadata:
-        name: /can_demo/zero_shot_two_obstacles/state/obstacle_1
-        type: can_msgs/msg/ObstacleState
-        serialization_format: cdr
-        offered_qos_profiles: []
-        type_description_hash: RIHS01_17d25d2e3afb336c53668d117f821c5a0e33976b6deca23cc24004286df6befd
-      message_count: 96
-    - topic_metadata:
         name: /can_demo/zero_shot_two_obstacles/state/robot
         type: can_msgs/msg/RobotState
         serialization_format: cdr
@@ -80,7 +66,36 @@ rosbag2_bagfile_information:
         type_description_hash: RIHS01_c20588081e243844cbb807bd351e73f7e9b66c409a0b901cde81dc8ccbdc15ed
       message_count: 96
     - topic_metadata:
-        name: /can_demo/zero_shot_two_obstacles/reach/action
+        name: /can_demo/zero_shot_two_obstacles/obstacle_0/action
+        type: can_msgs/msg/Action
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: reliable
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_fd59fcaac59a89b27060bda55beccc7d03a0128c814089d879c58c9ad7db5c92
+      message_count: 95
+    - topic_metadata:
+        name: /can_demo/zero_shot_two_obstacles/state/obstacle_0
+        type: can_msgs/msg/ObstacleState
+        serialization_format: cdr
+        offered_qos_profiles: []
+        type_description_hash: RIHS01_17d25d2e3afb336c53668d117f821c5a0e33976b6deca23cc24004286df6befd
+      message_count: 96
+    - topic_metadata:
+        name: /can_demo/zero_shot_two_obstacles/obstacle_1/action
         type: can_msgs/msg/Action
         serialization_format: cdr
         offered_qos_profiles:
@@ -212,7 +227,7 @@ rosbag2_bagfile_information:
         type_description_hash: RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
       message_count: 96
     - topic_metadata:
-        name: /can_demo/zero_shot_two_obstacles/state/obstacle_0
+        name: /can_demo/zero_shot_two_obstacles/state/obstacle_1
         type: can_msgs/msg/ObstacleState
         serialization_format: cdr
         offered_qos_profiles:
@@ -243,10 +258,10 @@ rosbag2_bagfile_information:
         nanoseconds_since_epoch: 0
       duration:
         nanoseconds: 1900000000
-      message_count: 1187
+      message_count: 1179
   custom_data:
-    recorder.recorded: '1187'
-    recorder.published: '1189'
-    recorder.lost: '2'
-    recorder.topics: '{"/can_demo/zero_shot_two_obstacles/action": {"lost": 0, "published": 95, "recorded": 95}, "/can_demo/zero_shot_two_obstacles/obstacle_0/action": {"lost": 0, "published": 95, "recorded": 95}, "/can_demo/zero_shot_two_obstacles/reach/action": {"lost": 0, "published": 95, "recorded": 95}, "/can_demo/zero_shot_two_obstacles/reward": {"lost": 0, "published": 95, "recorded": 95}, "/can_demo/zero_shot_two_obstacles/scene/end_effector_pose": {"lost": 0, "published": 96, "recorded": 96}, "/can_demo/zero_shot_two_obstacles/scene/end_effector_tf": {"lost": 0, "published": 96, "recorded": 96}, "/can_demo/zero_shot_two_obstacles/scene/joint_states": {"lost": 0, "published": 96, "recorded": 96}, "/can_demo/zero_shot_two_obstacles/scene/markers": {"lost": 0, "published": 96, "recorded": 96}, "/can_demo/zero_shot_two_obstacles/state/obstacle_0": {"lost": 0, "published": 96, "recorded": 96}, "/can_demo/zero_shot_two_obstacles/state/obstacle_1": {"lost": 0, "published": 96, "recorded": 96}, "/can_demo/zero_shot_two_obstacles/state/robot": {"lost": 0, "published": 96, "recorded": 96}, "/clock": {"lost": 0, "published": 96, "recorded": 96}, "/diagnostics": {"lost": 2, "published": 41, "recorded": 39}}'
+    recorder.recorded: '1179'
+    recorder.published: '1185'
+    recorder.lost: '6'
+    recorder.topics: '{"/can_demo/zero_shot_two_obstacles/base/action": {"lost": 0, "published": 95, "recorded": 95}, "/can_demo/zero_shot_two_obstacles/obstacle_0/action": {"lost": 0, "published": 95, "recorded": 95}, "/can_demo/zero_shot_two_obstacles/obstacle_1/action": {"lost": 0, "published": 95, "recorded": 95}, "/can_demo/zero_shot_two_obstacles/reward": {"lost": 0, "published": 95, "recorded": 95}, "/can_demo/zero_shot_two_obstacles/scene/end_effector_pose": {"lost": 0, "published": 96, "recorded": 96}, "/can_demo/zero_shot_two_obstacles/scene/end_effector_tf": {"lost": 0, "published": 96, "recorded": 96}, "/can_demo/zero_shot_two_obstacles/scene/joint_states": {"lost": 0, "published": 96, "recorded": 96}, "/can_demo/zero_shot_two_obstacles/scene/markers": {"lost": 0, "published": 96, "recorded": 96}, "/can_demo/zero_shot_two_obstacles/state/obstacle_0": {"lost": 0, "published": 96, "recorded": 96}, "/can_demo/zero_shot_two_obstacles/state/obstacle_1": {"lost": 0, "published": 96, "recorded": 96}, "/can_demo/zero_shot_two_obstacles/state/robot": {"lost": 0, "published": 96, "recorded": 96}, "/clock": {"lost": 0, "published": 96, "recorded": 96}, "/diagnostics": {"lost": 6, "published": 37, "recorded": 31}}'
   ros_distro: jazzy
