@@ -217,9 +217,10 @@ class AttributeNode(LifecycleNode):
         """
         Report the module's health: latency, drops, refused upstream actions, lifecycle state.
 
-        WARN: a dropped message or a refused (malformed, duplicate, wrong step) upstream action in the last second, or a state -> action latency
-        p99 above one 50 Hz period (20 ms); also when configure failed (the reason is the
-        message). ERROR: more than half of the last second's steps were dropped.
+        WARN: a dropped message or a refused (malformed, duplicate, wrong step) upstream action
+        in the last second, or a state -> action latency p99 above one 50 Hz period (20 ms);
+        also when configure failed (the reason is the message). ERROR: more than half of the
+        last second's steps were dropped.
         """
         counts = self._counts()
         delta = {k: v - self.reported[k] for k, v in counts.items()}
