@@ -109,7 +109,11 @@ def test_sim_time_stamps_scene_diagnostics_and_single_stepping(tmp_path):
         assert all(m.header.frame_id == 'world' for m in markers)
         joints = got[f'{NS}/scene/joint_states'][-1]
         assert list(joints.name) == ['joint_1', 'joint_2', 'joint_3', 'joint_4', 'base_slide']
-        pose, tf = got[f'{NS}/scene/end_effector_pose'][-1], got[f'{NS}/scene/end_effector_tf'][-1]
+        # The graph runs on while the probe spins: pair the newest pose with the tf of its step.
+        tfs = {stamp_ns(t.header.stamp): t for t in got[f'{NS}/scene/end_effector_tf']}
+        pose = [p for p in got[f'{NS}/scene/end_effector_pose']
+                if stamp_ns(p.header.stamp) in tfs][-1]
+        tf = tfs[stamp_ns(pose.header.stamp)]
         assert pose.header.frame_id == tf.header.frame_id == 'world'
         assert tf.child_frame_id == 'end_effector'
         assert (pose.pose.position.x, pose.pose.position.y) == (
