@@ -26,7 +26,8 @@ ROS parameters:
 * ``exclude`` (regex): leave out topics whose name matches (``--exclude``).
 * ``clock`` (Hz, default 0: off): publish the bag time as rosgraph_msgs/Clock on ``/clock`` at
   this rate and with every message (``ros2 bag play --clock``), so nodes with
-  ``use_sim_time:=true`` run on the recorded time.
+  ``use_sim_time:=true`` run on the recorded time. A recorded ``/clock`` (sim_node's) is then
+  not played, so that /clock has one publisher.
 * ``start_paused`` (bool): wait for ``~/resume`` (or ``~/play_next``) before the first message.
 * ``playback_duration`` (s, default 0: all): play only this long a stretch of the bag;
   ``playback_until`` (ns since the epoch, default 0: none): stop before this log time.
@@ -43,19 +44,26 @@ topic whose type is not installed (e.g. the fixtures' ``test_msgs``) is skipped 
 Each publisher offers the reliability and durability its topic's publishers offered when
 recorded, where they agreed (:func:`can_bag.qos.adapt_offer_to_recorded`). The send
 time of a replayed message is the replay time: rclpy cannot set a source timestamp.
+
+A topic recorded under another definition of its type than the one installed now (its type
+hash differs, e.g. a bag recorded before the step messages gained a ``std_msgs/Header``) is
+decoded with the definition the bag stores and published as the installed type, field by
+field (:mod:`can_bag.upgrade`; a header the old messages lacked is filled from ``stamp_ns``).
 """
 
 import dataclasses
 import re
 import sys
 import time
-from typing import Iterator, Optional
+from typing import Callable, Iterator, Optional
 import warnings
 
 from can_bag import BagError, BagMessage, BagReader, open_bag, parse_remaps
+from can_bag.definitions import type_hash
 from can_bag.qos import adapt_offer_to_recorded
 from can_bag.ros.qos import to_rclpy
-from can_ros.convert import get_interface_class, MessageTypeError
+from can_bag.upgrade import decoder_for, DefinitionError, to_plain, upgrade_values
+from can_ros.convert import dict_to_message, get_interface_class, MessageTypeError
 from can_ros.node_main import init_ros
 from can_ros.params import declare_config, param
 from rcl_interfaces.msg import SetParametersResult
@@ -136,6 +144,7 @@ class Player(Node):
         # Damage found while playing (a chunk whose CRC differs) is logged as it is met.
         self.reader.on_warning = self.get_logger().warning
         self.publishers_by_topic: dict[str, Publisher] = {}
+        self.converters: dict[str, Callable[[bytes], object]] = {}
         remaps = self.config.remaps
         counts = self.reader.message_counts
         for name, topic in self.reader.topics.items():
@@ -143,11 +152,24 @@ class Player(Node):
                 continue
             if self.config.exclude and re.search(self.config.exclude, name):
                 continue
+            if self.config.clock > 0 and remaps.get(name, name) == '/clock':
+                # The player publishes /clock itself: the recorded one would run it twice.
+                self.get_logger().info(f'not playing {name}: clock > 0 publishes /clock')
+                continue
             try:
                 msg_class = get_interface_class(topic.type_name)
             except MessageTypeError as exc:
                 self.get_logger().warning(f'skipping {name} ({counts[name]} messages): {exc}')
                 continue
+            recorded_hash = topic.type_description_hash
+            installed_hash = type_hash(topic.type_name)
+            if recorded_hash and installed_hash and recorded_hash != installed_hash:
+                try:
+                    self.converters[name] = self._converter(name, topic.type_name, msg_class)
+                except DefinitionError as exc:
+                    self.get_logger().warning(f'skipping {name} ({counts[name]} messages): '
+                                              f'recorded with another definition and {exc}')
+                    continue
             qos = to_rclpy(adapt_offer_to_recorded(topic.offered_qos_profiles))
             self.publishers_by_topic[name] = self.create_publisher(
                 msg_class, remaps.get(name, name), qos)
@@ -220,6 +242,25 @@ class Player(Node):
         return SetParametersResult(successful=True)
 
     # --- playback ----------------------------------------------------------------------------
+
+    def _converter(self, topic: str, type_name: str, msg_class: type) -> Callable:
+        """Return bytes -> installed message, decoding with the bag's definition."""
+        decode = decoder_for(self.reader.definitions[type_name])
+        fields = msg_class.get_fields_and_field_types()
+        logged = []
+
+        def convert(data: bytes) -> object:
+            values, missing = upgrade_values(type_name, to_plain(decode(data)), fields)
+            if not logged:
+                logged.append(True)
+                self.get_logger().info(
+                    f'{topic}: recorded with an older definition of {type_name}; converting'
+                    + (f' (left at their defaults: {", ".join(sorted(missing))})'
+                       if missing else ''))
+            return dict_to_message(msg_class, values)
+
+        return convert
+
     def wait_for_subscribers(self) -> bool:
         """Spin until each publisher has ``wait_subscribers`` matches, or the timeout passes."""
         deadline = time.monotonic() + self.config.wait_timeout
@@ -234,7 +275,9 @@ class Player(Node):
         """Publish one recorded message's bytes on its (remapped) topic."""
         self.bag_ns = message.log_time_ns
         self._publish_clock()
-        self.publishers_by_topic[message.topic].publish(message.data)
+        convert = self.converters.get(message.topic)
+        self.publishers_by_topic[message.topic].publish(
+            message.data if convert is None else convert(message.data))
         self.published += 1
 
     def _publish_clock(self) -> None:
