@@ -73,7 +73,7 @@ def test_player_converts_a_legacy_bag_to_the_installed_definitions():
             'can_bag', 'player', '-p', f'bag:={DEMO}', '-p', 'rate:=5.0',
             '-p', f'topics:=[{robot_topic}, {action_topic}]', '-p', 'wait_subscribers:=1',
             # delay: the probe's side of discovery completes after the player's (loaded CI).
-            '-p', 'wait_timeout:=30.0', '-p', 'delay:=1.5',
+            '-p', 'wait_timeout:=30.0', '-p', 'delay:=3.0',
             '-p', f"remap:=['{robot_topic}:=/legacy{robot_topic}', "
                   f"'{action_topic}:=/legacy{action_topic}']")
         graph.spin_until(lambda: player.poll() is not None, timeout=60)
