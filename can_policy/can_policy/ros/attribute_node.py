@@ -115,6 +115,16 @@ class AttributeNode(LifecycleNode):
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.diagnostics = Diagnostics(self)
         self.diagnostics.add('module', self.report)
+        if self.config.autostart:
+            # One command, as before the lifecycle: a failed configure stops the node (exit 2).
+            # In the constructor, so that a node built by the one-process runner (composed) or
+            # a test starts the same way as one built by main().
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise ParameterError(self.configure_error)
+            self.trigger_activate()
+        else:
+            self.get_logger().info('unconfigured (autostart:=false): waiting for the configure '
+                                   'transition')
 
     # -- lifecycle ---------------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -352,11 +362,7 @@ class AttributeNode(LifecycleNode):
 
 
 def _spin(node: AttributeNode) -> None:
-    """With ``autostart`` configure (a failure stops the node) and activate; spin_events."""
-    if node.config.autostart:
-        if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-            raise ParameterError(node.configure_error)
-        node.trigger_activate()
+    """Spin on the events executor (autostart already configured and activated the node)."""
     spin_events(node)
 
 
