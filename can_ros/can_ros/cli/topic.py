@@ -216,6 +216,18 @@ def _drop_fields(value: Any, arrays: bool, strings: bool) -> Any:
     return out
 
 
+def _json_bytes(value: Any) -> Any:
+    """
+    Return a ``byte`` field's value for JSON: rclpy gives it as ``bytes`` of length 1.
+
+    (diagnostic_msgs/DiagnosticStatus.level is one.) Anything else JSON cannot write is an
+    error, as json.dumps makes it.
+    """
+    if isinstance(value, (bytes, bytearray)):
+        return value[0] if len(value) == 1 else list(value)
+    raise TypeError(f'Object of type {type(value).__name__} is not JSON serializable')
+
+
 def format_message(msg: Any, style: str, field: Optional[str] = None, no_arr: bool = False,
                    no_str: bool = False) -> str:
     """
@@ -229,7 +241,7 @@ def format_message(msg: Any, style: str, field: Optional[str] = None, no_arr: bo
     if no_arr or no_str:
         plain = _drop_fields(plain, no_arr, no_str)
     if style == 'json':
-        return json.dumps(plain) + '\n'
+        return json.dumps(plain, default=_json_bytes) + '\n'
     if style == 'csv':
         return ','.join(_flatten(plain)) + '\n'
     text = to_yaml(plain, flow_style=style == 'flow')
