@@ -15,6 +15,7 @@ pytestmark = pytest.mark.ros
 
 NS = '/lc'
 NODE = f'{NS}/obs'
+BAD = f'{NS}/bad'
 
 
 def _state_messages():
@@ -27,10 +28,11 @@ def _state_messages():
 def test_configure_activate_deactivate_cleanup_shutdown(tmp_path):
     good = random_module(tmp_path, 'point_mass', 'obstacle', 5)
     wrong_kind = random_module(tmp_path, 'point_mass', 'door', 6)
+    common = ['-p', 'autostart:=false', '-p', 'instance:=obstacle_0', '-r', f'action_in:={NS}/up']
+    bad = rosproc.start('can_policy', 'attribute_node', '-r', f'__ns:={NS}', '-r', '__node:=bad',
+                        '-p', f'module:={wrong_kind}', *common, '-r', f'action_out:={NS}/bad')
     proc = rosproc.start('can_policy', 'attribute_node', '-r', f'__ns:={NS}', '-r', '__node:=obs',
-                         '-p', 'autostart:=false', '-p', f'module:={wrong_kind}',
-                         '-p', 'instance:=obstacle_0', '-r', f'action_in:={NS}/up',
-                         '-r', f'action_out:={NS}/out')
+                         '-p', f'module:={good}', *common, '-r', f'action_out:={NS}/out')
     graph = PrivateGraph()
     try:
         node = graph.add(rclpy.create_node('lc_probe', context=graph.context))
@@ -41,8 +43,8 @@ def test_configure_activate_deactivate_cleanup_shutdown(tmp_path):
         obs_pub = node.create_publisher(ObstacleState, f'{NS}/state/obstacle_0', QOS)
         robot, obstacle = _state_messages()
 
-        def call(transition):
-            return lifecycle_set(node, NODE, transition, timeout=30, executor=graph.executor)
+        def call(transition, target=NODE):
+            return lifecycle_set(node, target, transition, timeout=30, executor=graph.executor)
 
         def send(step):
             robot.step = obstacle.step = step
@@ -56,13 +58,9 @@ def test_configure_activate_deactivate_cleanup_shutdown(tmp_path):
         ok, text = call('activate')
         assert not ok and 'not available' in text and 'configure' in text, text
         # A checkpoint for another attribute kind fails configure, with the reason.
-        ok, text = call('configure')
+        ok, text = call('configure', BAD)
         assert not ok and 'unconfigured' in text and 'door' in text, text
-        # Fix the parameter while unconfigured (as `ros2 param set` would); configure reads it.
-        code, _, err = rosproc.finish(rosproc.start(
-            'can_ros', 'param_set', '-p', f'node:={NODE}', '-p', 'name:=module',
-            '-p', f'value:={good}'), timeout=60)
-        assert code == 0, err
+        assert call('shutdown', BAD) == (True, 'finalized')
         assert call('configure') == (True, 'inactive')
         assert graph.spin_until(lambda: robot_pub.get_subscription_count() == 1
                                 and up.get_subscription_count() == 1
@@ -102,6 +100,7 @@ def test_configure_activate_deactivate_cleanup_shutdown(tmp_path):
         assert code == 2 and "'node' is required" in err
     finally:
         graph.close()
-        proc.send_signal(signal.SIGINT)
-        code, _, err = rosproc.finish(proc, timeout=40)
+        for p in (bad, proc):
+            p.send_signal(signal.SIGINT)
+        (code, _, err), _ = rosproc.finish(proc, timeout=40), rosproc.finish(bad, timeout=40)
     assert code == 0, err

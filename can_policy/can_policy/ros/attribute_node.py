@@ -75,11 +75,11 @@ AHEAD_STEPS = 4
 class AttributeNodeConfig:
     """Parameters of attribute_node (see can_policy/config/attribute_node.yaml)."""
 
-    module: str = param('', runtime=True)
+    module: str = ''
     """Shipped module name (e.g. 'point_mass_obstacle') or a checkpoint path."""
-    instance: str = param('reach', runtime=True)
+    instance: str = 'reach'
     """Attribute instance served: 'reach' for the base, else '<kind>_<k>'."""
-    robot: str = param('', runtime=True)
+    robot: str = ''
     """Robot of the graph; '' takes the module's. A different robot stops the node."""
     state_topic: str = param('state/robot', topic=True)
     """Topic of the robot state."""
@@ -87,9 +87,9 @@ class AttributeNodeConfig:
     """Topic of the attribute's state; '' means state/<instance>."""
     action_in: str = param('action_in', topic=True, runtime=True)
     """Topic of the upstream action a_{i-1} (unused by the base); settable at runtime."""
-    explore: bool = param(False, runtime=True)
+    explore: bool = False
     """Sample from the Gaussian and publish the log-probability, instead of the mean."""
-    seed: int = param(0, low=0, high=2**63 - 1, runtime=True)
+    seed: int = param(0, low=0, high=2**63 - 1)
     """Seed of the sampling generator (explore)."""
     autostart: bool = True
     """Configure and activate at start, as one command (a failed configure stops the node,
@@ -279,20 +279,13 @@ class AttributeNode(LifecycleNode):
 
     def on_set_parameters(self, params: list) -> SetParametersResult:
         """
-        Re-subscribe when ``action_in`` changes; the module's parameters wait for configure.
+        Re-subscribe when ``action_in`` changes (configure subscribes to its value then).
 
-        ``module``, ``instance``, ``robot``, ``explore`` and ``seed`` can change only while the
-        node is unconfigured (after ``cleanup``, or with ``autostart:=false``): configure reads
-        them. The other parameters are read-only. A bad value (wrong type, out of range, not a
-        valid topic name) is refused with the reason and the node keeps what it had.
+        The other parameters are read-only (fixed at start): rclpy refuses them before this,
+        with the reason 'Trying to set a read-only parameter'. A bad ``action_in`` (not a
+        string, not a valid topic name) is refused with the reason and the node keeps its
+        subscription.
         """
-        for item in params:
-            if item.name in ('module', 'instance', 'robot', 'explore', 'seed') \
-                    and self.module is not None:
-                reason = (f'{item.name} is fixed while configured: cleanup first, or start a '
-                          'new node')
-                self.get_logger().warning(f'refused: {reason}')
-                return SetParametersResult(successful=False, reason=reason)
         changes, reason = check_changes(self, AttributeNodeConfig, params)
         if reason:
             return SetParametersResult(successful=False, reason=reason)

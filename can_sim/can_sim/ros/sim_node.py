@@ -198,8 +198,8 @@ class SimNode(Node):
 
         qos = control_qos()
         # rclpy's TimeSource subscribes best effort, keep last 1; a reliable offer matches it
-        # and a reliable subscriber (a recorder) too.
-        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, QoSProfile(depth=1))
+        # and a reliable subscriber (a recorder) too, which depth 10 keeps from losing ticks.
+        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, QoSProfile(depth=10))
         self.robot_pub = self.create_publisher(RobotState, 'state/robot', qos)
         self.attr_pubs: dict[str, Any] = {}
         self._make_attribute_publishers()
