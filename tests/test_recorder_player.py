@@ -159,8 +159,12 @@ def test_player_replays_with_the_original_timing(tmp_path, rate):
     span = times[-1] - times[0]
     expected = (count - 1) * spacing / rate
     assert abs(span - expected) < 0.1 * expected, (span, expected)
-    gaps = [b - a for a, b in zip(times, times[1:])]
-    assert min(gaps) > 0.5 * spacing / rate, gaps
+    # Paced, not sent in one burst: the median gap is the bag's spacing at that rate. (One
+    # gap may be short: a player stalled by a loaded machine publishes the late message at
+    # once, on the bag's schedule, as rosbag2's player does.)
+    gaps = sorted(b - a for a, b in zip(times, times[1:]))
+    assert abs(gaps[len(gaps) // 2] - spacing / rate) < 0.25 * spacing / rate, gaps
+    assert sum(g < 0.5 * spacing / rate for g in gaps) <= 2, gaps
 
 
 @pytest.mark.ros

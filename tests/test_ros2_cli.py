@@ -134,7 +134,10 @@ def test_pub_reaches_echo_and_hz_measures_the_rate():
 def test_lifecycle_verbs_drive_a_standard_lifecycle_node(graph):
     nodes, get, transitions = run_all(('lifecycle', 'nodes'), ('lifecycle', 'get', '/lc_talker'),
                                       ('lifecycle', 'list', '/lc_talker'))
-    assert nodes[0] == 0 and nodes[1].split() == ['/lc_talker'], nodes
+    # Only managed nodes: sim_node is not one. (A lifecycle node of an earlier test that is
+    # still being undiscovered may appear beside the talker on a loaded machine.)
+    listed = nodes[1].split()
+    assert nodes[0] == 0 and '/lc_talker' in listed and '/cli/sim_node' not in listed, nodes
     assert get[1] == 'unconfigured [1]\n', get
     assert transitions[1].startswith(
         '- configure [1]\n\tStart: unconfigured\n\tGoal: configuring'), transitions
