@@ -12,8 +12,9 @@ from can_policy.rl.config import TrainConfig
 from can_ros.stamps import stamp_ns
 import pytest
 import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 import rosproc
-from scripted import PrivateGraph, QOS
+from scripted import PrivateGraph
 
 LEGACY = pathlib.Path(__file__).resolve().parent / 'fixtures' / 'pre_header'
 DEMO = LEGACY / 'obstacle_demo'
@@ -54,6 +55,11 @@ def test_legacy_explore_bag_still_trains(tmp_path):
     assert result.steps == 50 and result.episodes == 2 and not result.skipped_episodes
     assert result.log_prob_error < 1e-3  # the bag's log-probabilities are the module's
     assert (tmp_path / 'trained.safetensors').exists()
+
+
+# Deep enough for the whole replay: at rate 5 the player sends 55 states in 0.13 s, more than
+# a loaded probe reads in time from a queue of 10.
+QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 @pytest.mark.ros

@@ -80,8 +80,8 @@ def test_runtime_mistakes_are_refused_with_a_reason_and_the_nodes_keep_running(t
             (sim_params, 'paused', 'yes', "parameter 'paused' must be bool"),
             (sim_params, 'rate_hz', 10.0, 'read-only parameter: rate_hz'),
             (obs_params, 'action_in', 'bad topic!', "parameter 'action_in' is 'bad topic!'"),
-            # A lifecycle module reads seed on configure: fixed while configured.
-            (obs_params, 'seed', 3.0, 'seed is fixed while configured'),
+            # Fixed at start (configure reads it): rclpy refuses before the node's callback.
+            (obs_params, 'seed', 3.0, 'read-only parameter: seed'),
         ]
         for client, name, value, needle in checks:
             ok, reason = _set(graph, client, name, value)

@@ -102,7 +102,8 @@ def test_irregular_and_big_endian_messages_decode_like_rosbags(tmp_path):
         header = store.types['std_msgs/msg/Header'](
             stamp=store.types['builtin_interfaces/msg/Time'](sec=3, nanosec=7), frame_id='')
         plain = store.types['can_msgs/msg/Action'](
-            header=header, episode=1, step=99, stamp_ns=0, state_stamp_ns=0, module='be', instance='', depth=0,
+            header=header, episode=1, step=99, stamp_ns=0, state_stamp_ns=0, module='be',
+            instance='', depth=0,
             action=np.array([0.25]), compensation=np.array([]), weight=1.0, sampled=False,
             log_prob=0.0)
         big_endian = store.serialize_cdr(plain, 'can_msgs/msg/Action', little_endian=False)
