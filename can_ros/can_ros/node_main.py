@@ -12,6 +12,7 @@ import sys
 import time
 from typing import Callable, Optional, Sequence
 
+from can_ros import realtime
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -96,11 +97,21 @@ def init_ros(name: str, args: Optional[Sequence[str]] = None) -> None:
 
     rcl would fail with ``RCLError: failed to initialize rcl: Couldn't parse params file``
     and a traceback; a relative path is relative to the directory the command runs in.
+    Before init, the scheduling asked for by ``CAN_SCHED_FIFO`` and ``CAN_CPUS`` is applied
+    (:mod:`can_ros.realtime`), so that the middleware's threads inherit it; a bad value is one
+    line and exit 2, a refusal by the kernel one warning.
     """
     for path in missing_params_files(args):
         where = '' if os.path.isabs(path) else f' (relative to {os.getcwd()})'
         print(f'{name}: --params-file {path}: no such file{where}', file=sys.stderr)
         raise SystemExit(2)
+    try:
+        scheduling = realtime.from_environment()
+    except ValueError as exc:
+        print(f'{name}: {exc}', file=sys.stderr)
+        raise SystemExit(2) from None
+    for line in realtime.apply(scheduling):
+        print(f'{name}: warning: {line}', file=sys.stderr, flush=True)
     rclpy.init(args=args)
 
 
