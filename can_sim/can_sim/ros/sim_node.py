@@ -57,6 +57,8 @@ STATE_MESSAGES = {kind: get_interface_class(state.message)
 
 WAIT_LOG_PERIOD = 3.0
 """While the first episode waits for the cascade, say what is missing this often, s."""
+LATE_TICK = 0.25
+"""Realtime: a tick later than this fraction of the period re-phases the timer (see on_tick)."""
 MODES = ('lockstep', 'realtime')
 FALLBACKS = ('zero', 'hold')
 
@@ -142,8 +144,11 @@ class SimNode(Node):
         self.reset_srv = self.create_service(Reset, 'reset', self.on_reset)
         self.env.reset(seed=self.config.seed, random_level=self.random_level)
         self.start_timer = self.create_timer(0.05, self.on_start_timer)
+        self.period = 1.0 / self.config.rate_hz
+        self.late_ticks = 0
         if self.config.mode == 'realtime':
-            self.tick_timer = self.create_timer(1.0 / self.config.rate_hz, self.on_tick)
+            self.tick_timer = self.create_timer(self.period, self.on_tick)
+            self.tick_due = time.monotonic() + self.period
         else:
             self.tick_timer = self.create_timer(
                 min(0.01, self.config.action_timeout / 10), self.on_deadline_check)
@@ -231,6 +236,7 @@ class SimNode(Node):
             return
         self.started = True
         self.start_timer.cancel()
+        self._restart_period()
         self.publish_state()
 
     # -- control loop --------------------------------------------------------------------------
@@ -281,8 +287,31 @@ class SimNode(Node):
                 and not self.finished:
             self.advance()
 
+    def _restart_period(self) -> None:
+        """Realtime: a state published off the grid (first, after a reset) gets a whole period."""
+        if self.config.mode == 'realtime':
+            self.tick_timer.reset()
+            self.tick_due = time.monotonic() + self.period
+
     def on_tick(self) -> None:
-        """Realtime: step with the action that won this step, or the fallback."""
+        """
+        Realtime: step with the action that won this step, or the fallback.
+
+        A late tick (the process was held up, by the machine or a long callback) re-phases the
+        timer to now. An rcl timer keeps its grid: it drops the ticks it missed, but the next
+        one comes early, here 4.5 ms after a tick that was 45 ms late at 100 Hz, and the step
+        published at the late tick would get half a period for its chain, so that one late
+        step made the next one late too. Re-phased, every state has a whole period for its
+        action: a late step falls back once, and the steps after it are on time. The cost is
+        a rate that slips by the lateness (counted: ``late_ticks`` in the summary).
+        """
+        now = time.monotonic()
+        if now - self.tick_due > LATE_TICK * self.period:
+            self.tick_timer.reset()
+            self.tick_due = now + self.period
+            self.late_ticks += 1
+        else:
+            self.tick_due += self.period
         if self.gate.awaiting is None or self.finished or self.paused:
             return
         self.advance()
@@ -360,6 +389,7 @@ class SimNode(Node):
         response.task = str(self.env.spec)
         response.message = f'episode {self.episode} of {response.task} at level {level}'
         if self.started:
+            self._restart_period()
             self.publish_state()
         return response
 
@@ -367,6 +397,8 @@ class SimNode(Node):
         """Counters as key/value strings (for a DiagnosticStatus): steps, refusals, publishers."""
         values = {k: str(v) for k, v in self.counters.items()}
         values['rejected'] = str(self.rejections.total)
+        if self.config.mode == 'realtime':
+            values['late ticks'] = str(self.late_ticks)
         values.update({f'rejected {k}': str(v) for k, v in self.rejections.by_reason.items()})
         values.update(self.publisher_watch.values)
         return values
@@ -376,7 +408,8 @@ class SimNode(Node):
         reasons = self.rejections.describe()
         return (f"steps={self.counters['steps']} episodes={self.counters['episodes']} "
                 f"fallbacks={self.counters['fallbacks']} rejected={self.rejections.total}"
-                + (f' ({reasons})' if reasons else ''))
+                + (f' ({reasons})' if reasons else '')
+                + (f' late_ticks={self.late_ticks}' if self.config.mode == 'realtime' else ''))
 
 
 def _spin_until_finished(node: SimNode) -> None:
