@@ -1,45 +1,67 @@
 """
-Latency and sustainable rate of the cascade as a chain of topics, next to a raw rclpy hop.
+Latency and realtime rate of the cascade as a chain of topics, beside a raw rclpy hop (issue 17).
 
 For a chain of 1 to 5 modules (the base, then up to four attribute modules, each an
-attribute_node process; random weights: the network size is the shipped one's) it measures
+attribute_node process; random weights, the network size is the shipped one's) it measures,
+``--runs`` times:
 
+- a raw rclpy publish/subscribe hop between two processes (RobotState), the subscriber spun
+  by the default executor (``rclpy.spin_once``, the issue's baseline) and by the
+  EventsExecutor the nodes run;
 - the end-to-end latency from sim_node publishing the state of step k to the final action of
-  step k arriving (lockstep, so each step waits for the chain): median and p99, from the
-  Action's ``state_stamp_ns`` and the receive time, on this machine's wall clock;
-- a raw rclpy publish/subscribe hop between two processes, with the same message type, in the
-  same run;
-- the highest control rate (realtime mode) each depth sustains with no fallback for
-  ``--duration`` s (the issue asks for 60 s), trying ``--rates`` in order;
-- at 50 Hz with four attribute modules, the recorder's count of published against recorded
-  messages.
+  step k arriving at a probe (lockstep, so each step waits for the chain), from the Action's
+  ``state_stamp_ns`` and the receive time on this machine's clock; the per-module hop is the
+  least-squares slope of the median over the depths.
 
-Run it inside the environment, DDS on loopback:
+Then, realtime, the base, four attribute modules and the recorder:
 
-    ./can-env --isolated python can_bringup/benchmarks/bench_chain.py --duration 60
+- at ``--rate`` Hz (200) for ``--duration`` s on the machine as it is;
+- at ``--loaded-rate`` Hz (100) for ``--duration`` s beside ``--hogs`` CPU-bound processes
+  (``while True: pass`` at nice 0 under the default policy, one per core by default: harder
+  than a training run at nice 19).
+
+Each realtime run reports fallbacks, sim_node's late (re-phased) ticks, the spacing of the
+steps (no two closer than half a period: no catch-up burst) and the recorder's count. Every
+figure is printed beside the 1-minute load average, and the summary sets them beside the
+issue's targets. ``--sched-fifo PRIO`` (and ``--cpus``) run every process of the control path,
+the probe and the raw hop's processes alike, under SCHED_FIFO through ``CAN_SCHED_FIFO`` /
+``CAN_CPUS`` (:mod:`can_ros.realtime`); the hogs stay under the default policy.
+
+    ./can-env --isolated python can_bringup/benchmarks/bench_chain.py --sched-fifo 50
 """
 
 import argparse
+import os
 import pathlib
 import signal
 import subprocess
 import sys
 import tempfile
 import time
+from typing import Callable, NamedTuple
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / 'tests'))
 
 from can_msgs.msg import Action, RobotState, StepReward  # noqa: E402
+from can_ros import realtime  # noqa: E402
 from modules_fixture import random_module  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.experimental import EventsExecutor  # noqa: E402
 import rosproc  # noqa: E402
-from scripted import PrivateGraph, QOS  # noqa: E402
+from scripted import QOS  # noqa: E402
 
 TASK = 'point_mass:reach+obstacle+door+speed_limit+force'
 KINDS = ('obstacle', 'door', 'speed_limit', 'force')
 INSTANCES = ('reach', 'obstacle_0', 'door_0', 'speed_limit_0', 'force_0')
+HOP_TARGET = 1.5
+"""Per-module hop <= this times the raw hop."""
+LATENCY_TARGET_MS = 3.0
+"""5-module state -> final action median, ms."""
+LOADED_TARGET = 0.005
+"""Fallback fraction allowed at the loaded rate."""
 
 HOP_SUBSCRIBER = """
 import sys, time, rclpy
@@ -51,38 +73,90 @@ n = int(sys.argv[1]); lat = []
 node.create_subscription(RobotState, '/bench/hop',
                          lambda m: lat.append(time.time_ns() - m.stamp_ns),
                          QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+if sys.argv[2] == 'events':
+    from rclpy.experimental import EventsExecutor
+    executor = EventsExecutor()
+    executor.add_node(node)
+    spin = lambda: executor.spin_once(timeout_sec=0.1)
+else:
+    spin = lambda: rclpy.spin_once(node, timeout_sec=0.1)
 deadline = time.monotonic() + 120
 while len(lat) < n and time.monotonic() < deadline:
-    rclpy.spin_once(node, timeout_sec=0.1)
+    spin()
 print(' '.join(str(x) for x in lat), flush=True)
 """
 
-
-def _quantiles(ns: list) -> str:
-    ms = np.asarray(ns, dtype=float) * 1e-6
-    return f'median {np.median(ms):.3f} ms, p99 {np.percentile(ms, 99):.3f} ms (n={len(ms)})'
+HOG = 'while True:\n    pass\n'
 
 
-def raw_hop(count: int) -> list:
+def load() -> str:
+    """Return the 1-minute load average as text."""
+    return f'load {os.getloadavg()[0]:.2f}'
+
+
+class Quantiles(NamedTuple):
+    """Median and p99 of a latency sample, ms."""
+
+    median: float
+    p99: float
+    n: int
+
+    @classmethod
+    def of(cls, ns: list) -> 'Quantiles':
+        """Quantiles of latencies in ns."""
+        ms = np.asarray(ns, dtype=float) * 1e-6
+        return cls(float(np.median(ms)), float(np.percentile(ms, 99)), len(ms))
+
+    def __str__(self) -> str:
+        return f'median {self.median:.3f} ms, p99 {self.p99:.3f} ms (n={self.n})'
+
+
+class Probe:
+    """A private context whose nodes an EventsExecutor spins, as the CAN nodes are spun."""
+
+    def __init__(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.executor = EventsExecutor(context=self.context)
+        self.node = rclpy.create_node('chain_probe', context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        """Spin until ``condition()`` holds or ``timeout`` s pass; return whether it held."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return condition()
+
+    def close(self) -> None:
+        """Destroy the node and shut the context down."""
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.context)
+
+
+def raw_hop(count: int, executor: str) -> list:
     """Latencies of ``count`` RobotState messages from this process to a subscriber process."""
-    sub = subprocess.Popen([sys.executable, '-c', HOP_SUBSCRIBER, str(count)],
+    sub = subprocess.Popen([sys.executable, '-c', HOP_SUBSCRIBER, str(count), executor],
                            stdout=subprocess.PIPE, text=True)
-    graph = PrivateGraph()
+    probe = Probe()
     try:
-        node = graph.add(rclpy.create_node('hop_pub', context=graph.context))
-        pub = node.create_publisher(RobotState, '/bench/hop', QOS)
-        assert graph.spin_until(lambda: pub.get_subscription_count() == 1, timeout=60)
-        graph.spin_until(lambda: False, timeout=1.0)
+        pub = probe.node.create_publisher(RobotState, '/bench/hop', QOS)
+        assert probe.spin_until(lambda: pub.get_subscription_count() == 1, timeout=60)
+        probe.spin_until(lambda: False, timeout=1.0)
         msg = RobotState(robot='point_mass', joint_names=['root_x', 'root_y'],
                          joint_positions=[0.1, 0.2], joint_velocities=[0.0, 0.0])
         for k in range(count):
             msg.step = k
             msg.stamp_ns = time.time_ns()
             pub.publish(msg)
-            graph.spin_until(lambda: False, timeout=0.005)
+            probe.spin_until(lambda: False, timeout=0.005)
         out, _ = sub.communicate(timeout=60)
     finally:
-        graph.close()
+        probe.close()
     return [int(x) for x in out.split()]
 
 
@@ -91,14 +165,15 @@ class Chain:
 
     def __init__(self, workdir: pathlib.Path, depth: int, sim_params: list,
                  record: bool = False) -> None:
+        self.workdir = workdir
         self.procs = []
-        self.graph = PrivateGraph()
-        self.node = self.graph.add(rclpy.create_node('chain_probe', context=self.graph.context))
+        self.probe = Probe()
         self.finals: list = []
         self.rewards: list = []
-        self.node.create_subscription(
+        self.probe.node.create_subscription(
             Action, '/bench/action', lambda m: self.finals.append((time.time_ns(), m)), QOS)
-        self.node.create_subscription(StepReward, '/bench/reward', self.rewards.append, QOS)
+        self.probe.node.create_subscription(StepReward, '/bench/reward', self.rewards.append,
+                                            QOS)
         topics = [f'/bench/{inst}/action' for inst in INSTANCES[:depth]]
         topics[-1] = '/bench/action'
         for i in range(depth):
@@ -112,13 +187,12 @@ class Chain:
                                             log=str(workdir / f'm{i}.log')))
         subscribers = depth  # state/robot subscribers: the modules (and the recorder)
         if record:
-            self.recorder = rosproc.start(
+            self.procs.append(rosproc.start(
                 'can_bag', 'recorder', '-r', '__ns:=/bench', '-p',
-                f'output:={workdir / "bag"}', log=str(workdir / 'recorder.log'))
-            self.procs.append(self.recorder)
+                f'output:={workdir / "bag"}', log=str(workdir / 'recorder.log')))
             subscribers += 1
-        assert self.graph.spin_until(
-            lambda: self.node.count_publishers('/bench/action') >= 1, timeout=60)
+        assert self.probe.spin_until(
+            lambda: self.probe.node.count_publishers('/bench/action') >= 1, timeout=60)
         self.sim = rosproc.start('can_sim', 'sim_node', '-r', '__ns:=/bench',
                                  '-p', f'task:={TASK}', '-p', f'min_subscribers:={subscribers}',
                                  '-p', 'start_delay:=1.0', *sim_params,
@@ -126,21 +200,25 @@ class Chain:
         self.procs.append(self.sim)
 
     def spin(self, seconds: float) -> None:
-        """Spin the probe for ``seconds``."""
-        self.graph.spin_until(lambda: self.sim.poll() is not None, timeout=seconds)
+        """Spin the probe for ``seconds`` (less if sim_node ends)."""
+        self.probe.spin_until(lambda: self.sim.poll() is not None, timeout=seconds)
 
-    def close(self) -> str:
-        """Stop every process (SIGINT); return the sim's log."""
+    def close(self) -> dict:
+        """Stop every process (SIGINT); return the closing lines of sim_node and the recorder."""
         for proc in reversed(self.procs):
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
-        logs = ''
         for proc in self.procs:
-            _, _, log = rosproc.finish(proc, timeout=20)
-            if proc is self.sim:
-                logs = log
-        self.graph.close()
-        return logs
+            rosproc.finish(proc, timeout=20)
+        self.probe.close()
+        lines = {}
+        for name in ('sim', 'recorder'):
+            log = self.workdir / f'{name}.log'
+            if log.exists():
+                found = [line for line in log.read_text().splitlines()
+                         if line.startswith(('sim_node: steps=', 'recorder: wrote'))]
+                lines[name] = found[-1] if found else '(no closing line)'
+        return lines
 
 
 def latency(workdir: pathlib.Path, depth: int, steps: int) -> list:
@@ -148,77 +226,165 @@ def latency(workdir: pathlib.Path, depth: int, steps: int) -> list:
     chain = Chain(workdir, depth, ['-p', 'mode:=lockstep', '-p', 'max_episodes:=1',
                                    '-p', f'episode_steps:={steps}'])
     try:
-        chain.graph.spin_until(lambda: chain.sim.poll() is not None, timeout=600)
+        chain.probe.spin_until(lambda: chain.sim.poll() is not None, timeout=600)
     finally:
         chain.close()
     return [recv - m.state_stamp_ns for recv, m in chain.finals[5:]]
 
 
-def sustains(workdir: pathlib.Path, depth: int, rate: float, duration: float) -> tuple:
-    """Run ``depth`` modules in realtime at ``rate`` Hz; return (steps, fallbacks)."""
-    chain = Chain(workdir, depth, ['-p', 'mode:=realtime', '-p', f'rate_hz:={rate}',
-                                   '-p', 'episode_steps:=100000'])
+class Realtime(NamedTuple):
+    """One realtime run: what sim_node stepped and how."""
+
+    rate: float
+    steps: int
+    fallbacks: int
+    spacing: Quantiles
+    """Spacing of consecutive steps (their StepReward stamps), ms."""
+    bunched: int
+    """Consecutive steps closer than half a period."""
+    closing: dict
+    load: str
+
+    def __str__(self) -> str:
+        share = self.fallbacks / max(self.steps, 1)
+        return (f'{self.steps} steps, {self.fallbacks} fallbacks ({100 * share:.2f} %); step '
+                f'spacing {self.spacing}, {self.bunched} closer than half a period; '
+                f'{self.closing.get("sim", "")}; {self.closing.get("recorder", "")} '
+                f'[{self.load}]')
+
+
+def run_realtime(workdir: pathlib.Path, rate: float, duration: float, hogs: int) -> Realtime:
+    """Run the base, 4 attribute modules and the recorder at ``rate`` Hz for ``duration`` s."""
+    chain = Chain(workdir, 5, ['-p', 'mode:=realtime', '-p', f'rate_hz:={rate}',
+                               '-p', 'episode_steps:=1000000'], record=True)
+    hog_procs = []
     try:
-        assert chain.graph.spin_until(lambda: len(chain.rewards) > 0, timeout=60)
-        chain.spin(2.0)  # let the chain warm up
+        assert chain.probe.spin_until(lambda: len(chain.rewards) > 0, timeout=60)
+        hog_procs = [subprocess.Popen([sys.executable, '-c', HOG], preexec_fn=_default_policy)
+                     for _ in range(hogs)]
+        chain.spin(3.0)  # warm up (and let the hogs take their share)
         start = len(chain.rewards)
         chain.spin(duration)
         window = chain.rewards[start:]
+        figure_load = load()
     finally:
-        chain.close()
-    return len(window), sum(r.fallback for r in window)
+        for hog in hog_procs:
+            hog.kill()
+            hog.wait()
+        closing = chain.close()
+    stamps = np.asarray([r.stamp_ns for r in window], dtype=np.int64)
+    gaps = np.diff(stamps)
+    return Realtime(rate, len(window), sum(r.fallback for r in window), Quantiles.of(gaps),
+                    int(np.sum(gaps < 0.5e9 / rate)), closing, figure_load)
 
 
-def recording(workdir: pathlib.Path, seconds: float) -> str:
-    """Four attribute modules at 50 Hz with the recorder; return its closing line."""
-    chain = Chain(workdir, 5, ['-p', 'mode:=realtime', '-p', 'rate_hz:=50.0',
-                               '-p', 'episode_steps:=100000'], record=True)
-    try:
-        assert chain.graph.spin_until(lambda: len(chain.rewards) > 0, timeout=60)
-        chain.spin(seconds)
-        fallbacks = sum(r.fallback for r in chain.rewards)
-    finally:
-        chain.close()
-    closing = [line for line in (workdir / 'recorder.log').read_text().splitlines()
-               if line.startswith('recorder:')]
-    return f'{closing[-1] if closing else "(no closing line)"}; fallbacks {fallbacks}'
+def _default_policy() -> None:
+    """In a hog's child: back to SCHED_OTHER on every CPU, whatever the bench runs under."""
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    os.sched_setaffinity(0, range(os.cpu_count() or 1))
+
+
+def slope(depths: list, medians: list) -> float:
+    """Least-squares slope of the median latency over the depth: the per-module hop, ms."""
+    return float(np.polyfit(np.asarray(depths, float), np.asarray(medians, float), 1)[0])
+
+
+def verdict(ok: bool) -> str:
+    """Return 'met' or 'NOT met'."""
+    return 'met' if ok else 'NOT met'
 
 
 def main() -> int:
-    """Run every measurement and print the figures."""
+    """Run every measurement and print the figures beside the targets."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
-    parser.add_argument('--steps', type=int, default=500, help='lockstep steps per depth')
-    parser.add_argument('--duration', type=float, default=60.0, help='s per realtime rate')
-    parser.add_argument('--rates', type=float, nargs='+', default=[50, 100, 200, 400])
+    parser.add_argument('--steps', type=int, default=300, help='lockstep steps per depth')
+    parser.add_argument('--runs', type=int, default=3, help='latency runs')
+    parser.add_argument('--duration', type=float, default=60.0, help='s per realtime run')
+    parser.add_argument('--rate', type=float, default=200.0, help='realtime rate, Hz')
+    parser.add_argument('--loaded-rate', type=float, default=100.0,
+                        help='realtime rate beside the hogs, Hz')
+    parser.add_argument('--hogs', type=int, default=os.cpu_count() or 1,
+                        help='CPU-bound processes in the loaded run')
     parser.add_argument('--max-depth', type=int, default=5)
-    parser.add_argument('--skip-rates', action='store_true')
+    parser.add_argument('--sched-fifo', type=int, default=0, metavar='PRIO',
+                        help='SCHED_FIFO priority of the control path (0: default policy)')
+    parser.add_argument('--cpus', default='', help='CPU list of the control path (taskset -c)')
+    parser.add_argument('--skip-realtime', action='store_true')
     args = parser.parse_args()
+    if args.steps < 10 or args.runs < 1 or args.duration <= 0 or not 1 <= args.max_depth <= 5:
+        parser.error('--steps >= 10, --runs >= 1, --duration > 0, --max-depth 1 to 5')
+    env = {realtime.PRIORITY_VARIABLE: str(args.sched_fifo), realtime.CPUS_VARIABLE: args.cpus}
+    try:
+        scheduling = realtime.from_environment(env)
+    except ValueError as exc:
+        parser.error(str(exc))
+    os.environ.update(env)  # the node processes apply it themselves (can_ros.node_main)
+    for line in realtime.apply(scheduling):  # the probe and the raw hop's processes
+        print(f'bench_chain: warning: {line}', flush=True)
+    print(f'control path: {realtime.describe()}; {os.cpu_count()} CPUs; {load()}', flush=True)
+
+    hops, events_hops, per_module, deepest = [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         root = pathlib.Path(tmp)
-        print(f'raw rclpy hop (RobotState, 2 processes): {_quantiles(raw_hop(args.steps))}',
-              flush=True)
-        for depth in range(1, args.max_depth + 1):
-            work = root / f'lat{depth}'
-            work.mkdir()
-            print(f'{depth} module(s), state -> final action: '
-                  f'{_quantiles(latency(work, depth, args.steps))}', flush=True)
-        if not args.skip_rates:
+        for run in range(1, args.runs + 1):
+            hop = Quantiles.of(raw_hop(args.steps, 'default'))
+            print(f'run {run}: raw rclpy hop, default executor: {hop} [{load()}]', flush=True)
+            events_hop = Quantiles.of(raw_hop(args.steps, 'events'))
+            print(f'run {run}: raw rclpy hop, EventsExecutor: {events_hop} [{load()}]',
+                  flush=True)
+            medians = []
             for depth in range(1, args.max_depth + 1):
-                best = None
-                for rate in args.rates:
-                    work = root / f'rate{depth}_{int(rate)}'
-                    work.mkdir()
-                    steps, fallbacks = sustains(work, depth, rate, args.duration)
-                    print(f'  {depth} module(s) at {rate:g} Hz for {args.duration:g} s: '
-                          f'{steps} steps, {fallbacks} fallbacks', flush=True)
-                    if fallbacks:
-                        break
-                    best = rate
-                print(f'{depth} module(s): highest rate with no fallback: {best} Hz', flush=True)
-        work = root / 'record'
-        work.mkdir()
-        print(f'recorder, 4 attribute modules at 50 Hz for 20 s: {recording(work, 20.0)}',
-              flush=True)
+                work = root / f'lat{run}_{depth}'
+                work.mkdir()
+                q = Quantiles.of(latency(work, depth, args.steps))
+                medians.append(q.median)
+                print(f'run {run}: {depth} module(s), state -> final action: {q} [{load()}]',
+                      flush=True)
+            hops.append(hop)
+            events_hops.append(events_hop)
+            if args.max_depth > 1:
+                per_module.append(slope(list(range(1, args.max_depth + 1)), medians))
+                print(f'run {run}: per-module hop (slope) {per_module[-1]:.3f} ms', flush=True)
+            deepest.append(q)
+        loaded_run = quiet_run = None
+        if not args.skip_realtime:
+            work = root / 'quiet'
+            work.mkdir()
+            quiet_run = run_realtime(work, args.rate, args.duration, 0)
+            print(f'realtime {args.rate:g} Hz, {args.duration:g} s, base + 4 modules + '
+                  f'recorder: {quiet_run}', flush=True)
+            work = root / 'loaded'
+            work.mkdir()
+            loaded_run = run_realtime(work, args.loaded_rate, args.duration, args.hogs)
+            print(f'realtime {args.loaded_rate:g} Hz, {args.duration:g} s, base + 4 modules + '
+                  f'recorder, {args.hogs} CPU hog(s): {loaded_run}', flush=True)
+
+    hop_ms = float(np.median([h.median for h in hops]))
+    events_ms = float(np.median([h.median for h in events_hops]))
+    deep_ms = float(np.median([q.median for q in deepest]))
+    print(f'\n== issue 17 targets ({realtime.describe()}; {args.runs} runs, medians of the '
+          f'runs; {load()})')
+    if per_module:
+        module_ms = float(np.median(per_module))
+        print(f'per-module hop <= {HOP_TARGET}x raw hop: {module_ms:.3f} ms = '
+              f'{module_ms / hop_ms:.2f}x the default-executor hop ({hop_ms:.3f} ms), '
+              f'{module_ms / events_ms:.2f}x the EventsExecutor hop ({events_ms:.3f} ms): '
+              f'{verdict(module_ms <= HOP_TARGET * min(hop_ms, events_ms))}')
+    if args.max_depth == 5:
+        p99 = float(np.median([q.p99 for q in deepest]))
+        print(f'5-module state -> final action median <= {LATENCY_TARGET_MS:g} ms: '
+              f'{deep_ms:.3f} ms (p99 {p99:.3f} ms): {verdict(deep_ms <= LATENCY_TARGET_MS)}')
+    if quiet_run is not None and loaded_run is not None:
+        print(f'{args.rate:g} Hz for {args.duration:g} s, 0 fallbacks, quiet machine: '
+              f'{quiet_run.fallbacks} of {quiet_run.steps} [{quiet_run.load}]: '
+              f'{verdict(quiet_run.fallbacks == 0)}')
+        share = loaded_run.fallbacks / max(loaded_run.steps, 1)
+        print(f'{args.loaded_rate:g} Hz for {args.duration:g} s beside {args.hogs} CPU hog(s), '
+              f'<= {100 * LOADED_TARGET:g} % fallbacks: {100 * share:.2f} % '
+              f'({loaded_run.fallbacks} of {loaded_run.steps}) [{loaded_run.load}]: '
+              f'{verdict(share <= LOADED_TARGET)}')
+        print(f'no catch-up bursts (steps closer than half a period): {quiet_run.bunched} / '
+              f'{loaded_run.bunched}: {verdict(quiet_run.bunched + loaded_run.bunched == 0)}')
     return 0
 
 
