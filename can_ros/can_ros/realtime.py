@@ -63,23 +63,38 @@ def from_environment(environ: Mapping[str, str] = os.environ) -> Scheduling:
     return Scheduling(priority, parse_cpus(cpus_text) if cpus_text else None)
 
 
+def _threads() -> list[int]:
+    """Return the ids of this process's threads, the calling one (0) first."""
+    try:
+        others = [int(tid) for tid in os.listdir('/proc/self/task')]
+    except OSError:
+        others = []
+    return [0] + [tid for tid in others if tid != os.getpid()]
+
+
 def apply(scheduling: Scheduling) -> list[str]:
     """
-    Apply ``scheduling`` to the calling thread (and so to the threads it starts later).
+    Apply ``scheduling`` to every thread of the process, and so to the threads it starts later.
 
-    Return the warnings: one line per request the kernel refused (not permitted, a CPU that is
-    not there). Nothing is raised for a refusal: the process runs on as it was.
+    The threads already running count too: numpy's OpenBLAS starts its pool at import, long
+    before a node can read its environment (tests/test_realtime_loop.py found three of them
+    left under SCHED_OTHER). Return the warnings: one line per request the kernel refused (not
+    permitted, a CPU that is not there). Nothing is raised for a refusal: the process runs on
+    as it was.
     """
     warnings = []
+    threads = _threads()
     if scheduling.cpus is not None:
         try:
-            os.sched_setaffinity(0, scheduling.cpus)
+            for tid in threads:
+                os.sched_setaffinity(tid, scheduling.cpus)
         except OSError as exc:
             warnings.append(f'{CPUS_VARIABLE}: CPUs {sorted(scheduling.cpus)} refused '
                             f'({exc.strerror}); running on CPUs {sorted(os.sched_getaffinity(0))}')
     if scheduling.priority:
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(scheduling.priority))
+            for tid in threads:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(scheduling.priority))
         except OSError as exc:
             why = ('not permitted: needs root or CAP_SYS_NICE' if exc.errno == errno.EPERM
                    else exc.strerror)
