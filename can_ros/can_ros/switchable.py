@@ -35,6 +35,7 @@ class SwitchableSubscription:
         self.callback = callback
         self.qos = qos
         self.overlap_timeout = overlap_timeout
+        self._handlers: dict[Any, Callable[[Any], None]] = {}
         self.current = self._subscribe(topic)
         self.previous = None
         self.switched_at = 0.0
@@ -43,6 +44,17 @@ class SwitchableSubscription:
     def topic_name(self) -> str:
         """Fully qualified name of the topic now subscribed to."""
         return self.current.topic_name
+
+    def take_queued(self, limit: float = 0.005) -> None:
+        """
+        Handle what has arrived but the executor has not delivered yet, for up to ``limit`` s.
+
+        For a node that is about to act on what it has (sim_node at a realtime tick): after a
+        hold-up of the node's own thread, a message that arrived in time can still be queued
+        behind the overdue timer.
+        """
+        for subscription, on_message in list(self._handlers.items()):
+            self._take(subscription, on_message, time.monotonic() + limit)
 
     def _subscribe(self, topic: str):
         subscription = None
@@ -63,11 +75,14 @@ class SwitchableSubscription:
 
         subscription = self.node.create_subscription(self.msg_type, topic, on_delivery,
                                                      self.qos)
+        self._handlers[subscription] = on_message
         return subscription
 
     def _drain(self, subscription, on_message: Callable[[Any], None]) -> None:
         """Take and handle what is queued on ``subscription``, for up to ``drain`` s."""
-        deadline = time.monotonic() + self.drain
+        self._take(subscription, on_message, time.monotonic() + self.drain)
+
+    def _take(self, subscription, on_message: Callable[[Any], None], deadline: float) -> None:
         while time.monotonic() < deadline:
             try:
                 # What the executor does for one message (rclpy.executors, _take_subscription).
@@ -82,6 +97,7 @@ class SwitchableSubscription:
 
     def _drop_previous(self) -> None:
         if self.previous is not None:
+            self._handlers.pop(self.previous, None)
             self.node.destroy_subscription(self.previous)
             self.previous = None
 

@@ -314,6 +314,12 @@ class SimNode(Node):
             self.tick_due += self.period
         if self.gate.awaiting is None or self.finished or self.paused:
             return
+        if self.gate.winner is None:
+            # After a hold-up of this process (its own GC, the machine) the action of the
+            # step can have arrived in time and still wait in the queue behind this overdue
+            # tick: take it before falling back (14 of 14 fallbacks at 200 Hz came at late
+            # ticks before this).
+            self.action_sub.take_queued()
         self.advance()
 
     def advance(self) -> None:
