@@ -7,6 +7,7 @@ parameter as one line with exit code 2, and in ``finally`` print the node's coun
 and ``rclpy.try_shutdown()``.
 """
 
+import gc
 import os
 import sys
 import time
@@ -71,6 +72,20 @@ def spin_events(node: Node) -> None:
         executor.spin_once(timeout_sec=0.1)
 
 
+def freeze_heap() -> None:
+    """
+    Collect once and move every object alive now out of the garbage collector's reach.
+
+    For a node about to spin: what it built (modules, the MuJoCo model, rclpy's entities)
+    lives as long as the process, yet every generation-1 and -2 collection walked it again:
+    about 1 ms a pass, 66 passes in 20 s across the 7 processes of a 5-module chain at
+    200 Hz, each one on the chain's path when it hit a module. Frozen, a pass walks only
+    what the callbacks made since (``gc.freeze``, Python 3.7+).
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def _shutting_down(timeout: float) -> bool:
     """Return whether the default context shuts down within ``timeout`` s."""
     deadline = time.monotonic() + timeout
@@ -128,6 +143,7 @@ def run_node(make_node: Callable[[], Node], name: str, spin: Callable[[Node], No
     node = None
     try:
         node = make_node()
+        freeze_heap()
         spin(node)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):

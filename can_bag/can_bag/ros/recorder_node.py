@@ -72,11 +72,11 @@ from can_bag import (
 from can_bag.qos import adapt_request_to_offers
 from can_bag.ros.qos import from_rclpy, to_rclpy
 from can_ros.convert import get_interface_class, MessageTypeError
-from can_ros.node_main import init_ros
+from can_ros.node_main import freeze_heap, init_ros
 from can_ros.params import declare_config, param
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 from std_srvs.srv import Trigger
@@ -385,8 +385,15 @@ def main(args: Optional[list[str]] = None) -> int:
     node = None
     try:
         node = Recorder()
+        freeze_heap()
+        # One executor for the whole run: rclpy.spin_once(node) adds and removes the node at
+        # every call, for each of ~14 messages a step with four attribute modules (2800/s at
+        # 200 Hz). Not the EventsExecutor: it fails on raw subscriptions in rclpy 7.1.6
+        # ("SystemError: null argument to internal routine").
+        executor = SingleThreadedExecutor(context=node.context)
+        executor.add_node(node)
         while rclpy.ok() and not node.done():
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
         node.close()
         if node.failure:
             print(f'recorder: {node.failure}', file=sys.stderr, flush=True)
