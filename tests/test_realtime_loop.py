@@ -1,0 +1,170 @@
+"""
+What the realtime loop's speed rests on (issue 17), with real sim_node processes.
+
+- A step whose action comes late falls back once, and the steps after it are on time.
+- A sim_node held up (SIGSTOP, as a stalled machine would) does not catch up with a burst of
+  steps: the step after the hold-up gets a whole period.
+- ``CAN_SCHED_FIFO`` / ``CAN_CPUS`` put every thread of a node, the middleware's included,
+  under SCHED_FIFO on the CPUs asked for; a bad value is one line and exit 2.
+"""
+
+import os
+import signal
+import time
+
+from can_msgs.msg import Action, RobotState
+from can_ros import realtime
+import pytest
+import rosproc
+from scripted import p_controller, PrivateGraph, ScriptedController
+
+pytestmark = pytest.mark.ros
+
+TASK = 'point_mass:reach'
+RATE = 20.0
+PERIOD = 1.0 / RATE
+LATE_STEP = 10
+
+
+def _hold_still(msg: RobotState) -> list[float]:
+    return [0.0] * len(msg.joint_positions)
+
+
+class LateController(ScriptedController):
+    """Answers every state at once, but the action of ``late_step`` 1.5 periods late."""
+
+    def __init__(self, context, late_step: int) -> None:
+        super().__init__(context, _hold_still)
+        self.late_step = late_step
+        self.held: list[tuple[float, Action]] = []
+        self.create_timer(0.005, self.on_release_timer)
+
+    def on_state(self, msg: RobotState) -> None:
+        """Answer, holding back the late step's action."""
+        if msg.step != self.late_step or msg.final:
+            super().on_state(msg)
+            return
+        self.states.append(msg)
+        action = Action(episode=msg.episode, step=msg.step, state_stamp_ns=msg.stamp_ns,
+                        module='scripted', action=_hold_still(msg), weight=1.0)
+        self.held.append((time.monotonic() + 1.5 * PERIOD, action))
+
+    def on_release_timer(self) -> None:
+        """Publish the held action once it is due."""
+        now = time.monotonic()
+        for due, action in [h for h in self.held if h[0] <= now]:
+            self.held.remove((due, action))
+            action.stamp_ns = time.time_ns()
+            self.pub.publish(action)
+
+
+def _start_sim(*params: str, **kwargs):
+    args = ['-r', '__ns:=/sim', '-p', f'task:={TASK}', '-p', 'mode:=realtime',
+            '-p', f'rate_hz:={RATE}', *[x for p in params for x in ('-p', p)]]
+    return rosproc.start('can_sim', 'sim_node', *args, **kwargs)
+
+
+def _stop(proc):
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    return rosproc.finish(proc, timeout=20)
+
+
+@pytest.fixture
+def graph():
+    g = PrivateGraph()
+    yield g
+    g.close()
+
+
+def test_a_late_step_falls_back_once_and_the_next_are_on_time(graph):
+    sim = _start_sim('max_episodes:=1', 'episode_steps:=30')
+    ctrl = graph.add(LateController(graph.context, LATE_STEP))  # zero force: never succeeds
+    try:
+        done = graph.spin_until(lambda: sim.poll() is not None, timeout=60)
+    finally:
+        code, _, err = _stop(sim)
+    assert done and code == 0, err
+    steps = {r.step: r for r in ctrl.rewards}
+    assert sorted(steps) == list(range(30)), sorted(steps)
+    # From step 3 on (the first steps can still wait on discovery of the controller's action
+    # publisher), only the late step falls back.
+    fell_back = [k for k, r in steps.items() if r.fallback and k >= 3]
+    assert fell_back == [LATE_STEP], (fell_back, err)
+    assert steps[LATE_STEP].fallback_reason == 'timeout'
+    # The late action was refused, never applied to the next step.
+    assert 'rejected=1 (wrong step: 1)' in err, err
+    # Every step after it got a whole period: no catch-up.
+    stamps = [steps[k].stamp_ns * 1e-9 for k in range(LATE_STEP, 30)]
+    gaps = [b - a for a, b in zip(stamps, stamps[1:])]
+    assert min(gaps) > 0.5 * PERIOD, gaps
+
+
+def test_a_held_up_sim_node_does_not_catch_up_in_a_burst(graph):
+    sim = _start_sim('episode_steps:=100000')
+    ctrl = graph.add(ScriptedController(graph.context, p_controller))
+    try:
+        assert graph.spin_until(lambda: len(ctrl.rewards) >= 10, timeout=60)
+        os.kill(sim.pid, signal.SIGSTOP)
+        graph.spin_until(lambda: False, timeout=6 * PERIOD)
+        os.kill(sim.pid, signal.SIGCONT)
+        resumed = len(ctrl.rewards)
+        assert graph.spin_until(lambda: len(ctrl.rewards) >= resumed + 10, timeout=30)
+    finally:
+        code, _, err = _stop(sim)
+    assert code == 0, err
+    stamps = [r.stamp_ns * 1e-9 for r in ctrl.rewards]
+    gaps = [b - a for a, b in zip(stamps, stamps[1:])]
+    hold_up = max(range(len(gaps)), key=gaps.__getitem__)
+    assert gaps[hold_up] > 5 * PERIOD, gaps
+    # An rcl timer keeps its grid: the tick after the hold-up is followed by one anywhere from
+    # 0 to a period later. Re-phased, the step after the hold-up has a whole period.
+    after = gaps[hold_up + 1:hold_up + 10]
+    assert min(after) > 0.9 * PERIOD, (gaps[hold_up], after)
+    assert 'late_ticks=' in err and 'late_ticks=0' not in err, err
+    # At most the step awaited across the hold-up falls back; the steps after it do not.
+    assert sum(r.fallback for r in ctrl.rewards[hold_up + 2:]) == 0, err
+
+
+def _threads(pid: int) -> list[int]:
+    return [int(tid) for tid in os.listdir(f'/proc/{pid}/task')]
+
+
+@pytest.mark.skipif(not hasattr(os, 'sched_setscheduler'), reason='Linux scheduling calls')
+def test_sched_fifo_and_cpus_reach_every_thread_of_a_node(graph):
+    probe = os.fork()
+    if probe == 0:  # a child that only asks: is SCHED_FIFO permitted here?
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            os._exit(0)
+        except OSError:
+            os._exit(1)
+    _, status = os.waitpid(probe, 0)
+    if status != 0:
+        pytest.skip('SCHED_FIFO is not permitted here (needs root or CAP_SYS_NICE)')
+    env = dict(os.environ, CAN_SCHED_FIFO='7', CAN_CPUS='0')
+    sim = _start_sim('episode_steps:=100000', env=env)
+    ctrl = graph.add(ScriptedController(graph.context, p_controller))
+    try:
+        assert graph.spin_until(lambda: len(ctrl.rewards) >= 5, timeout=60)
+        tids = _threads(sim.pid)
+        policies = {tid: realtime.describe(tid) for tid in tids}
+    finally:
+        code, _, err = _stop(sim)
+    assert code == 0, err
+    assert len(tids) > 3  # the executor's and Fast DDS's threads
+    assert set(policies.values()) == {'SCHED_FIFO 7 on CPUs [0]'}, policies
+
+
+@pytest.mark.parametrize('variable, value, says', [
+    ('CAN_SCHED_FIFO', 'high', 'a SCHED_FIFO priority is 1 to 99'),
+    ('CAN_SCHED_FIFO', '120', 'a SCHED_FIFO priority is 1 to 99'),
+    ('CAN_CPUS', '1-x', 'not a CPU list'),
+])
+def test_a_bad_scheduling_variable_is_one_line_and_exit_2(variable, value, says):
+    sim = _start_sim(env=dict(os.environ, **{variable: value}))
+    code, out, err = rosproc.finish(sim, timeout=30)
+    assert code == 2, err
+    lines = [line for line in (out + err).splitlines() if line.strip()]
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f'sim_node: {variable}=') and says in lines[0], lines
