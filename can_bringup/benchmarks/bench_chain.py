@@ -62,6 +62,8 @@ LATENCY_TARGET_MS = 3.0
 """5-module state -> final action median, ms."""
 LOADED_TARGET = 0.005
 """Fallback fraction allowed at the loaded rate."""
+RECORDER_BELOW = 10
+"""The recorder's SCHED_FIFO priority is this much below the chain's (0 at most: default)."""
 
 HOP_SUBSCRIBER = """
 import sys, time, rclpy
@@ -184,19 +186,26 @@ class Chain:
             if i:
                 args += ['-r', f'action_in:={topics[i - 1]}']
             self.procs.append(rosproc.start('can_policy', 'attribute_node', *args,
-                                            log=str(workdir / f'm{i}.log')))
+                                            log=str(workdir / f'm{i}.log'),
+                                            preexec_fn=_default_policy))
         subscribers = depth  # state/robot subscribers: the modules (and the recorder)
         if record:
+            # The recorder is off the control path: below the chain, so that its ~2800
+            # messages/s at 200 Hz never delay a module's answer.
+            priority = os.environ.get(realtime.PRIORITY_VARIABLE, '0')
+            env = dict(os.environ, **{realtime.PRIORITY_VARIABLE: str(
+                max(0, int(priority or 0) - RECORDER_BELOW))})
             self.procs.append(rosproc.start(
                 'can_bag', 'recorder', '-r', '__ns:=/bench', '-p',
-                f'output:={workdir / "bag"}', log=str(workdir / 'recorder.log')))
+                f'output:={workdir / "bag"}', log=str(workdir / 'recorder.log'), env=env,
+                preexec_fn=_default_policy))
             subscribers += 1
         assert self.probe.spin_until(
             lambda: self.probe.node.count_publishers('/bench/action') >= 1, timeout=60)
         self.sim = rosproc.start('can_sim', 'sim_node', '-r', '__ns:=/bench',
                                  '-p', f'task:={TASK}', '-p', f'min_subscribers:={subscribers}',
                                  '-p', 'start_delay:=1.0', *sim_params,
-                                 log=str(workdir / 'sim.log'))
+                                 log=str(workdir / 'sim.log'), preexec_fn=_default_policy)
         self.procs.append(self.sim)
 
     def spin(self, seconds: float) -> None:
@@ -242,13 +251,18 @@ class Realtime(NamedTuple):
     """Spacing of consecutive steps (their StepReward stamps), ms."""
     bunched: int
     """Consecutive steps closer than half a period."""
+    chain: Quantiles
+    """State -> final action at the probe, ms."""
+    worst: float
+    """The slowest state -> final action, ms."""
     closing: dict
     load: str
 
     def __str__(self) -> str:
         share = self.fallbacks / max(self.steps, 1)
         return (f'{self.steps} steps, {self.fallbacks} fallbacks ({100 * share:.2f} %); step '
-                f'spacing {self.spacing}, {self.bunched} closer than half a period; '
+                f'spacing {self.spacing}, {self.bunched} closer than half a period; state -> '
+                f'final action {self.chain}, slowest {self.worst:.3f} ms; '
                 f'{self.closing.get("sim", "")}; {self.closing.get("recorder", "")} '
                 f'[{self.load}]')
 
@@ -266,6 +280,8 @@ def run_realtime(workdir: pathlib.Path, rate: float, duration: float, hogs: int)
         start = len(chain.rewards)
         chain.spin(duration)
         window = chain.rewards[start:]
+        first = window[0].step if window else 0
+        lat = [recv - m.state_stamp_ns for recv, m in chain.finals if m.step >= first]
         figure_load = load()
     finally:
         for hog in hog_procs:
@@ -275,11 +291,17 @@ def run_realtime(workdir: pathlib.Path, rate: float, duration: float, hogs: int)
     stamps = np.asarray([r.stamp_ns for r in window], dtype=np.int64)
     gaps = np.diff(stamps)
     return Realtime(rate, len(window), sum(r.fallback for r in window), Quantiles.of(gaps),
-                    int(np.sum(gaps < 0.5e9 / rate)), closing, figure_load)
+                    int(np.sum(gaps < 0.5e9 / rate)), Quantiles.of(lat),
+                    float(max(lat, default=0)) * 1e-6, closing, figure_load)
 
 
 def _default_policy() -> None:
-    """In a hog's child: back to SCHED_OTHER on every CPU, whatever the bench runs under."""
+    """
+    In a child: back to SCHED_OTHER on every CPU, whatever the bench runs under.
+
+    A node process then takes what ``CAN_SCHED_FIFO`` / ``CAN_CPUS`` ask for itself, as it
+    would started from a shell; a hog stays under the default policy.
+    """
     os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     os.sched_setaffinity(0, range(os.cpu_count() or 1))
 
@@ -310,9 +332,11 @@ def main() -> int:
                         help='SCHED_FIFO priority of the control path (0: default policy)')
     parser.add_argument('--cpus', default='', help='CPU list of the control path (taskset -c)')
     parser.add_argument('--skip-realtime', action='store_true')
+    parser.add_argument('--keep', default='', help='keep the logs in this (new) folder')
     args = parser.parse_args()
-    if args.steps < 10 or args.runs < 1 or args.duration <= 0 or not 1 <= args.max_depth <= 5:
-        parser.error('--steps >= 10, --runs >= 1, --duration > 0, --max-depth 1 to 5')
+    if args.steps < 10 or args.runs < 0 or args.duration <= 0 or not 1 <= args.max_depth <= 5:
+        parser.error('--steps >= 10, --runs >= 0 (0: no latency runs), --duration > 0, '
+                     '--max-depth 1 to 5')
     env = {realtime.PRIORITY_VARIABLE: str(args.sched_fifo), realtime.CPUS_VARIABLE: args.cpus}
     try:
         scheduling = realtime.from_environment(env)
@@ -325,7 +349,8 @@ def main() -> int:
 
     hops, events_hops, per_module, deepest = [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
-        root = pathlib.Path(tmp)
+        root = pathlib.Path(args.keep or tmp)
+        root.mkdir(parents=True, exist_ok=True)
         for run in range(1, args.runs + 1):
             hop = Quantiles.of(raw_hop(args.steps, 'default'))
             print(f'run {run}: raw rclpy hop, default executor: {hop} [{load()}]', flush=True)
@@ -335,7 +360,7 @@ def main() -> int:
             medians = []
             for depth in range(1, args.max_depth + 1):
                 work = root / f'lat{run}_{depth}'
-                work.mkdir()
+                work.mkdir(exist_ok=True)
                 q = Quantiles.of(latency(work, depth, args.steps))
                 medians.append(q.median)
                 print(f'run {run}: {depth} module(s), state -> final action: {q} [{load()}]',
@@ -349,28 +374,28 @@ def main() -> int:
         loaded_run = quiet_run = None
         if not args.skip_realtime:
             work = root / 'quiet'
-            work.mkdir()
+            work.mkdir(exist_ok=True)
             quiet_run = run_realtime(work, args.rate, args.duration, 0)
             print(f'realtime {args.rate:g} Hz, {args.duration:g} s, base + 4 modules + '
                   f'recorder: {quiet_run}', flush=True)
             work = root / 'loaded'
-            work.mkdir()
+            work.mkdir(exist_ok=True)
             loaded_run = run_realtime(work, args.loaded_rate, args.duration, args.hogs)
             print(f'realtime {args.loaded_rate:g} Hz, {args.duration:g} s, base + 4 modules + '
                   f'recorder, {args.hogs} CPU hog(s): {loaded_run}', flush=True)
 
-    hop_ms = float(np.median([h.median for h in hops]))
-    events_ms = float(np.median([h.median for h in events_hops]))
-    deep_ms = float(np.median([q.median for q in deepest]))
     print(f'\n== issue 17 targets ({realtime.describe()}; {args.runs} runs, medians of the '
           f'runs; {load()})')
     if per_module:
+        hop_ms = float(np.median([h.median for h in hops]))
+        events_ms = float(np.median([h.median for h in events_hops]))
         module_ms = float(np.median(per_module))
         print(f'per-module hop <= {HOP_TARGET}x raw hop: {module_ms:.3f} ms = '
               f'{module_ms / hop_ms:.2f}x the default-executor hop ({hop_ms:.3f} ms), '
               f'{module_ms / events_ms:.2f}x the EventsExecutor hop ({events_ms:.3f} ms): '
               f'{verdict(module_ms <= HOP_TARGET * min(hop_ms, events_ms))}')
-    if args.max_depth == 5:
+    if args.max_depth == 5 and deepest:
+        deep_ms = float(np.median([q.median for q in deepest]))
         p99 = float(np.median([q.p99 for q in deepest]))
         print(f'5-module state -> final action median <= {LATENCY_TARGET_MS:g} ms: '
               f'{deep_ms:.3f} ms (p99 {p99:.3f} ms): {verdict(deep_ms <= LATENCY_TARGET_MS)}')
