@@ -249,8 +249,11 @@ class Realtime(NamedTuple):
     fallbacks: int
     spacing: Quantiles
     """Spacing of consecutive steps (their StepReward stamps), ms."""
-    bunched: int
-    """Consecutive steps closer than half a period."""
+    close: int
+    """Consecutive steps closer than half a period (a hold-up between a tick and its
+    publication shortens the gap to the next, on-time one)."""
+    bursts: int
+    """Three steps within one period: a timer catching up."""
     chain: Quantiles
     """State -> final action at the probe, ms."""
     worst: float
@@ -261,7 +264,8 @@ class Realtime(NamedTuple):
     def __str__(self) -> str:
         share = self.fallbacks / max(self.steps, 1)
         return (f'{self.steps} steps, {self.fallbacks} fallbacks ({100 * share:.2f} %); step '
-                f'spacing {self.spacing}, {self.bunched} closer than half a period; state -> '
+                f'spacing {self.spacing}, {self.close} closer than half a period, '
+                f'{self.bursts} bursts (3 steps in one period); state -> '
                 f'final action {self.chain}, slowest {self.worst:.3f} ms; '
                 f'{self.closing.get("sim", "")}; {self.closing.get("recorder", "")} '
                 f'[{self.load}]')
@@ -291,7 +295,9 @@ def run_realtime(workdir: pathlib.Path, rate: float, duration: float, hogs: int)
     stamps = np.asarray([r.stamp_ns for r in window], dtype=np.int64)
     gaps = np.diff(stamps)
     return Realtime(rate, len(window), sum(r.fallback for r in window), Quantiles.of(gaps),
-                    int(np.sum(gaps < 0.5e9 / rate)), Quantiles.of(lat),
+                    int(np.sum(gaps < 0.5e9 / rate)),
+                    int(np.sum(gaps[1:] + gaps[:-1] < 1e9 / rate)),
+                    Quantiles.of(lat),
                     float(max(lat, default=0)) * 1e-6, closing, figure_load)
 
 
@@ -408,8 +414,8 @@ def main() -> int:
               f'<= {100 * LOADED_TARGET:g} % fallbacks: {100 * share:.2f} % '
               f'({loaded_run.fallbacks} of {loaded_run.steps}) [{loaded_run.load}]: '
               f'{verdict(share <= LOADED_TARGET)}')
-        print(f'no catch-up bursts (steps closer than half a period): {quiet_run.bunched} / '
-              f'{loaded_run.bunched}: {verdict(quiet_run.bunched + loaded_run.bunched == 0)}')
+        print(f'no catch-up bursts (3 steps within one period): {quiet_run.bursts} / '
+              f'{loaded_run.bursts}: {verdict(quiet_run.bursts + loaded_run.bursts == 0)}')
     return 0
 
 
