@@ -8,6 +8,8 @@ from can_policy.model.shipped import resolve_module
 from can_sim.env import make_env
 import numpy as np
 import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from scripted import QOS
 
 pytestmark = pytest.mark.ros
@@ -17,15 +19,22 @@ MODULES = {'reach': 'point_mass_base', 'obstacle_0': 'point_mass_obstacle',
            'obstacle_1': 'point_mass_obstacle'}
 
 
-def test_one_process_lockstep_run_equals_the_in_process_cascade(tmp_path):
+@pytest.mark.parametrize('record', [True, False], ids=['recorded', 'not_recorded'])
+def test_one_process_lockstep_run_equals_the_in_process_cascade(tmp_path, record):
     steps, seed = 30, 4
     # min_subscribers: the three modules, the recorder and the probe below.
-    graph = cascade(TASK, MODULES, '/composed', recorder=True,
+    graph = cascade(TASK, MODULES, '/composed', recorder=record,
                     sim={'mode': 'lockstep', 'seed': seed, 'max_episodes': 1,
-                         'episode_steps': steps, 'start_delay': 0.5, 'min_subscribers': 5},
+                         'episode_steps': steps, 'start_delay': 0.5,
+                         'min_subscribers': 4 + int(record)},
                     recorder_parameters={'output': str(tmp_path / 'bag'),
                                          'discovery_interval': 0.05})
     composed = ComposedGraph(graph)
+    # The speed of a composed chain rests on the EventsExecutor (1.7 ms a 5-module step against
+    # 9.4 ms); the recorder's raw subscriptions need the SingleThreadedExecutor.
+    # (rclpy.experimental.EventsExecutor is a factory of this C++ class.)
+    assert isinstance(composed.executor, SingleThreadedExecutor if record
+                      else rclpy_implementation.EventsExecutor)
     try:
         probe = composed.add_probe('composed_probe')
         finals: list[Action] = []
@@ -37,7 +46,7 @@ def test_one_process_lockstep_run_equals_the_in_process_cascade(tmp_path):
         assert 'fallbacks=0 rejected=0' in composed.sim.summary()
     finally:
         composed.close()
-    assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
+    assert (tmp_path / 'bag' / 'metadata.yaml').is_file() == record
     env = make_env(TASK, num_envs=1)
     env.reset(seed=seed, random_level=1.0)
     reference = NumpyCascade([(load_numpy_module(str(resolve_module(MODULES[inst]))), inst)

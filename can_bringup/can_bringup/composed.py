@@ -5,7 +5,8 @@ The ros2/examples ``composed`` pattern: every node of a :class:`~can_bringup.gra
 built in this process, with the same node name, namespace, parameters and remaps as
 ``ros2 run`` would give it (node-local ``--ros-args``), and added to one executor; topics
 still go through the RMW, so nothing else changes. It serves tests and anyone who wants one
-process instead of one per node::
+process instead of one per node (the EventsExecutor spins them, unless the graph records:
+:func:`make_executor`)::
 
     ./can-env ros2 run can_bringup composed --task point_mass:reach+obstacle \
         --modules reach=point_mass_base obstacle_0=point_mass_obstacle --episodes 2
@@ -23,10 +24,12 @@ from can_bag import BagError
 from can_bag.ros.recorder_node import Recorder
 from can_bringup.graph import cascade, Graph, NodeSpec
 from can_policy.ros.attribute_node import AttributeNode
+from can_ros.node_main import freeze_heap
 from can_sim.ros.sim_node import SimNode
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 NODE_CLASSES: dict[tuple[str, str], Callable[..., Node]] = {
@@ -35,6 +38,22 @@ NODE_CLASSES: dict[tuple[str, str], Callable[..., Node]] = {
     ('can_bag', 'recorder'): Recorder,
 }
 """The class behind each executable a graph can hold."""
+
+
+def make_executor(graph: Graph, context: Context) -> Executor:
+    """
+    Return the executor of a composed ``graph``: the EventsExecutor, unless it records.
+
+    With sim_node and five modules on one executor, the EventsExecutor took a lockstep step
+    (state -> final action) in 1.7 ms median against 9.4 ms for the SingleThreadedExecutor,
+    which rebuilds its wait set of every node's entities at each wake (issue 17,
+    ``bench_chain.py --composed``). The recorder's raw subscriptions fail on the
+    EventsExecutor in rclpy 7.1.6 ("SystemError: null argument to internal routine"), so a
+    graph with a recorder keeps the SingleThreadedExecutor.
+    """
+    if any(spec.executable == 'recorder' for spec in graph.nodes):
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
 
 
 class ComposedGraph:
@@ -47,7 +66,7 @@ class ComposedGraph:
         self.context = context or Context()
         if self.owns_context:
             rclpy.init(context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(graph, self.context)
         self.nodes: dict[str, Node] = {}
         try:
             for spec in graph.nodes:
@@ -55,6 +74,7 @@ class ComposedGraph:
         except BaseException:
             self.close()
             raise
+        freeze_heap()
 
     def add(self, spec: NodeSpec) -> Node:
         """Build the node of ``spec`` and put it on the executor."""
