@@ -180,6 +180,8 @@ class _Slot:
     state: Any = None
     attribute: Any = None
     upstream: Any = None
+    prepared: Any = None
+    """What the owner computed from the states while the upstream action was on its way."""
 
 
 class StepPairer:
@@ -277,6 +279,14 @@ class StepPairer:
         slot = self.slots.setdefault(key, _Slot())
         slot.upstream = msg
         return self._complete(key), None
+
+    def waiting_for_upstream(self, key: Key) -> Optional[_Slot]:
+        """Return the slot of ``key`` if it has its states and lacks only the upstream action."""
+        slot = self.slots.get(key)
+        if slot is None or slot.state is None or slot.upstream is not None or (
+                self.needs_attribute and slot.attribute is None):
+            return None
+        return slot
 
     def _complete(self, key: Key) -> Optional[_Slot]:
         slot = self.slots[key]

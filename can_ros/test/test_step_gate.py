@@ -116,3 +116,17 @@ def test_final_state_closes_its_step():
     assert p.add_attribute((0, 5), 'final attr') is None and (0, 5) not in p.slots
     p.add_state((1, 0), 's')
     assert p.dropped == 1  # (0, 4) had no partners; (0, 5) is not counted as dropped
+
+
+def test_a_step_waits_for_upstream_only_once_its_states_are_there():
+    pairer = _pairer()
+    assert pairer.waiting_for_upstream((0, 0)) is None
+    pairer.add_state((0, 0), 'state')
+    assert pairer.waiting_for_upstream((0, 0)) is None  # the attribute state is missing
+    pairer.add_attribute((0, 0), 'attribute')
+    slot = pairer.waiting_for_upstream((0, 0))
+    assert slot is not None and slot.prepared is None
+    slot.prepared = 'S_i'
+    done, _ = pairer.add_upstream((0, 0), [0.0, 0.0], 'upstream')
+    assert done is slot and done.prepared == 'S_i'
+    assert pairer.waiting_for_upstream((0, 0)) is None  # answered

@@ -149,11 +149,28 @@ class AttributeNode(Node):
         if msg.final:  # the state after an episode's last step: nothing to answer
             self.pairer.close((msg.episode, msg.step))
             return
-        self._answer(self.pairer.add_state((msg.episode, msg.step), msg))
+        key = (msg.episode, msg.step)
+        if not self._answer(self.pairer.add_state(key, msg)):
+            self._prepare(key)
 
     def on_attribute_state(self, msg: Any) -> None:
         """Keep the attribute state of step (episode, step)."""
-        self._answer(self.pairer.add_attribute((msg.episode, msg.step), msg))
+        key = (msg.episode, msg.step)
+        if not self._answer(self.pairer.add_attribute(key, msg)):
+            self._prepare(key)
+
+    def _prepare(self, key) -> None:
+        """
+        Build S_i of a step whose states are there while its upstream action is on its way.
+
+        S_i needs only the states (37 to 74 us for an attribute module here, more than the
+        module's forward pass), and they come straight from sim_node while the upstream
+        action comes through every module before this one: built now, it is off the chain's
+        critical path. The same function of the same messages: the same S_i, bit for bit.
+        """
+        slot = self.pairer.waiting_for_upstream(key)
+        if slot is not None and slot.prepared is None:
+            slot.prepared = observation_from_messages(self.kind, slot.state, slot.attribute)
 
     def on_upstream_action(self, msg: Action) -> None:
         """Keep the first valid upstream action of a step; log and count any other."""
@@ -164,12 +181,13 @@ class AttributeNode(Node):
         self._answer(slot)
 
     # -- compute ---------------------------------------------------------------------------
-    def _answer(self, slot) -> None:
-        """Publish the action of a step whose messages are all there (``slot``, or None)."""
+    def _answer(self, slot) -> bool:
+        """Publish the action of a step whose messages are all there; False if ``slot`` is None."""
         if slot is None:
-            return
+            return False
         state, attr, upstream = slot.state, slot.attribute, slot.upstream
-        s_i = observation_from_messages(self.kind, state, attr)
+        s_i = slot.prepared if slot.prepared is not None else observation_from_messages(
+            self.kind, state, attr)
         upstream_action = None if self.is_base else np.asarray(upstream.action, np.float64)
         action, comp, weight, log_prob = self.module.act(
             s_i, upstream_action, deterministic=not self.config.explore, rng=self.rng)
@@ -182,6 +200,7 @@ class AttributeNode(Node):
             sampled=bool(self.config.explore), log_prob=float(log_prob))
         self.action_pub.publish(out)
         self.counters['published'] += 1
+        return True
 
     def diagnostic_values(self) -> dict[str, str]:
         """Counters as key/value strings (for a DiagnosticStatus): answers, refusals, upstream."""
