@@ -241,6 +241,30 @@ def latency(workdir: pathlib.Path, depth: int, steps: int) -> list:
     return [recv - m.state_stamp_ns for recv, m in chain.finals[5:]]
 
 
+def composed_latency(workdir: pathlib.Path, depth: int, steps: int) -> list:
+    """As :func:`latency`, with sim_node, the modules and the probe in this one process."""
+    from can_bringup.composed import ComposedGraph
+    from can_bringup.graph import cascade
+    instances = INSTANCES[:depth]
+    modules = {inst: str(random_module(workdir, 'point_mass', kind, seed=i))
+               for i, (inst, kind) in enumerate(zip(instances, ('reach',) + KINDS))}
+    task = 'point_mass:' + '+'.join(('reach',) + KINDS[:depth - 1])
+    graph = cascade(task, modules, '/composed', recorder=False,
+                    sim={'mode': 'lockstep', 'max_episodes': 1, 'episode_steps': steps,
+                         'start_delay': 0.5})
+    composed = ComposedGraph(graph)
+    finals = []
+    try:
+        probe = composed.add_probe('chain_probe')
+        probe.create_subscription(Action, graph.action_topic(instances[-1]),
+                                  lambda m: finals.append(time.time_ns() - m.state_stamp_ns),
+                                  QOS)
+        assert composed.run(timeout=600), composed.sim.summary()
+    finally:
+        composed.close()
+    return finals[5:]
+
+
 class Realtime(NamedTuple):
     """One realtime run: what sim_node stepped and how."""
 
@@ -338,6 +362,8 @@ def main() -> int:
                         help='SCHED_FIFO priority of the control path (0: default policy)')
     parser.add_argument('--cpus', default='', help='CPU list of the control path (taskset -c)')
     parser.add_argument('--skip-realtime', action='store_true')
+    parser.add_argument('--composed', action='store_true',
+                        help='also the deepest chain composed in one process (lockstep)')
     parser.add_argument('--keep', default='', help='keep the logs in this (new) folder')
     args = parser.parse_args()
     if args.steps < 10 or args.runs < 0 or args.duration <= 0 or not 1 <= args.max_depth <= 5:
@@ -353,7 +379,7 @@ def main() -> int:
         print(f'bench_chain: warning: {line}', flush=True)
     print(f'control path: {realtime.describe()}; {os.cpu_count()} CPUs; {load()}', flush=True)
 
-    hops, events_hops, per_module, deepest = [], [], [], []
+    hops, events_hops, per_module, deepest, composed = [], [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         root = pathlib.Path(args.keep or tmp)
         root.mkdir(parents=True, exist_ok=True)
@@ -377,6 +403,13 @@ def main() -> int:
                 per_module.append(slope(list(range(1, args.max_depth + 1)), medians))
                 print(f'run {run}: per-module hop (slope) {per_module[-1]:.3f} ms', flush=True)
             deepest.append(q)
+            if args.composed:
+                work = root / f'composed{run}'
+                work.mkdir(exist_ok=True)
+                q = Quantiles.of(composed_latency(work, args.max_depth, args.steps))
+                composed.append(q)
+                print(f'run {run}: {args.max_depth} module(s) composed in one process '
+                      f'(EventsExecutor), state -> final action: {q} [{load()}]', flush=True)
         loaded_run = quiet_run = None
         if not args.skip_realtime:
             work = root / 'quiet'
@@ -405,6 +438,10 @@ def main() -> int:
         p99 = float(np.median([q.p99 for q in deepest]))
         print(f'5-module state -> final action median <= {LATENCY_TARGET_MS:g} ms: '
               f'{deep_ms:.3f} ms (p99 {p99:.3f} ms): {verdict(deep_ms <= LATENCY_TARGET_MS)}')
+    if composed:
+        print(f'(composed, one process: {args.max_depth}-module median '
+              f'{np.median([q.median for q in composed]):.3f} ms, p99 '
+              f'{np.median([q.p99 for q in composed]):.3f} ms)')
     if quiet_run is not None and loaded_run is not None:
         print(f'{args.rate:g} Hz for {args.duration:g} s, 0 fallbacks, quiet machine: '
               f'{quiet_run.fallbacks} of {quiet_run.steps} [{quiet_run.load}]: '
