@@ -162,6 +162,19 @@ def raw_hop(count: int, executor: str) -> list:
     return [int(x) for x in out.split()]
 
 
+LADDER = [1]
+"""Priority step along the chain (``--flat``: 0): sim_node one above the base, module i
+``i`` below it, so that the module whose upstream action just came runs before the later
+modules' work on the states, which is not on the path yet."""
+
+
+def priority_env(offset: int) -> dict:
+    """Return the environment with ``CAN_SCHED_FIFO`` moved by ``offset`` (kept >= 1)."""
+    priority = int(os.environ.get(realtime.PRIORITY_VARIABLE, '0') or 0)
+    moved = max(1, priority + offset) if priority else 0
+    return dict(os.environ, **{realtime.PRIORITY_VARIABLE: str(moved)})
+
+
 class Chain:
     """sim_node and ``depth`` module processes (plus, optionally, a recorder)."""
 
@@ -187,25 +200,24 @@ class Chain:
                 args += ['-r', f'action_in:={topics[i - 1]}']
             self.procs.append(rosproc.start('can_policy', 'attribute_node', *args,
                                             log=str(workdir / f'm{i}.log'),
+                                            env=priority_env(-i * LADDER[0]),
                                             preexec_fn=_default_policy))
         subscribers = depth  # state/robot subscribers: the modules (and the recorder)
         if record:
             # The recorder is off the control path: below the chain, so that its ~2800
             # messages/s at 200 Hz never delay a module's answer.
-            priority = os.environ.get(realtime.PRIORITY_VARIABLE, '0')
-            env = dict(os.environ, **{realtime.PRIORITY_VARIABLE: str(
-                max(0, int(priority or 0) - RECORDER_BELOW))})
             self.procs.append(rosproc.start(
                 'can_bag', 'recorder', '-r', '__ns:=/bench', '-p',
-                f'output:={workdir / "bag"}', log=str(workdir / 'recorder.log'), env=env,
-                preexec_fn=_default_policy))
+                f'output:={workdir / "bag"}', log=str(workdir / 'recorder.log'),
+                env=priority_env(-RECORDER_BELOW), preexec_fn=_default_policy))
             subscribers += 1
         assert self.probe.spin_until(
             lambda: self.probe.node.count_publishers('/bench/action') >= 1, timeout=60)
         self.sim = rosproc.start('can_sim', 'sim_node', '-r', '__ns:=/bench',
                                  '-p', f'task:={TASK}', '-p', f'min_subscribers:={subscribers}',
                                  '-p', 'start_delay:=1.0', *sim_params,
-                                 log=str(workdir / 'sim.log'), preexec_fn=_default_policy)
+                                 log=str(workdir / 'sim.log'), env=priority_env(LADDER[0]),
+                                 preexec_fn=_default_policy)
         self.procs.append(self.sim)
 
     def spin(self, seconds: float) -> None:
@@ -362,6 +374,8 @@ def main() -> int:
                         help='SCHED_FIFO priority of the control path (0: default policy)')
     parser.add_argument('--cpus', default='', help='CPU list of the control path (taskset -c)')
     parser.add_argument('--skip-realtime', action='store_true')
+    parser.add_argument('--flat', action='store_true',
+                        help='one SCHED_FIFO priority for sim_node and every module')
     parser.add_argument('--composed', action='store_true',
                         help='also the deepest chain composed in one process (lockstep)')
     parser.add_argument('--keep', default='', help='keep the logs in this (new) folder')
@@ -375,6 +389,8 @@ def main() -> int:
     except ValueError as exc:
         parser.error(str(exc))
     os.environ.update(env)  # the node processes apply it themselves (can_ros.node_main)
+    if args.flat:
+        LADDER[0] = 0
     for line in realtime.apply(scheduling):  # the probe and the raw hop's processes
         print(f'bench_chain: warning: {line}', flush=True)
     print(f'control path: {realtime.describe()}; {os.cpu_count()} CPUs; {load()}', flush=True)
