@@ -1,36 +1,65 @@
 """
-A Gymnasium view of one ``can_sim`` env, for baselines such as Stable-Baselines3.
+Gymnasium views of one ``can_sim`` env, for libraries that step one env at a time (SB3, CleanRL).
 
-:class:`CanReachEnv` exposes the base task (reach) of one environment: the observation is S_0
-(``observe('reach')``), the action is the robot's action vector, the reward is the reach term
-R_0, and ``terminated`` / ``truncated`` are passed through. Every reset draws the initial state
-at ``random_level``. It wraps the same simulator core as the CAN trainer (a batched env with
-num_envs = 1), so the two see the same MDP.
+- :class:`CanEnv`: a whole task as one MDP, registered under a Gymnasium id per task
+  (:data:`GYM_IDS`, e.g. ``gymnasium.make('CAN/PointMassObstacle-v0')``): the observation is
+  every instance's S_i concatenated in task order (the input of a monolithic policy,
+  ``can_policy.model.inference.stage_state``), the action is normalised to [-1, 1] and mapped
+  linearly onto the actuator limits, the reward is the total of the terms (each term is in
+  ``info['terms']``).
+- :class:`CanReachEnv`: the base task (reach) only, in the robot's own action units: S_0 and
+  R_0, as the SB3 comparison (can_policy/benchmarks/bench_vs_sb3.py) uses it.
+
+Both wrap the same simulator core as the CAN trainer (a batched env with num_envs = 1), so they
+see the same MDP, pass ``gymnasium.utils.env_checker.check_env`` without a warning for every
+task (tests/test_gym_env.py), and a reset draws the initial state at ``random_level``.
+
+Observation bounds: every S_i column is O(1) in the default configurations
+(can_sim/observations.py), but velocities and clearances have no physical bound; the Box is
+``[-OBS_LIMIT, OBS_LIMIT]`` so that it is finite, and an observation is clipped to it (in the
+default configurations no value comes within two orders of magnitude of it).
 """
 
-from typing import Optional
+from typing import Any, Optional
 
 import gymnasium as gym
 import numpy as np
 
+OBS_LIMIT = 1.0e3
+"""Bound of every observation column (see the module docstring)."""
 
-class CanReachEnv(gym.Env):
-    """Gymnasium env over ``can_sim.make_env(task, 1)`` for the reach attribute."""
+ROBOTS = {'point_mass': 'PointMass', 'articulated': 'Articulated'}
+KINDS = {'reach': 'Reach', 'obstacle': 'Obstacle', 'door': 'Door', 'speed_limit': 'SpeedLimit',
+         'force': 'Force'}
 
-    metadata = {'render_modes': []}
 
-    def __init__(self, task: str = 'point_mass:reach', random_level: float = 1.0):
-        """Build the simulator and the spaces."""
+def _task_of(robot: str, kind: str) -> str:
+    return f'{robot}:reach' if kind == 'reach' else f'{robot}:reach+{kind}'
+
+
+GYM_IDS: dict[str, str] = {
+    f'CAN/{ROBOTS[robot]}{KINDS[kind]}-v0': _task_of(robot, kind)
+    for robot in ROBOTS for kind in KINDS}
+"""Gymnasium id -> the task it makes (the base task and one attribute, per robot)."""
+
+
+class _SingleEnv(gym.Env):
+    """What both views share: the simulator, seeding, the bounded observation."""
+
+    metadata: dict[str, Any] = {'render_modes': []}
+
+    def __init__(self, task: str, random_level: float) -> None:
         import can_sim
         self.sim = can_sim.make_env(task, 1)
+        self.task = str(self.sim.spec)
         self.random_level = float(random_level)
-        self._reach = list(self.sim.term_names).index('reach')
-        dim = len(self.sim.state_fields('reach'))
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (dim,), np.float64)
-        self.action_space = gym.spaces.Box(np.asarray(self.sim.action_low, np.float64),
-                                           np.asarray(self.sim.action_high, np.float64),
-                                           dtype=np.float64)
         self._seeded = False
+
+    def _box(self, dim: int) -> gym.spaces.Box:
+        return gym.spaces.Box(-OBS_LIMIT, OBS_LIMIT, (dim,), np.float64)
+
+    def _observe(self) -> np.ndarray:
+        raise NotImplementedError
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         """Start an episode; a seed reseeds the simulator's generator."""
@@ -41,12 +70,74 @@ class CanReachEnv(gym.Env):
             self._seeded = True
         else:
             self.sim.reset_envs(np.ones(1, bool), level)
-        return self.sim.observe('reach')[0].copy(), {}
+        return self._observe(), {}
+
+
+class CanEnv(_SingleEnv):
+    """
+    A whole task (``ROBOT:reach[+KIND]*``) as one Gymnasium env; see the module docstring.
+
+    ``info`` of a step holds ``success`` and ``terms`` ({instance: reward term}); the reward
+    is their sum, the StepResult's ``reward``.
+    """
+
+    def __init__(self, task: str = 'point_mass:reach', random_level: float = 1.0) -> None:
+        """Build the simulator and the spaces."""
+        super().__init__(task, random_level)
+        low = np.asarray(self.sim.action_low, np.float64)
+        high = np.asarray(self.sim.action_high, np.float64)
+        self._centre = (high + low) / 2.0
+        self._half = (high - low) / 2.0
+        dim = sum(len(self.sim.state_fields(inst)) for inst in self.sim.instances)
+        self.observation_space = self._box(dim)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (self.sim.action_dim,), np.float64)
+
+    def _observe(self) -> np.ndarray:
+        obs = self.sim.observe_all()
+        return np.clip(np.concatenate([obs[inst][0] for inst in self.sim.instances]),
+                       -OBS_LIMIT, OBS_LIMIT)
+
+    def actuator_action(self, action) -> np.ndarray:
+        """Map a normalised action in [-1, 1] onto the actuator limits (linear)."""
+        return self._centre + self._half * np.asarray(action, dtype=np.float64)
+
+    def step(self, action):
+        """Apply one normalised action; return (obs, total reward, terminated, truncated, info)."""
+        result = self.sim.step(self.actuator_action(action).reshape(1, -1))
+        info = {'success': bool(result.success[0]),
+                'terms': dict(zip(self.sim.term_names, result.terms[0].tolist()))}
+        return (self._observe(), float(result.reward[0]), bool(result.terminated[0]),
+                bool(result.truncated[0]), info)
+
+
+class CanReachEnv(_SingleEnv):
+    """Gymnasium env over ``can_sim.make_env(task, 1)`` for the reach attribute (S_0, R_0)."""
+
+    def __init__(self, task: str = 'point_mass:reach', random_level: float = 1.0) -> None:
+        """Build the simulator and the spaces."""
+        super().__init__(task, random_level)
+        self._reach = list(self.sim.term_names).index('reach')
+        self.observation_space = self._box(len(self.sim.state_fields('reach')))
+        self.action_space = gym.spaces.Box(np.asarray(self.sim.action_low, np.float64),
+                                           np.asarray(self.sim.action_high, np.float64),
+                                           dtype=np.float64)
+
+    def _observe(self) -> np.ndarray:
+        return np.clip(self.sim.observe('reach')[0], -OBS_LIMIT, OBS_LIMIT)
 
     def step(self, action):
         """Apply one action; return (obs, R_0, terminated, truncated, info)."""
         result = self.sim.step(np.asarray(action, dtype=np.float64).reshape(1, -1))
-        obs = self.sim.observe('reach')[0].copy()
         info = {'success': bool(result.success[0])}
-        return (obs, float(result.terms[0, self._reach]), bool(result.terminated[0]),
-                bool(result.truncated[0]), info)
+        return (self._observe(), float(result.terms[0, self._reach]),
+                bool(result.terminated[0]), bool(result.truncated[0]), info)
+
+
+def register_envs() -> None:
+    """Register every id of :data:`GYM_IDS` with Gymnasium (again is harmless)."""
+    for env_id, task in GYM_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(env_id, entry_point='can_sim.gym_env:CanEnv', kwargs={'task': task})
+
+
+register_envs()
