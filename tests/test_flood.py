@@ -1,5 +1,6 @@
 """Floods and races on the action topics of real nodes (issue 14, items 1 and 2)."""
 
+import re
 import signal
 
 from can_msgs.msg import Action
@@ -87,6 +88,6 @@ def test_first_valid_action_wins_and_a_second_publisher_is_warned(tmp_path, mode
     assert len(answered) >= 0.8 * len(ctrl.rewards[5:]), log[-3000:]
     assert len(ours) >= 0.95 * len(answered) and len(theirs) <= 0.05 * len(answered)
     summary = flood_scenario.summary_line(log, 'sim_node')
-    duplicates = int(summary.split('duplicate: ')[1].split(',')[0].rstrip(')'))
+    duplicates = int(re.search(r'duplicate: (\d+)', summary).group(1))
     assert duplicates >= 0.8 * len(ours), summary
     assert '2 publishers on /race/action: /race/racer, /race/scripted_controller' in log, log
