@@ -20,12 +20,14 @@ Then, realtime, the base, four attribute modules and the recorder:
   (``while True: pass`` at nice 0 under the default policy, one per core by default: harder
   than a training run at nice 19).
 
-Each realtime run reports fallbacks, sim_node's late (re-phased) ticks, the spacing of the
-steps (no two closer than half a period: no catch-up burst) and the recorder's count. Every
-figure is printed beside the 1-minute load average, and the summary sets them beside the
-issue's targets. ``--sched-fifo PRIO`` (and ``--cpus``) run every process of the control path,
-the probe and the raw hop's processes alike, under SCHED_FIFO through ``CAN_SCHED_FIFO`` /
-``CAN_CPUS`` (:mod:`can_ros.realtime`); the hogs stay under the default policy.
+``--realtime-runs`` pairs of them (1). Each realtime run reports fallbacks, sim_node's late
+(re-phased) ticks, the spacing of the steps (bursts: three steps within one period) and the
+recorder's count. Every figure is printed beside the 1-minute load average, and the summary
+sets them beside the issue's targets. ``--sched-fifo PRIO`` (and ``--cpus``) run every
+process of the control path, the probe and the raw hop's processes alike, under SCHED_FIFO
+through ``CAN_SCHED_FIFO`` / ``CAN_CPUS`` (:mod:`can_ros.realtime`): sim_node one above the
+base, module i i below it (``--flat``: all at PRIO), the recorder ten below; the hogs stay
+under the default policy.
 
     ./can-env --isolated python can_bringup/benchmarks/bench_chain.py --sched-fifo 50
 """
@@ -373,15 +375,17 @@ def main() -> int:
     parser.add_argument('--sched-fifo', type=int, default=0, metavar='PRIO',
                         help='SCHED_FIFO priority of the control path (0: default policy)')
     parser.add_argument('--cpus', default='', help='CPU list of the control path (taskset -c)')
-    parser.add_argument('--skip-realtime', action='store_true')
+    parser.add_argument('--realtime-runs', type=int, default=1,
+                        help='realtime runs of each kind (0: none)')
     parser.add_argument('--flat', action='store_true',
                         help='one SCHED_FIFO priority for sim_node and every module')
     parser.add_argument('--composed', action='store_true',
                         help='also the deepest chain composed in one process (lockstep)')
     parser.add_argument('--keep', default='', help='keep the logs in this (new) folder')
     args = parser.parse_args()
-    if args.steps < 10 or args.runs < 0 or args.duration <= 0 or not 1 <= args.max_depth <= 5:
-        parser.error('--steps >= 10, --runs >= 0 (0: no latency runs), --duration > 0, '
+    if args.steps < 10 or min(args.runs, args.realtime_runs) < 0 or args.duration <= 0 \
+            or not 1 <= args.max_depth <= 5:
+        parser.error('--steps >= 10, --runs and --realtime-runs >= 0 (0: none), --duration > 0, '
                      '--max-depth 1 to 5')
     env = {realtime.PRIORITY_VARIABLE: str(args.sched_fifo), realtime.CPUS_VARIABLE: args.cpus}
     try:
@@ -426,18 +430,18 @@ def main() -> int:
                 composed.append(q)
                 print(f'run {run}: {args.max_depth} module(s) composed in one process '
                       f'(EventsExecutor), state -> final action: {q} [{load()}]', flush=True)
-        loaded_run = quiet_run = None
-        if not args.skip_realtime:
-            work = root / 'quiet'
+        quiet_runs, loaded_runs = [], []
+        for run in range(1, args.realtime_runs + 1):
+            work = root / f'quiet{run}'
             work.mkdir(exist_ok=True)
-            quiet_run = run_realtime(work, args.rate, args.duration, 0)
-            print(f'realtime {args.rate:g} Hz, {args.duration:g} s, base + 4 modules + '
-                  f'recorder: {quiet_run}', flush=True)
-            work = root / 'loaded'
+            quiet_runs.append(run_realtime(work, args.rate, args.duration, 0))
+            print(f'realtime run {run}: {args.rate:g} Hz, {args.duration:g} s, base + 4 '
+                  f'modules + recorder: {quiet_runs[-1]}', flush=True)
+            work = root / f'loaded{run}'
             work.mkdir(exist_ok=True)
-            loaded_run = run_realtime(work, args.loaded_rate, args.duration, args.hogs)
-            print(f'realtime {args.loaded_rate:g} Hz, {args.duration:g} s, base + 4 modules + '
-                  f'recorder, {args.hogs} CPU hog(s): {loaded_run}', flush=True)
+            loaded_runs.append(run_realtime(work, args.loaded_rate, args.duration, args.hogs))
+            print(f'realtime run {run}: {args.loaded_rate:g} Hz, {args.duration:g} s, base + 4 '
+                  f'modules + recorder, {args.hogs} CPU hog(s): {loaded_runs[-1]}', flush=True)
 
     print(f'\n== issue 17 targets ({realtime.describe()}; {args.runs} runs, medians of the '
           f'runs; {load()})')
@@ -458,17 +462,19 @@ def main() -> int:
         print(f'(composed, one process: {args.max_depth}-module median '
               f'{np.median([q.median for q in composed]):.3f} ms, p99 '
               f'{np.median([q.p99 for q in composed]):.3f} ms)')
-    if quiet_run is not None and loaded_run is not None:
-        print(f'{args.rate:g} Hz for {args.duration:g} s, 0 fallbacks, quiet machine: '
-              f'{quiet_run.fallbacks} of {quiet_run.steps} [{quiet_run.load}]: '
-              f'{verdict(quiet_run.fallbacks == 0)}')
-        share = loaded_run.fallbacks / max(loaded_run.steps, 1)
+    if quiet_runs:
+        counts = ', '.join(f'{r.fallbacks} of {r.steps} [{r.load}]' for r in quiet_runs)
+        print(f'{args.rate:g} Hz for {args.duration:g} s, 0 fallbacks, quiet machine: {counts}: '
+              f'{verdict(all(r.fallbacks == 0 for r in quiet_runs))}')
+        shares = [r.fallbacks / max(r.steps, 1) for r in loaded_runs]
+        counts = ', '.join(f'{100 * share:.2f} % ({r.fallbacks} of {r.steps}) [{r.load}]'
+                           for share, r in zip(shares, loaded_runs))
         print(f'{args.loaded_rate:g} Hz for {args.duration:g} s beside {args.hogs} CPU hog(s), '
-              f'<= {100 * LOADED_TARGET:g} % fallbacks: {100 * share:.2f} % '
-              f'({loaded_run.fallbacks} of {loaded_run.steps}) [{loaded_run.load}]: '
-              f'{verdict(share <= LOADED_TARGET)}')
-        print(f'no catch-up bursts (3 steps within one period): {quiet_run.bursts} / '
-              f'{loaded_run.bursts}: {verdict(quiet_run.bursts + loaded_run.bursts == 0)}')
+              f'<= {100 * LOADED_TARGET:g} % fallbacks: {counts}: '
+              f'{verdict(all(share <= LOADED_TARGET for share in shares))}')
+        bursts = [r.bursts for r in quiet_runs + loaded_runs]
+        print(f'no catch-up bursts (3 steps within one period), quiet then loaded runs: '
+              f'{bursts}: {verdict(sum(bursts) == 0)}')
     return 0
 
 

@@ -146,6 +146,8 @@ class SimNode(Node):
         self.start_timer = self.create_timer(0.05, self.on_start_timer)
         self.period = 1.0 / self.config.rate_hz
         self.late_ticks = 0
+        self.latest_tick = 0.0
+        """The latest a tick came, s (realtime)."""
         if self.config.mode == 'realtime':
             self.tick_timer = self.create_timer(self.period, self.on_tick)
             self.tick_due = time.monotonic() + self.period
@@ -306,10 +308,12 @@ class SimNode(Node):
         a rate that slips by the lateness (counted: ``late_ticks`` in the summary).
         """
         now = time.monotonic()
-        if now - self.tick_due > LATE_TICK * self.period:
+        lateness = now - self.tick_due
+        if lateness > LATE_TICK * self.period:
             self.tick_timer.reset()
             self.tick_due = now + self.period
             self.late_ticks += 1
+            self.latest_tick = max(self.latest_tick, lateness)
         else:
             self.tick_due += self.period
         if self.gate.awaiting is None or self.finished or self.paused:
@@ -415,7 +419,8 @@ class SimNode(Node):
         return (f"steps={self.counters['steps']} episodes={self.counters['episodes']} "
                 f"fallbacks={self.counters['fallbacks']} rejected={self.rejections.total}"
                 + (f' ({reasons})' if reasons else '')
-                + (f' late_ticks={self.late_ticks}' if self.config.mode == 'realtime' else ''))
+                + (f' late_ticks={self.late_ticks} (latest {1e3 * self.latest_tick:.1f} ms)'
+                   if self.config.mode == 'realtime' else ''))
 
 
 def _spin_until_finished(node: SimNode) -> None:
