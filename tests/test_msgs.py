@@ -43,6 +43,19 @@ def test_every_step_message_carries_episode_and_step(name):
     assert fields['episode'] == 'uint32'
     assert fields['step'] == 'uint64'
     assert fields['stamp_ns'] == 'int64'
+    assert fields['header'] == 'std_msgs/Header'
+    assert list(fields)[0] == 'header'  # first, as in every standard message
+
+
+SPATIAL = {'RobotState', 'ObstacleState', 'DoorState'}
+
+
+@pytest.mark.parametrize('name', MSG_NAMES)
+def test_header_comment_names_the_frame(name):
+    text = (ROOT / 'can_msgs' / 'msg' / f'{name}.msg').read_text()
+    line = next(x for x in text.splitlines() if x.startswith('std_msgs/Header header'))
+    assert ("frame_id 'world'" in line) == (name in SPATIAL), line
+    assert 'use_sim_time' in text  # the header comment says what the stamp is
 
 
 @pytest.mark.parametrize('path', sorted((ROOT / 'can_msgs').glob('*/*.*')),
@@ -60,3 +73,12 @@ def test_robot_constants():
     cls = msg_class('RobotState')
     assert cls.ROBOT_POINT_MASS == 'point_mass'
     assert cls.ROBOT_ARTICULATED == 'articulated'
+
+
+def test_byte_fields_convert_to_numbers_and_back():
+    from can_ros.convert import dict_to_message, message_to_dict
+    from diagnostic_msgs.msg import DiagnosticStatus
+    status = DiagnosticStatus(level=DiagnosticStatus.WARN, name='x')
+    plain = message_to_dict(status)
+    assert plain['level'] == 1
+    assert dict_to_message(DiagnosticStatus, plain).level == DiagnosticStatus.WARN

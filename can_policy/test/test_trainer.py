@@ -1,6 +1,7 @@
 """Training runs: determinism, artifacts, resume, attribute modules, and learning progress."""
 
 import csv
+import importlib.util
 import json
 import signal
 import subprocess
@@ -223,3 +224,14 @@ def _rows(run):
             return sum(1 for _ in csv.DictReader(stream))
     except FileNotFoundError:
         return 0
+
+
+def test_tensorboard_is_off_by_default_and_refused_without_the_package(monkeypatch, capsys):
+    assert TrainConfig().tensorboard is False
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, 'find_spec',
+                        lambda name, *a: None if name == 'tensorboard' else real(name, *a))
+    with pytest.raises(ValueError, match='tensorboard package is not installed'):
+        TrainConfig(tensorboard=True)
+    assert train_main(['--task', 'point_mass:reach', '--tensorboard']) == 2
+    assert 'tensorboard package is not installed' in capsys.readouterr().err

@@ -41,13 +41,19 @@ the file with every chunk written so far (``bag reindex`` finishes it), prints o
 
 Each message is stored with log time = the time rmw received it and publish time = the time
 the publisher sent it (rmw's ``received_timestamp`` and ``source_timestamp`` from the
-subscription's MessageInfo, ns since the Unix epoch). Messages arrive serialized
+subscription's MessageInfo, ns since the Unix epoch). Under ``use_sim_time:=true`` the log time
+is the node's (simulated) clock at reception instead, as ``ros2 bag record --use-sim-time``
+does; the recorder's own timers run on the steady clock either way. Messages arrive serialized
 (``raw=True``) and are stored as they came, never deserialized.
 
 SIGINT or SIGTERM (rclpy's signal handlers) end the recording: the MCAP file gets its summary
 and footer and the directory its metadata.yaml. SIGKILL leaves a file without a footer whose
 complete chunks :func:`can_bag.open_bag` reads (and :func:`can_bag.reindex`
 repairs).
+
+/diagnostics (1 Hz, component ``recording``): messages written and lost, in all and per topic.
+WARN: a message lost in the last second; ERROR: more than half of the last second's messages
+lost.
 
 Counts: the recorder counts the messages it recorded, and estimates how many were published
 since it subscribed from the publishers' sequence numbers (``publication_sequence_number``;
@@ -72,10 +78,11 @@ from can_bag import (
 from can_bag.qos import adapt_request_to_offers
 from can_bag.ros.qos import from_rclpy, to_rclpy
 from can_ros.convert import get_interface_class, MessageTypeError
+from can_ros.diagnostics import Diagnostics, ERROR, OK, Report, WARN, worst
 from can_ros.node_main import freeze_heap, init_ros
 from can_ros.params import declare_config, param
+from can_ros.stamps import steady_clock, uses_sim_time
 import rclpy
-from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.subscription import Subscription
@@ -202,7 +209,8 @@ class Recorder(Node):
         self.paused = self.config.start_paused
         # Timers run on the steady clock: with use_sim_time the ROS clock stands still until
         # /clock is published, and discovery must not wait for it.
-        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.steady = steady_clock()
+        self.sim_time = uses_sim_time(self)
         self.writer = BagWriter(self.config.output, self.config.writer)
         self.failure = ''
         self._progress_count = 0
@@ -223,6 +231,9 @@ class Recorder(Node):
         if self.config.flush_interval > 0:
             self.flush_timer = self.create_timer(self.config.flush_interval, self.on_flush_timer,
                                                  clock=self.steady)
+        self.reported: dict[str, tuple[int, int]] = {}
+        self.diagnostics = Diagnostics(self)
+        self.diagnostics.add('recording', self.report)
         self.get_logger().info(
             f'recording to {self.writer.path / self.writer.file_name}: '
             + (', '.join(self.config.topics) if self.config.topics else
@@ -309,11 +320,9 @@ class Recorder(Node):
         """Write one serialized message with its receive and send times."""
         if self.paused or self.writer.closed or self.failure:
             return
-        if self.get_clock().ros_time_is_active:
-            # use_sim_time: the receive time on the simulated clock (/clock), as rosbag2 does.
-            log_time = self.get_clock().now().nanoseconds
-        else:
-            log_time = info.get('received_timestamp') or time.time_ns()
+        # use_sim_time: the receive time on the simulated clock (/clock), as rosbag2 does.
+        log_time = self.get_clock().now().nanoseconds if self.sim_time \
+            else info.get('received_timestamp') or time.time_ns()
         publish_time = info.get('source_timestamp') or log_time
         sequence = info.get('publication_sequence_number') or 0
         try:
@@ -327,6 +336,29 @@ class Recorder(Node):
             counts.lost += sequence - counts.last_sequence - 1
         if sequence:
             counts.last_sequence = sequence
+
+    def report(self) -> Report:
+        """Report messages written and lost, per topic (see the module docstring)."""
+        recorded = sum(c.recorded for c in self.counts.values())
+        lost = sum(c.lost for c in self.counts.values())
+        before = self.reported.get('', (0, 0))
+        new_recorded, new_lost = recorded - before[0], lost - before[1]
+        self.reported[''] = (recorded, lost)
+        values: dict[str, Any] = {'bag': str(self.writer.path), 'written': recorded,
+                                  'lost': lost, 'topics': len(self.counts)}
+        for name, c in sorted(self.counts.items()):
+            values[f'{name} written'] = c.recorded
+            values[f'{name} lost'] = c.lost
+        checks = [(OK, 'ok')]
+        if new_lost * 2 > new_lost + new_recorded > 0:
+            checks.append((ERROR, f'{new_lost} of {new_lost + new_recorded} messages lost in '
+                                  'the last second'))
+        elif new_lost:
+            checks.append((WARN, f'{new_lost} messages lost in the last second'))
+        level, message = worst(*checks)
+        if level == OK:
+            message = f'recording {len(self.counts)} topics'
+        return Report(level, message, values)
 
     def on_flush_timer(self) -> None:
         """Hand the open chunk to the OS, so that a SIGKILL loses at most this period."""

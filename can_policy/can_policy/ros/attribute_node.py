@@ -23,9 +23,19 @@ re-subscribes. A malformed upstream action (wrong size, NaN or inf) is not passe
 logs why and counts it. The pairing (:class:`can_ros.step_gate.StepPairer`) keeps a bounded
 window of steps around the newest robot state: the first valid upstream action of a step is
 used, a later one is a counted duplicate, and one for a step outside the window (a flood, a
-step far ahead) is refused and counted without evicting the step in progress. Wrong
-parameters (an unknown module, a checkpoint that does not fit the robot or the attribute) stop
-the node at start with a message and exit code 2.
+step far ahead) is refused and counted without evicting the step in progress.
+
+A managed (lifecycle) node, as ros2/demos ``lifecycle_py`` shows: ``configure`` reads the
+parameters, loads the checkpoint and checks it against the instance and robot (a bad one fails
+the transition; the reason is logged and reported on /diagnostics), and creates the
+subscriptions and the publisher; ``activate`` starts publishing; ``deactivate`` stops
+publishing while the subscriptions stay matched and keep pairing, so a later ``activate``
+answers at once; ``cleanup`` and ``shutdown`` release the module, the publisher and the
+subscriptions. With ``autostart`` (the default) the node configures and activates itself at
+start, one command as before: then wrong parameters (an unknown module, a checkpoint that
+does not fit the robot or the attribute) stop it with a message and exit code 2.
+``lifecycle_set`` (can_ros) drives the transitions of a node started with
+``autostart:=false``; the README's swap procedure uses it for make-before-break swaps.
 """
 
 import dataclasses
@@ -38,8 +48,9 @@ from can_policy.model.inference import load_numpy_module, NumpyModule
 from can_policy.model.shipped import resolve_module
 from can_policy.model.spec import instance_kind, ROLE_MONOLITHIC
 from can_ros.convert import get_interface_class
+from can_ros.diagnostics import Diagnostics, ERROR, OK, Report, WARN, Window, worst
 from can_ros.node_main import ACTION_DRAIN_S, action_qos, control_qos, run_node, spin_events
-from can_ros.params import check_changes, declare_config, param, ParameterError
+from can_ros.params import check_changes, declare_config, param, ParameterError, read_config
 from can_ros.publisher_watch import PublisherWatch
 from can_ros.step_gate import Rejections, StepPairer
 from can_ros.switchable import SwitchableSubscription
@@ -48,8 +59,11 @@ from can_sim.observations import state_fields
 from can_sim.robots import robot_geometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleState, Node as LifecycleNode, TransitionCallbackReturn
+from std_msgs.msg import Header
 
+LATENCY_WARN_S = 0.02
+"""Diagnostics WARN when the state -> action latency p99 exceeds this (one 50 Hz period), s."""
 
 BUFFER_STEPS = 64
 """Unpaired messages older than this many steps behind the newest robot state are dropped."""
@@ -61,11 +75,11 @@ AHEAD_STEPS = 4
 class AttributeNodeConfig:
     """Parameters of attribute_node (see can_policy/config/attribute_node.yaml)."""
 
-    module: str = ''
+    module: str = param('', runtime=True)
     """Shipped module name (e.g. 'point_mass_obstacle') or a checkpoint path."""
-    instance: str = 'reach'
+    instance: str = param('reach', runtime=True)
     """Attribute instance served: 'reach' for the base, else '<kind>_<k>'."""
-    robot: str = ''
+    robot: str = param('', runtime=True)
     """Robot of the graph; '' takes the module's. A different robot stops the node."""
     state_topic: str = param('state/robot', topic=True)
     """Topic of the robot state."""
@@ -73,50 +87,179 @@ class AttributeNodeConfig:
     """Topic of the attribute's state; '' means state/<instance>."""
     action_in: str = param('action_in', topic=True, runtime=True)
     """Topic of the upstream action a_{i-1} (unused by the base); settable at runtime."""
-    explore: bool = False
+    explore: bool = param(False, runtime=True)
     """Sample from the Gaussian and publish the log-probability, instead of the mean."""
-    seed: int = param(0, low=0, high=2**63 - 1)
+    seed: int = param(0, low=0, high=2**63 - 1, runtime=True)
     """Seed of the sampling generator (explore)."""
+    autostart: bool = True
+    """Configure and activate at start, as one command (a failed configure stops the node,
+    exit code 2); false: stay unconfigured until ``lifecycle_set`` drives it."""
 
 
-class AttributeNode(Node):
+class AttributeNode(LifecycleNode):
     """Runs one CAN module on paired (state, attribute state, upstream action) messages."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('attribute_node', **kwargs)
         self.config: AttributeNodeConfig = declare_config(self, AttributeNodeConfig)
-        self.module: NumpyModule = load_for_instance(self.config)
-        self.kind = instance_kind(self.config.instance)
-        self.is_base = not self.module.spec.is_attribute
-        self.robot = self.module.spec.robot
-        self.rng = np.random.default_rng(self.config.seed)
+        self.module: NumpyModule | None = None
+        self.configure_error = ''
         self.counters = {'published': 0}
         self.rejections = Rejections(time.monotonic)
-        self.pairer = StepPairer(self.module.spec.action_dim, not self.is_base, not self.is_base,
-                                 self.rejections, BUFFER_STEPS, AHEAD_STEPS)
+        self.dropped = 0
+        """Steps given up unpaired while active (a standby module pairs and lets go)."""
+        self._pairer_dropped = 0
+        self.reported = self._counts()
+        self.latency = Window()
+        self._release()
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.diagnostics = Diagnostics(self)
+        self.diagnostics.add('module', self.report)
 
+    # -- lifecycle ---------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Load and check the checkpoint, create the publisher and subscriptions."""
+        try:
+            self.config = read_config(self, AttributeNodeConfig)
+            module = load_for_instance(self.config)
+        except ParameterError as exc:
+            self.configure_error = str(exc)
+            self.get_logger().error(f'configure failed: {exc}')
+            return TransitionCallbackReturn.FAILURE
+        self.configure_error = ''
+        self.module = module
+        self.kind = instance_kind(self.config.instance)
+        self.is_base = not module.spec.is_attribute
+        self.robot = module.spec.robot
+        self.rng = np.random.default_rng(self.config.seed)
+        self.pairer = StepPairer(module.spec.action_dim, not self.is_base, not self.is_base,
+                                 self.rejections, BUFFER_STEPS, AHEAD_STEPS)
+        self.standby = None
+        self._pairer_dropped = 0
         qos = control_qos()
-        self.action_pub = self.create_publisher(Action, 'action_out', qos)
-        self.create_subscription(RobotState, self.config.state_topic, self.on_robot_state, qos)
+        self.action_pub = self.create_lifecycle_publisher(Action, 'action_out', qos)
+        self.subscriptions_held = [self.create_subscription(
+            RobotState, self.config.state_topic, self.on_robot_state, qos)]
         if not self.is_base:
             msg_type = get_interface_class(ATTRIBUTE_STATES[self.kind].message)
             topic = self.config.attribute_topic or f'state/{self.config.instance}'
-            self.create_subscription(msg_type, topic, self.on_attribute_state, qos)
-        self.action_in_sub = None
+            self.subscriptions_held.append(
+                self.create_subscription(msg_type, topic, self.on_attribute_state, qos))
         self._subscribe_upstream(self.config.action_in)
-        self.publisher_watch = None if self.is_base else PublisherWatch(
-            self, lambda: self.action_in_sub.topic_name)
-        self.add_on_set_parameters_callback(self.on_set_parameters)
+        if not self.is_base:
+            self.publisher_watch = PublisherWatch(self, lambda: self.action_in_sub.topic_name)
         upstream = '' if self.is_base else f', upstream {self.action_in_sub.topic_name}'
         self.get_logger().info(
-            f'module {self.module.spec.name!r} serving {self.config.instance!r} '
+            f'module {module.spec.name!r} serving {self.config.instance!r} '
             f'({"explore" if self.config.explore else "deterministic"}){upstream}, '
             f'action on {self.action_pub.topic_name}')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start publishing; answer the newest step at once if its messages are all here."""
+        result = super().on_activate(state)
+        self.active = True
+        slot, self.standby = self.standby, None
+        if slot is not None and (slot.state.episode, slot.state.step) == self.pairer.current:
+            self._answer(slot)
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop publishing; the subscriptions stay matched and keep pairing (warm)."""
+        self.active = False
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Release the module, the publisher and the subscriptions."""
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Release everything, from whichever state."""
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Release everything and go back to unconfigured."""
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _release(self) -> None:
+        self.active = False
+        if getattr(self, 'publisher_watch', None) is not None:
+            self.destroy_timer(self.publisher_watch.timer)
+        self.publisher_watch = None
+        for sub in getattr(self, 'subscriptions_held', []):
+            self.destroy_subscription(sub)
+        if getattr(self, 'action_in_sub', None) is not None:
+            self.action_in_sub.destroy()
+        if getattr(self, 'action_pub', None) is not None:
+            self.destroy_lifecycle_publisher(self.action_pub)
+        self.subscriptions_held = []
+        self.action_in_sub = None
+        self.action_pub = None
+        self.module = None
+        self.is_base = True
+        self.pairer: StepPairer | None = None
+        self.standby = None
+        """The newest complete step while inactive: answered at once on activate."""
+
+    def _counts(self) -> dict[str, int]:
+        return {'published': self.counters['published'], 'dropped': self.dropped,
+                'rejected': self.rejections.total}
+
+    @property
+    def lifecycle_state(self) -> str:
+        """Label of the current lifecycle state ('unconfigured', 'inactive', 'active', ...)."""
+        return self._state_machine.current_state[1]
+
+    def report(self) -> Report:
+        """
+        Report the module's health: latency, drops, refused upstream actions, lifecycle state.
+
+        WARN: a dropped message or a refused (malformed, duplicate, wrong step) upstream action
+        in the last second, or a state -> action latency p99 above one 50 Hz period (20 ms);
+        also when configure failed (the reason is the message). ERROR: more than half of the
+        last second's steps were dropped.
+        """
+        counts = self._counts()
+        delta = {k: v - self.reported[k] for k, v in counts.items()}
+        self.reported = counts
+        p50, p99 = self.latency.percentile(50), self.latency.percentile(99)
+        values = {'lifecycle state': self.lifecycle_state,
+                  'module': self.module.spec.name if self.module is not None else '',
+                  'instance': self.config.instance,
+                  'published': self.counters['published'],
+                  'dropped': self.dropped,
+                  'rejected': self.rejections.total,
+                  'published last s': delta['published'],
+                  'latency p50 ms': '' if p50 is None else round(p50 * 1e3, 3),
+                  'latency p99 ms': '' if p99 is None else round(p99 * 1e3, 3)}
+        values.update({f'rejected: {k}': v
+                       for k, v in sorted(self.rejections.by_reason.items())})
+        if self.publisher_watch is not None:
+            values.update(self.publisher_watch.values)
+        checks = [(OK, 'ok')]
+        if self.configure_error:
+            checks.append((WARN, f'configure failed: {self.configure_error}'))
+        if delta['dropped'] and delta['dropped'] > delta['published']:
+            checks.append((ERROR, f"{delta['dropped']} messages dropped in the last second"))
+        elif delta['dropped']:
+            checks.append((WARN, f"{delta['dropped']} messages dropped in the last second"))
+        if delta['rejected']:
+            checks.append((WARN, f"{delta['rejected']} upstream actions refused in the last "
+                                 'second (malformed, duplicate or wrong step)'))
+        if p99 is not None and p99 > LATENCY_WARN_S:
+            checks.append((WARN, f'state -> action latency p99 {p99 * 1e3:.1f} ms'))
+        level, message = worst(*checks)
+        if level == OK:
+            message = self.lifecycle_state
+        return Report(level, message, values)
 
     # -- subscriptions ---------------------------------------------------------------------
     def _subscribe_upstream(self, topic: str) -> None:
-        if self.is_base:
-            return
+        if self.is_base or self.module is None:
+            return  # unconfigured: configure subscribes to the parameter's value
         if self.action_in_sub is None:
             self.action_in_sub = SwitchableSubscription(
                 self, Action, topic, self.on_upstream_action, action_qos(),
@@ -126,11 +269,20 @@ class AttributeNode(Node):
 
     def on_set_parameters(self, params: list) -> SetParametersResult:
         """
-        Re-subscribe when ``action_in`` changes; the other parameters are read-only.
+        Re-subscribe when ``action_in`` changes; the module's parameters wait for configure.
 
-        A bad value (not a string, not a valid topic name) is refused with the reason and
-        the node keeps its subscription.
+        ``module``, ``instance``, ``robot``, ``explore`` and ``seed`` can change only while the
+        node is unconfigured (after ``cleanup``, or with ``autostart:=false``): configure reads
+        them. The other parameters are read-only. A bad value (wrong type, out of range, not a
+        valid topic name) is refused with the reason and the node keeps what it had.
         """
+        for item in params:
+            if item.name in ('module', 'instance', 'robot', 'explore', 'seed') \
+                    and self.module is not None:
+                reason = (f'{item.name} is fixed while configured: cleanup first, or start a '
+                          'new node')
+                self.get_logger().warning(f'refused: {reason}')
+                return SetParametersResult(successful=False, reason=reason)
         changes, reason = check_changes(self, AttributeNodeConfig, params)
         if reason:
             return SetParametersResult(successful=False, reason=reason)
@@ -168,7 +320,7 @@ class AttributeNode(Node):
         action comes through every module before this one: built now, it is off the chain's
         critical path. The same function of the same messages: the same S_i, bit for bit.
         """
-        slot = self.pairer.waiting_for_upstream(key)
+        slot = self.pairer.waiting_for_upstream(key) if self.active else None
         if slot is not None and slot.prepared is None:
             slot.prepared = observation_from_messages(self.kind, slot.state, slot.attribute)
 
@@ -183,8 +335,15 @@ class AttributeNode(Node):
     # -- compute ---------------------------------------------------------------------------
     def _answer(self, slot) -> bool:
         """Publish the action of a step whose messages are all there; False if ``slot`` is None."""
+        if self.pairer.dropped != self._pairer_dropped:
+            if self.active:  # a standby (inactive) module pairs and lets go, by design
+                self.dropped += self.pairer.dropped - self._pairer_dropped
+            self._pairer_dropped = self.pairer.dropped
         if slot is None:
             return False
+        if not self.active:
+            self.standby = slot  # inactive: pair (warm) but neither compute nor publish
+            return True
         state, attr, upstream = slot.state, slot.attribute, slot.upstream
         s_i = slot.prepared if slot.prepared is not None else observation_from_messages(
             self.kind, state, attr)
@@ -192,7 +351,8 @@ class AttributeNode(Node):
         action, comp, weight, log_prob = self.module.act(
             s_i, upstream_action, deterministic=not self.config.explore, rng=self.rng)
         out = Action(
-            episode=state.episode, step=state.step, stamp_ns=time.time_ns(),
+            header=Header(stamp=state.header.stamp), episode=state.episode, step=state.step,
+            stamp_ns=time.time_ns(),
             state_stamp_ns=state.stamp_ns, module=self.module.spec.name,
             instance='' if self.is_base else self.config.instance,
             depth=0 if self.is_base else upstream.depth + 1,
@@ -200,22 +360,23 @@ class AttributeNode(Node):
             sampled=bool(self.config.explore), log_prob=float(log_prob))
         self.action_pub.publish(out)
         self.counters['published'] += 1
+        self.latency.add((out.stamp_ns - state.stamp_ns) * 1e-9)
         return True
-
-    def diagnostic_values(self) -> dict[str, str]:
-        """Counters as key/value strings (for a DiagnosticStatus): answers, refusals, upstream."""
-        values = {'published': str(self.counters['published']),
-                  'dropped': str(self.pairer.dropped), 'rejected': str(self.rejections.total)}
-        values.update({f'rejected {k}': str(v) for k, v in self.rejections.by_reason.items()})
-        if self.publisher_watch is not None:
-            values.update(self.publisher_watch.values)
-        return values
 
     def summary(self) -> str:
         """One line of counters, printed when the node stops."""
         reasons = self.rejections.describe()
-        return (f"published={self.counters['published']} dropped={self.pairer.dropped} "
+        return (f"published={self.counters['published']} dropped={self.dropped} "
                 f'rejected={self.rejections.total}' + (f' ({reasons})' if reasons else ''))
+
+
+def _spin(node: AttributeNode) -> None:
+    """With ``autostart`` configure (a failure stops the node) and activate; spin_events."""
+    if node.config.autostart:
+        if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            raise ParameterError(node.configure_error)
+        node.trigger_activate()
+    spin_events(node)
 
 
 def load_for_instance(config: AttributeNodeConfig) -> NumpyModule:
@@ -253,4 +414,4 @@ def load_for_instance(config: AttributeNodeConfig) -> NumpyModule:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run can_policy attribute_node``."""
-    return run_node(AttributeNode, 'attribute_node', spin_events, args)
+    return run_node(AttributeNode, 'attribute_node', _spin, args)
