@@ -23,7 +23,7 @@ from typing import Any, Callable, Optional, Sequence
 from can_bag import BagError
 from can_bag.ros.recorder_node import Recorder
 from can_bringup.graph import cascade, Graph, NodeSpec
-from can_policy.ros.attribute_node import AttributeNode
+from can_policy.ros.attribute_node import AttributeNode, autostart
 from can_ros.node_main import freeze_heap
 from can_sim.ros.sim_node import SimNode
 import rclpy
@@ -82,6 +82,8 @@ class ComposedGraph:
         node = cls(context=self.context,
                    cli_args=['--ros-args', *spec.ros_args(self.graph.namespace)])
         self.nodes[spec.name] = node
+        if isinstance(node, AttributeNode):
+            autostart(node)  # a lifecycle node: what its executable does before it spins
         self.executor.add_node(node)
         return node
 

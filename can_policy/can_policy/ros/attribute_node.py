@@ -49,7 +49,8 @@ from can_policy.model.shipped import resolve_module
 from can_policy.model.spec import instance_kind, ROLE_MONOLITHIC
 from can_ros.convert import get_interface_class
 from can_ros.diagnostics import Diagnostics, ERROR, OK, Report, WARN, Window, worst
-from can_ros.node_main import ACTION_DRAIN_S, action_qos, control_qos, run_node, spin_events
+from can_ros.node_main import (ACTION_DRAIN_S, action_qos, control_qos, freeze_heap,
+                               run_node, spin_events)
 from can_ros.params import check_changes, declare_config, param, ParameterError, read_config
 from can_ros.publisher_watch import PublisherWatch
 from can_ros.step_gate import Rejections, StepPairer
@@ -370,12 +371,18 @@ class AttributeNode(LifecycleNode):
                 f'rejected={self.rejections.total}' + (f' ({reasons})' if reasons else ''))
 
 
-def _spin(node: AttributeNode) -> None:
-    """With ``autostart`` configure (a failure stops the node) and activate; spin_events."""
+def autostart(node: AttributeNode) -> None:
+    """With ``autostart``, configure (a failure raises ParameterError) and activate ``node``."""
     if node.config.autostart:
         if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
             raise ParameterError(node.configure_error)
         node.trigger_activate()
+
+
+def _spin(node: AttributeNode) -> None:
+    """Autostart, freeze what configure loaded (the module), then spin_events."""
+    autostart(node)
+    freeze_heap()
     spin_events(node)
 
 
