@@ -49,8 +49,7 @@ from can_policy.model.shipped import resolve_module
 from can_policy.model.spec import instance_kind, ROLE_MONOLITHIC
 from can_ros.convert import get_interface_class
 from can_ros.diagnostics import Diagnostics, ERROR, OK, Report, WARN, Window, worst
-from can_ros.node_main import (ACTION_DRAIN_S, action_qos, control_qos, freeze_heap,
-                               run_node, spin_events)
+from can_ros.node_main import ACTION_DRAIN_S, action_qos, control_qos, run_node, spin_events
 from can_ros.params import check_changes, declare_config, param, ParameterError, read_config
 from can_ros.publisher_watch import PublisherWatch
 from can_ros.step_gate import Rejections, StepPairer
@@ -116,6 +115,16 @@ class AttributeNode(LifecycleNode):
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.diagnostics = Diagnostics(self)
         self.diagnostics.add('module', self.report)
+        if self.config.autostart:
+            # One command, as before the lifecycle: a failed configure stops the node (exit 2).
+            # In the constructor, so that a node built by the one-process runner (composed) or
+            # a test starts the same way as one built by main().
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise ParameterError(self.configure_error)
+            self.trigger_activate()
+        else:
+            self.get_logger().info('unconfigured (autostart:=false): waiting for the configure '
+                                   'transition')
 
     # -- lifecycle ---------------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -371,18 +380,8 @@ class AttributeNode(LifecycleNode):
                 f'rejected={self.rejections.total}' + (f' ({reasons})' if reasons else ''))
 
 
-def autostart(node: AttributeNode) -> None:
-    """With ``autostart``, configure (a failure raises ParameterError) and activate ``node``."""
-    if node.config.autostart:
-        if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-            raise ParameterError(node.configure_error)
-        node.trigger_activate()
-
-
 def _spin(node: AttributeNode) -> None:
-    """Autostart, freeze what configure loaded (the module), then spin_events."""
-    autostart(node)
-    freeze_heap()
+    """Spin on the events executor (autostart already configured and activated the node)."""
     spin_events(node)
 
 
