@@ -7,11 +7,13 @@ parameter as one line with exit code 2, and in ``finally`` print the node's coun
 and ``rclpy.try_shutdown()``.
 """
 
+import gc
 import os
 import sys
 import time
 from typing import Callable, Optional, Sequence
 
+from can_ros import realtime
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -70,6 +72,20 @@ def spin_events(node: Node) -> None:
         executor.spin_once(timeout_sec=0.1)
 
 
+def freeze_heap() -> None:
+    """
+    Collect once and move every object alive now out of the garbage collector's reach.
+
+    For a node about to spin: what it built (modules, the MuJoCo model, rclpy's entities)
+    lives as long as the process, yet every generation-1 and -2 collection walked it again:
+    about 1 ms a pass, 66 passes in 20 s across the 7 processes of a 5-module chain at
+    200 Hz, each one on the chain's path when it hit a module. Frozen, a pass walks only
+    what the callbacks made since (``gc.freeze``, Python 3.7+).
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def _shutting_down(timeout: float) -> bool:
     """Return whether the default context shuts down within ``timeout`` s."""
     deadline = time.monotonic() + timeout
@@ -96,11 +112,21 @@ def init_ros(name: str, args: Optional[Sequence[str]] = None) -> None:
 
     rcl would fail with ``RCLError: failed to initialize rcl: Couldn't parse params file``
     and a traceback; a relative path is relative to the directory the command runs in.
+    Before init, the scheduling asked for by ``CAN_SCHED_FIFO`` and ``CAN_CPUS`` is applied
+    (:mod:`can_ros.realtime`), so that the middleware's threads inherit it; a bad value is one
+    line and exit 2, a refusal by the kernel one warning.
     """
     for path in missing_params_files(args):
         where = '' if os.path.isabs(path) else f' (relative to {os.getcwd()})'
         print(f'{name}: --params-file {path}: no such file{where}', file=sys.stderr)
         raise SystemExit(2)
+    try:
+        scheduling = realtime.from_environment()
+    except ValueError as exc:
+        print(f'{name}: {exc}', file=sys.stderr)
+        raise SystemExit(2) from None
+    for line in realtime.apply(scheduling):
+        print(f'{name}: warning: {line}', file=sys.stderr, flush=True)
     rclpy.init(args=args)
 
 
@@ -117,6 +143,7 @@ def run_node(make_node: Callable[[], Node], name: str, spin: Callable[[Node], No
     node = None
     try:
         node = make_node()
+        freeze_heap()
         spin(node)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):

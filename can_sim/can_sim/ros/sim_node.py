@@ -95,6 +95,8 @@ STATE_MESSAGES = {kind: get_interface_class(state.message)
 
 WAIT_LOG_PERIOD = 3.0
 """While the first episode waits for the cascade, say what is missing this often, s."""
+LATE_TICK = 0.25
+"""Realtime: a tick later than this fraction of the period re-phases the timer (see on_tick)."""
 
 SPATIAL_KINDS = ('obstacle', 'door')
 """Attribute kinds whose state lies in the world frame (header.frame_id 'world')."""
@@ -241,9 +243,13 @@ class SimNode(Node):
         # moves when these timers step the physics.
         steady = steady_clock()
         self.start_timer = self.create_timer(0.05, self.on_start_timer, clock=steady)
+        self.period = 1.0 / self.config.rate_hz
+        self.late_ticks = 0
+        self.latest_tick = 0.0
+        """The latest a tick came, s (realtime)."""
         if self.config.mode == 'realtime':
-            self.tick_timer = self.create_timer(1.0 / self.config.rate_hz, self.on_tick,
-                                                clock=steady)
+            self.tick_timer = self.create_timer(self.period, self.on_tick, clock=steady)
+            self.tick_due = time.monotonic() + self.period
         else:
             self.tick_timer = self.create_timer(
                 min(0.01, self.config.action_timeout / 10), self.on_deadline_check,
@@ -333,6 +339,7 @@ class SimNode(Node):
         self.started = True
         self.last_step_at = now
         self.start_timer.cancel()
+        self._restart_period()
         self.publish_state()
 
     # -- control loop --------------------------------------------------------------------------
@@ -427,10 +434,41 @@ class SimNode(Node):
                 and not self.finished:
             self.advance()
 
+    def _restart_period(self) -> None:
+        """Realtime: a state published off the grid (first, after a reset) gets a whole period."""
+        if self.config.mode == 'realtime':
+            self.tick_timer.reset()
+            self.tick_due = time.monotonic() + self.period
+
     def on_tick(self) -> None:
-        """Realtime: step with the action that won this step, or the fallback."""
+        """
+        Realtime: step with the action that won this step, or the fallback.
+
+        A late tick (the process was held up, by the machine or a long callback) re-phases the
+        timer to now. An rcl timer keeps its grid: it drops the ticks it missed, but the next
+        one comes early, here 4.5 ms after a tick that was 45 ms late at 100 Hz, and the step
+        published at the late tick would get half a period for its chain, so that one late
+        step made the next one late too. Re-phased, every state has a whole period for its
+        action: a late step falls back once, and the steps after it are on time. The cost is
+        a rate that slips by the lateness (counted: ``late_ticks`` in the summary).
+        """
+        now = time.monotonic()
+        lateness = now - self.tick_due
+        if lateness > LATE_TICK * self.period:
+            self.tick_timer.reset()
+            self.tick_due = now + self.period
+            self.late_ticks += 1
+            self.latest_tick = max(self.latest_tick, lateness)
+        else:
+            self.tick_due += self.period
         if self.gate.awaiting is None or self.finished or self.paused:
             return
+        if self.gate.winner is None:
+            # After a hold-up of this process (its own GC, the machine) the action of the
+            # step can have arrived in time and still wait in the queue behind this overdue
+            # tick: take it before falling back (14 of 14 fallbacks at 200 Hz came at late
+            # ticks before this).
+            self.action_sub.take_queued()
         self.advance()
 
     def advance(self) -> None:
@@ -544,6 +582,7 @@ class SimNode(Node):
                   'fallbacks': self.counters['fallbacks'],
                   'fallbacks last s': delta['fallbacks'],
                   'rejected': self.rejections.total,
+                  'late ticks': self.late_ticks,
                   'sim time s': self.clock_ns / 1e9,
                   'action topic': self.action_sub.topic_name,
                   'switching from': self.action_sub.previous_topic_name}
@@ -604,6 +643,7 @@ class SimNode(Node):
         response.task = str(self.env.spec)
         response.message = f'episode {self.episode} of {response.task} at level {level}'
         if self.started:
+            self._restart_period()
             self.publish_state()
         return response
 
@@ -611,6 +651,8 @@ class SimNode(Node):
         """Counters as key/value strings (for a DiagnosticStatus): steps, refusals, publishers."""
         values = {k: str(v) for k, v in self.counters.items()}
         values['rejected'] = str(self.rejections.total)
+        if self.config.mode == 'realtime':
+            values['late ticks'] = str(self.late_ticks)
         values.update({f'rejected {k}': str(v) for k, v in self.rejections.by_reason.items()})
         values.update(self.publisher_watch.values)
         return values
@@ -620,7 +662,9 @@ class SimNode(Node):
         reasons = self.rejections.describe()
         return (f"steps={self.counters['steps']} episodes={self.counters['episodes']} "
                 f"fallbacks={self.counters['fallbacks']} rejected={self.rejections.total}"
-                + (f' ({reasons})' if reasons else ''))
+                + (f' ({reasons})' if reasons else '')
+                + (f' late_ticks={self.late_ticks} (latest {1e3 * self.latest_tick:.1f} ms)'
+                   if self.config.mode == 'realtime' else ''))
 
 
 def _spin_until_finished(node: SimNode) -> None:
