@@ -8,7 +8,8 @@ Any managed node works (rclpy.lifecycle.LifecycleNode, rclcpp_lifecycle): it off
 import argparse
 import sys
 
-from can_ros.cli.common import absolute_name, CliError, CliNode, DEFAULT_SPIN_TIME_S
+from can_ros.cli.common import (absolute_name, CliError, CliNode, DEFAULT_SPIN_TIME_S,
+                                NAMED_NODE_WAIT_S)
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
 
@@ -55,7 +56,9 @@ def lifecycle_nodes(cli: CliNode, include_hidden: bool = False) -> list[str]:
 
 def _require_lifecycle_node(cli: CliNode, name: str, spin_time: float) -> str:
     name = absolute_name(name)
-    cli.settle(spin_time, until=lambda: name in lifecycle_nodes(cli, True))
+    # A named node is waited for as by CliNode.require_node (returns once it is known).
+    cli.settle(max(spin_time, NAMED_NODE_WAIT_S),
+               until=lambda: name in lifecycle_nodes(cli, True))
     if name not in lifecycle_nodes(cli, True):
         if name in cli.full_node_names(True):
             raise CliError(f'Node {name} is not a lifecycle node (no {name}/get_state service)')
