@@ -91,4 +91,3 @@ def bootstrap_ratio(slow: tuple[Sequence[float], Sequence[bool]],
     # Quantiles by rank, so that an infinite tail stays infinite (np.quantile would give nan).
     picks = [values[min(len(values) - 1, int(np.floor(q * len(values))))] for q in quantiles]
     return point, [float(p) for p in picks]
-
