@@ -19,7 +19,8 @@ reads the training logs:
 
 - can_policy/models/logs/<module>/progress.csv, written by ``tools/train_modules.sh --ship``;
 - runs/trial/<run>/ (attempts that were not shipped; their evaluations on the tuning seed);
-- runs/comparison/<method>_seed<k>/progress.csv, written by ``tools/run_comparison.sh``.
+- runs/comparison/<task>/{tune,final}/, written by ``tools/fair_comparison.py run`` (section 6,
+  built by tools/fair_report.py; its final policies are evaluated on its held-out seed).
 
 The 0.2 columns evaluate the modules shipped at commit ``OLD_COMMIT`` (extracted from git)
 on the same episodes. ``--skip-eval`` reuses the JSON files of an earlier run.
@@ -54,7 +55,6 @@ MODELS = 'can_policy/models'
 ROBOTS = ('point_mass', 'articulated')
 KINDS = ('obstacle', 'door', 'speed_limit', 'force')
 EVAL_DIR = Path('runs/results/eval')
-COMPARISON_DIR = Path('runs/comparison')
 STALLED_DIR = Path('runs/stalled')
 SHIPPED_DOC = Path('docs/results.md')
 SHIPPED_FIGURES = Path('docs/figures')
@@ -79,25 +79,6 @@ CLEAN_TARGET = 0.95
 """Clean success each single-attribute task must reach (and beat the base alone)."""
 SPARSITY_TARGET = 0.05
 """Largest median applied change / action range where the attribute is inactive."""
-
-COMPARISON_NOTES = [
-    'Three arms, three seeds each (`./can-env tools/run_comparison.sh can|scratch|reverse`): '
-    '**can**, the obstacle module trained on the frozen shipped point_mass_base with the '
-    'settings of the shipped point_mass_obstacle (Algorithm 1, threshold 0.5 on R_0 + R_1, '
-    'initial level 0.05, rate 0.2, queue 64); **scratch**, one policy trained from scratch on '
-    "the whole task (`can_train --scratch`: input every instance's S_i, reward every term) "
-    'with the same Algorithm 1 settings and the PPO defaults the base modules were trained '
-    'with; **reverse**, the same policy with the reverse curriculum (`--curriculum reverse`; '
-    'its level is the frontier of good starts, the highest start level whose success rate '
-    'lies in [0.1, 0.9], and it counts as terminal once that reaches the last of its 20 level '
-    "bins, 0.95 to 1.0). The baselines' budget is 10x the most env "
-    'steps a CAN seed needed, and every run stops 100 iterations after its curriculum reaches '
-    'the terminal level. The '
-    'random level scales every initial quantity (robot, target, obstacle: at level 0 a still '
-    'obstacle beside the path, at 1.0 the whole range, can_sim.config.ObstacleConfig).',
-    '',
-]
-"""Text above the comparison table: what each arm is."""
 
 
 def shipped(name: str) -> bool:
@@ -250,22 +231,6 @@ def run_eval_trial(run: Path, kind: str, episodes: int, skip: bool) -> Optional[
         return None
 
 
-def run_eval_scratch(run: Path, episodes: int, skip: bool) -> tuple[Optional[dict], str]:
-    """Evaluate a comparison run's final policy (CAN cascade or scratch) at level 1.0."""
-    task = 'point_mass:reach+obstacle'
-    if run.name.startswith('can_'):
-        modules = [f'reach={MODELS}/point_mass_base', f'obstacle_0={run}/module']
-    else:
-        modules = [f'task={run}/module']
-    out = EVAL_DIR / f'comparison__{run.name}.json'
-    argv = ['--task', task, '--modules', *modules, '--episodes', str(episodes),
-            '--random-level', '1.0', '--seed', str(EVAL_SEED), '--json', str(out)]
-    command = 'python -m can_policy.cli.evaluate ' + ' '.join(argv)
-    if not (run / 'module.json').is_file():
-        return None, command
-    return evaluate_cached(argv, out, skip), command
-
-
 def speed_limit_infeasible(episodes: int) -> tuple[int, int]:
     """
     Count point-mass episodes that cannot end at the target without exceeding L(t).
@@ -321,38 +286,10 @@ def read_progress(path: Path) -> Optional[dict[str, np.ndarray]]:
     return columns
 
 
-def read_runs(folder: Path) -> dict[str, dict[str, np.ndarray]]:
-    """Read the progress.csv of every run directory under ``folder``, by run name."""
-    runs = {}
-    if folder.is_dir():
-        for run in sorted(folder.iterdir()):
-            log = read_progress(run / 'progress.csv')
-            if log is not None:
-                runs[run.name] = log
-    return runs
-
-
 def steps_to_terminal(log: dict[str, np.ndarray], terminal: float = 1.0) -> Optional[int]:
     """Return the env steps of the first iteration at the terminal random level."""
     hit = np.nonzero(log['random_level'] >= terminal - 1e-9)[0]
     return int(log['env_steps'][hit[0]]) if hit.size else None
-
-
-def terminal_of(run: Path) -> float:
-    """
-    Return the level at which a run's curriculum counts as terminal.
-
-    1.0 for Algorithm 1; for the reverse curriculum, whose level is the frontier of good starts
-    (bin centres), the lower edge of its last bin, as ReverseCurriculum.step counts it.
-    """
-    for name in ('module.json', 'state.json'):
-        path = run / name
-        if path.is_file():
-            config = json.loads(path.read_text()).get('config') or {}
-            if config.get('curriculum') == 'reverse':
-                return 1.0 - 1.0 / float(config.get('reverse_bins', 20))
-            return 1.0
-    return 1.0
 
 
 def plot_runs(runs: dict[str, dict[str, np.ndarray]], path: Path, title: str,
@@ -658,7 +595,7 @@ def build_document(args: argparse.Namespace, skip: bool) -> list[str]:
         'trains nothing: the modules come from `./can-env tools/train_modules.sh --ship NAME` '
         '(the '
         'exact trainer command of each module is listed below) and the comparison runs from '
-        '`./can-env tools/run_comparison.sh`.',
+        '`./can-env python tools/fair_comparison.py run` (section 6).',
         '',
         f'Machine of this run: `nproc` = {info["nproc"]}, CPU {info["cpu"]}, Python '
         f'{info["python"]}, {info["date"]}. The training ran on the same machine, sharing its '
@@ -832,83 +769,14 @@ def build_document(args: argparse.Namespace, skip: bool) -> list[str]:
                 f'{fmt(result and result["inactive_change"].get(f"{kind}_0"), 3)} |')
         lines.append('')
 
-    # 5. Comparison.
-    lines += ['## 6. Comparison (paper Fig. 8), 0.2 modules: point_mass:reach+obstacle', '',
-              'Measured with the 0.2 obstacle module on the 0.2 tasks (before issue 12); the '
-              'fair re-run on the corrected tasks is issue 19.', '']
-    lines += COMPARISON_NOTES
-    runs = read_runs(COMPARISON_DIR)
-    if runs:
-        plot_runs(runs, FIGURES / 'comparison.png', 'point_mass:reach+obstacle',
-                  group_colors=True, log_steps=True)
-        lines += ['| run | env steps to the terminal level | env steps total | final random '
-                  'level | '
-                  'wall time (s) | final policy at level 1.0: success | contact steps / '
-                  'episodes |', '|---|---|---|---|---|---|---|']
-        by_method: dict[str, list[Optional[int]]] = {}
-        final_success: dict[str, list[float]] = {}
-        cmp_commands = []
-        for name, log in runs.items():
-            reach = steps_to_terminal(log, terminal_of(COMPARISON_DIR / name))
-            by_method.setdefault(name.rsplit('_seed', 1)[0], []).append(reach)
-            result, command = run_eval_scratch(COMPARISON_DIR / name, args.episodes,
-                                               skip)
-            cmp_commands.append(command)
-            if result is not None:
-                final_success.setdefault(name.rsplit('_seed', 1)[0], []).append(
-                    result['success_rate'])
-            lines.append(f'| {name} | {reach if reach is not None else "not reached"} | '
-                         f'{int(log["env_steps"][-1])} | {log["random_level"][-1]:.3f} | '
-                         f'{log["wall_time"][-1]:.0f} | '
-                         f'{fmt(result and result["success_rate"])} | '
-                         f'{violation_cell(result, "obstacle_0")} |')
-        lines += ['', '![comparison](figures/comparison.png)', '']
-        can = [s for s in by_method.get('can', []) if s is not None]
-        base_log = read_progress(ROOT / MODELS / 'logs' / 'point_mass_base' / 'progress.csv')
-        base_steps = int(base_log['env_steps'][-1]) if base_log is not None else 0
-        if can:
-            lines.append(f'- can: env steps to level 1.0 per seed {sorted(can)}, median '
-                         f'{int(np.median(can))} (the obstacle module only; with the whole '
-                         f'{base_steps}-step run that trained the shipped base, '
-                         f'{int(np.median(can)) + base_steps}).')
-        for method, reached in by_method.items():
-            if method == 'can' or not can:
-                continue
-            done = [s for s in reached if s is not None]
-            most = max(int(runs[n]['env_steps'][-1]) for n in runs
-                       if n.rsplit('_seed', 1)[0] == method)
-            median_can = np.median(can)
-            if len(done) == len(reached):
-                lines.append(
-                    f'- {method}: every seed reached the terminal level, median '
-                    f'{int(np.median(done))} env steps: {np.median(done) / median_can:.1f}x CAN '
-                    f'({np.median(done) / (median_can + base_steps):.1f}x counting the base).')
-            else:
-                # Seeds that never reached it count as at least their whole budget.
-                bound = np.median([s if s is not None else most for s in reached])
-                lines.append(
-                    f'- {method}: {len(done)} of {len(reached)} seeds reached the terminal level '
-                    'within '
-                    f'{most} env steps (those: {sorted(done)}); median at least {int(bound)}: '
-                    f'> {bound / median_can:.1f}x CAN (> {bound / (median_can + base_steps):.1f}x '
-                    'counting the base).')
-        if final_success:
-            lines.append('- final policies at level 1.0 (100 episodes each), median success: ' +
-                         ', '.join(f'{m} {np.median(v):.2f}' for m, v in final_success.items()) +
-                         ". The reverse curriculum's terminal criterion (some success from "
-                         "the last level bin) is weaker than Algorithm 1's (a mean reward above "
-                         'the threshold at the level before 1.0): the final policies compare '
-                         'the arms on the same footing.')
-        lines += ['', 'Evaluation commands of the final policies:', '', '```', *cmp_commands,
-                  '```', '', 'Trainer commands (`tools/run_comparison.sh --print ARM 0 1 2`):',
-                  '', '```']
-        for arm in ('can', 'scratch', 'reverse'):
-            out = subprocess.run(['bash', 'tools/run_comparison.sh', '--print', arm, '0', '1',
-                                  '2'], capture_output=True, text=True)
-            lines += (out.stdout.strip() or out.stderr.strip()).splitlines()
-        lines += ['```', '']
-    else:
-        lines += ['No comparison run yet.', '']
+    # 6. Comparison (issue 19): tools/fair_report.py builds it from runs/comparison/. The tools
+    # import each other by module name, and this file may be loaded from elsewhere (tests).
+    if str(ROOT / 'tools') not in sys.path:
+        sys.path.insert(0, str(ROOT / 'tools'))
+    import fair_report
+    lines += fair_report.section_lines(
+        episodes=n, evaluate=lambda argv, out: evaluate_cached(argv, out, skip),
+        eval_dir=EVAL_DIR, figures=FIGURES)
     return lines
 
 
