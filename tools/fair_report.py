@@ -153,6 +153,9 @@ def plot(task_key: str, finals: dict[str, list[dict]], path: Path) -> None:
                              [1.0 - curve.survival[-1] if len(curve.survival) else 0.0]])
         km_ax.step(xs, ys, where='post', color=color, label=f'{arm}: {sum(reached)} of '
                    f'{len(reached)} reached')
+        if arm == 'can':
+            km_ax.step(xs + shift, ys, where='post', color=color, ls='--', lw=1,
+                       label='can, counting the base')
     level_ax.set_ylabel('random level\n(median, 25-75 %)')
     level_ax.set_ylim(0.0, 1.05)
     level_ax.legend(fontsize=7, loc='upper left')
