@@ -8,8 +8,10 @@
 #   tools/run_comparison.sh --print ARM [SEED...]   print the commands, train nothing
 #   tools/run_comparison.sh --ray ARM [SEED...]     the seeds as Ray tasks, at once (local Ray:
 #                                   one per core); --address HEAD:PORT: on that Ray cluster
-# Runs go to runs/comparison/<arm>_seed<k>/ (progress.csv, module, training.png); then
-# ./can-env python tools/make_results.py plots them into docs/results.md.
+# Runs go to runs/comparison/<arm>_seed<k>/ (progress.csv, module, training.png).
+# This is the quick, untuned 3-seed version. The fair comparison of issue 19 (one tuning grid for
+# every arm, 5 seeds, Kaplan-Meier medians), which section 6 of docs/results.md reports, is
+# tools/fair_comparison.py; docs/results.md no longer reads these runs.
 #
 # The CAN arm uses exactly the trainer arguments of point_mass_obstacle in
 # tools/train_modules.sh (clip_upstream, curriculum threshold 0.5) with seeds 0, 1, 2, but it
