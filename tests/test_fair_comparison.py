@@ -97,3 +97,11 @@ def test_splice_replaces_only_section_6():
     new = fair_report.splice(doc, ['## 6. Comparison (paper Fig. 8), new', '', 'new', ''])
     assert new == ('# T\n\n## 5. Five\n\nfive\n\n## 6. Comparison (paper Fig. 8), new\n\nnew\n\n'
                    '## 7. X\n')
+
+
+def test_the_commands_are_fanout_jobs_with_outputs_of_their_own():
+    from can_bringup import fanout
+    lines = [' '.join(argv) for key in fc.TASKS for _, _, _, argv in fc.tune_runs(key)]
+    jobs = fanout.read_commands(lines)  # raises when two jobs would write one run
+    assert len(jobs) == 24
+    assert {job.outputs[0].split('/')[2] for job in jobs} == set(fc.TASKS)
