@@ -87,7 +87,8 @@ def test_report_gives_kaplan_meier_medians_and_ratios(tmp_path, monkeypatch):
     assert re.search(r'^\| scratch \| 3, -1\.1 \| 3 of 5 \| 4\.00M \|', text, re.MULTILINE)
     assert re.search(r'^\| reverse \| 3, -1\.1 \| 0 of 5 \| > 6\.00M \|', text, re.MULTILINE)
     assert '**scratch / can**, env steps to the terminal level: 6.7x' in text
-    assert '**reverse / can**, env steps to the terminal level: > 10.0x' in text
+    assert ('**reverse / can**, env steps to the terminal level (its own, weaker criterion): '
+            '> 10.0x (no median') in text
     assert '2.00M, 3.00M, 4.00M, 6.00M+, 6.00M+' in text
     assert (tmp_path / 'figures' / 'fig8_point_mass.png').stat().st_size > 0
 

@@ -84,17 +84,20 @@ def median_cell(t: list[float], reached: list[bool]) -> str:
 
 def ratio_text(slow: tuple[list[float], list[bool]], fast: tuple[list[float], list[bool]],
                seed: int = 0) -> str:
-    """'12.3x (95 % bootstrap 8.1x to 20.0x)' or '> 9.7x ...' when the slow arm is censored."""
+    """Return '12.3x (95 % bootstrap 8.1x to 20.0x)', or '> 9.7x ...' where slow is censored."""
     point, (low, high) = bootstrap_ratio(slow, fast, draws=2000, seed=seed)
     fast_median = km_median(*fast)
     if fast_median is None:
         return 'n/a (CAN has no median)'
-
-    def x(value: float) -> str:
-        return 'open' if np.isinf(value) else f'{value:.1f}x'
-    head = (f'{point:.1f}x' if point is not None
-            else f'> {max(slow[0]) / fast_median:.1f}x (median not reached)')
-    return f'{head} (95 % bootstrap over seeds: {x(low)} to {x(high)})'
+    if point is None:
+        head = (f'> {max(slow[0]) / fast_median:.1f}x (no median: more than half the runs '
+                'censored)')
+    else:
+        head = f'{point:.1f}x'
+    if np.isinf(low):
+        return f'{head} (95 % bootstrap over seeds: unbounded)'
+    upper = 'unbounded' if np.isinf(high) else f'{high:.1f}x'
+    return f'{head} (95 % bootstrap over seeds: {low:.1f}x to {upper})'
 
 
 def band(logs: list[dict], key: str, grid: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -307,7 +310,8 @@ def final_lines(task_key: str, episodes: int, evaluate: Evaluate, eval_dir: Path
             continue
         (t, reached), low = arm_times[arm]
         lines.append(
-            f'- **{arm} / can**, env steps to the terminal level: '
+            f'- **{arm} / can**, env steps to the terminal level'
+            f'{" (its own, weaker criterion)" if arm == "reverse" else ""}: '
             f'{ratio_text((t, reached), can_t)}; counting the base: '
             f'{ratio_text((t, reached), can_base)}; to level {lower:g}: '
             f'{ratio_text(low, can_low)}. Seeds at the terminal level: {arm} {sum(reached)} of '
