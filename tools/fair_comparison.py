@@ -83,7 +83,7 @@ TASKS = {
                        tune_steps=2_000_000, final_steps=6_000_000, lower_level=0.5),
     'articulated': Task('articulated:reach+obstacle',
                         'reach=can_policy/models/articulated_base',
-                        tune_steps=500_000, final_steps=1_500_000, lower_level=0.5),
+                        tune_steps=500_000, final_steps=1_000_000, lower_level=0.5),
 }
 
 
