@@ -76,6 +76,8 @@ class Task:
     """Env-step budget of every final run, every arm."""
     lower_level: float
     """A common level below 1.0 whose time is reported beside (1.0 may be censored for all)."""
+    note: str = ''
+    """What was cut for compute, printed under the task's heading."""
 
 
 TASKS = {
@@ -83,7 +85,12 @@ TASKS = {
                        tune_steps=2_000_000, final_steps=6_000_000, lower_level=0.5),
     'articulated': Task('articulated:reach+obstacle',
                         'reach=can_policy/models/articulated_base',
-                        tune_steps=500_000, final_steps=1_000_000, lower_level=0.5),
+                        tune_steps=500_000, final_steps=1_000_000, lower_level=0.5,
+                        note='Cut for compute (one core, the time left after the point mass): '
+                        'budgets of 0.5M env steps per trial and 1M per final run, a twelfth '
+                        "and a sixth of the point mass's. The shipped CAN module's curriculum "
+                        'stalls near level 0.64 in 5M steps, so the terminal level is censored '
+                        'for every arm here: the measure is the time to level 0.5.'),
 }
 
 

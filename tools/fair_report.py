@@ -345,16 +345,18 @@ def section_lines(episodes: int = fc.EPISODES, evaluate: Evaluate = cached_evalu
         if not tuning:
             continue
         any_run = True
-        lines += [f'### {fc.TASKS[task_key].task}', '', *tuning]
+        lines += [f'### {fc.TASKS[task_key].task}', '']
+        if fc.TASKS[task_key].note:
+            lines += [fc.TASKS[task_key].note, '']
+        lines += tuning
         final, commands = final_lines(task_key, episodes, evaluate, eval_dir, figures,
                                       figure_ref)
         lines += final or ['No final runs yet (the tuning trials must finish first).', '']
         all_commands += commands
-        lines += ['Trainer commands of the final runs '
-                  f'(`./can-env python tools/fair_comparison.py print final --task {task_key}`):'
-                  if final else '', '']
         if final:
-            lines += ['```', *(shlex.join(argv) for _, _, _, argv in fc.final_runs(task_key)),
+            lines += ['Trainer commands of the final runs (`./can-env python '
+                      f'tools/fair_comparison.py print final --task {task_key}`):', '', '```',
+                      *(shlex.join(argv) for _, _, _, argv in fc.final_runs(task_key)),
                       '```', '']
     if not any_run:
         return lines + ['No comparison run yet.', '']
