@@ -295,7 +295,8 @@ def final_lines(task_key: str, episodes: int, evaluate: Evaluate, eval_dir: Path
         success = f'{100 * np.median([s for _, s in q]):.1f} %' if q else 'n/a'
         lines.append(f'| {arm} | {cells[arm]["action_scale"]:g}, {cells[arm]["log_std_init"]:g}'
                      f' | {sum(reached)} of {len(reached)} | {median_cell(t, reached)} | '
-                     f'{with_base} | {median_cell(t_low, r_low)} | {clean} | {success} |')
+                     f'{with_base} | {median_cell(t_low, r_low)} '
+                     f'({sum(r_low)} of {len(r_low)} there) | {clean} | {success} |')
     lines.append('')
     per_seed = []
     for arm, ((t, reached), _) in arm_times.items():
