@@ -1,6 +1,7 @@
 """Start installed executables as `ros2 run` resolves them; wait on them with deadlines."""
 
 import os
+import signal
 import subprocess
 import time
 
@@ -53,6 +54,13 @@ def finish(proc: subprocess.Popen, timeout: float) -> tuple[int, str, str]:
         with open(proc.log_path) as stream:
             out, err = '', stream.read()
     return code, out, err
+
+
+def interrupt(proc: subprocess.Popen, timeout: float = 20) -> tuple[int, str, str]:
+    """Send SIGINT (Ctrl-C) to ``proc`` if it still runs, then :func:`finish` it."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    return finish(proc, timeout=timeout)
 
 
 def wait_until(condition, timeout: float, interval: float = 0.05) -> bool:

@@ -64,12 +64,6 @@ def _start_sim(*params: str, **kwargs):
     return rosproc.start('can_sim', 'sim_node', *args, **kwargs)
 
 
-def _stop(proc):
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    return rosproc.finish(proc, timeout=20)
-
-
 @pytest.fixture
 def graph():
     g = PrivateGraph()
@@ -83,7 +77,7 @@ def test_a_late_step_falls_back_once_and_the_next_are_on_time(graph):
     try:
         done = graph.spin_until(lambda: sim.poll() is not None, timeout=60)
     finally:
-        code, _, err = _stop(sim)
+        code, _, err = rosproc.interrupt(sim)
     assert done and code == 0, err
     steps = {r.step: r for r in ctrl.rewards}
     assert sorted(steps) == list(range(30)), sorted(steps)
@@ -111,7 +105,7 @@ def test_a_held_up_sim_node_does_not_catch_up_in_a_burst(graph):
         resumed = len(ctrl.rewards)
         assert graph.spin_until(lambda: len(ctrl.rewards) >= resumed + 10, timeout=30)
     finally:
-        code, _, err = _stop(sim)
+        code, _, err = rosproc.interrupt(sim)
     assert code == 0, err
     stamps = [r.stamp_ns * 1e-9 for r in ctrl.rewards]
     gaps = [b - a for a, b in zip(stamps, stamps[1:])]
@@ -150,7 +144,7 @@ def test_sched_fifo_and_cpus_reach_every_thread_of_a_node(graph):
         tids = _threads(sim.pid)
         policies = {tid: realtime.describe(tid) for tid in tids}
     finally:
-        code, _, err = _stop(sim)
+        code, _, err = rosproc.interrupt(sim)
     assert code == 0, err
     assert len(tids) > 3  # the executor's and Fast DDS's threads
     assert set(policies.values()) == {'SCHED_FIFO 7 on CPUs [0]'}, policies

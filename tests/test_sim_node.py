@@ -2,7 +2,6 @@
 
 import dataclasses
 import math
-import signal
 
 from can_msgs.msg import Action, ObstacleState
 from can_msgs.srv import Reset
@@ -29,12 +28,6 @@ def _start_sim(*params: str):
     return proc
 
 
-def _stop(proc):
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    return rosproc.finish(proc, timeout=20)
-
-
 @pytest.fixture
 def graph():
     g = PrivateGraph()
@@ -53,7 +46,7 @@ def test_lockstep_episode_is_exact_and_reproducible(graph):
     obstacles = []
     ctrl.create_subscription(ObstacleState, 'state/obstacle_0', obstacles.append, QOS)
     done = graph.spin_until(lambda: sim.poll() is not None, timeout=60)
-    code, _, err = _stop(sim)
+    code, _, err = rosproc.interrupt(sim)
     assert done and code == 0, err
     assert 'fallbacks=0 rejected=0' in err
     episodes = sorted({r.episode for r in ctrl.rewards})
@@ -101,7 +94,7 @@ def test_realtime_steps_at_its_rate_and_falls_back_when_the_controller_stops(gra
     late = ctrl.rewards[count + 2:]
     assert late and all(r.fallback and r.fallback_reason == 'timeout' for r in late)
     assert all(r.applied_action.tolist() == [0.0, 0.0] for r in late)
-    _, _, err = _stop(sim)
+    _, _, err = rosproc.interrupt(sim)
     assert 'fallbacks=' in err and 'fallbacks=0 ' not in err
 
 
@@ -115,7 +108,7 @@ def test_bad_actions_are_rejected_counted_and_never_integrated(graph, corruption
     sim = _start_sim('mode:=lockstep', 'action_timeout:=0.3', 'episode_steps:=1000')
     ctrl = graph.add(ScriptedController(graph.context, p_controller, corrupt=corruption))
     assert graph.spin_until(lambda: len(ctrl.rewards) >= 4, timeout=30)
-    code, _, err = _stop(sim)
+    code, _, err = rosproc.interrupt(sim)
     assert code == 0, err
     assert reason in err
     for r in ctrl.rewards:
@@ -152,7 +145,7 @@ def test_reset_service_reseeds_and_checks_its_request(graph):
     assert not bad.success and 'door' in bad.message
     plain = call(seed=-1, random_level=-1.0, attributes=['obstacle'])
     assert plain.success and plain.task == TASK and plain.episode == 2
-    code, _, err = _stop(sim)
+    code, _, err = rosproc.interrupt(sim)
     assert code == 0, err
 
 
