@@ -25,9 +25,13 @@ def test_a_flood_on_both_action_topics_costs_no_steps_and_every_message_is_count
     print(r)
     logs = flood_scenario.logs(tmp_path)
     assert min(r.sent.values()) >= 0.8 * 2000 * 4, r
-    # Every message is read and counted: the upstream module sees only the flood's refusals;
+    # Every message is read and counted: the upstream module sees the flood's refusals and, in
+    # realtime, the base's late action of a step it already gave up unpaired ('dropped');
     # sim_node may also refuse the real action of a step it already stepped without (late).
-    assert r.counted['upstream'] == r.sent['upstream'], (r, logs)
+    given_up = flood_scenario.counter(r.summaries['upstream'], 'dropped')
+    assert mode == 'realtime' or given_up == 0, (r, logs)
+    assert r.sent['upstream'] <= r.counted['upstream'] <= r.sent['upstream'] + given_up, \
+        (r, logs)
     late = flood_scenario.counter(r.summaries['sim'], 'fallbacks')
     assert r.sent['sim'] <= r.counted['sim'] <= r.sent['sim'] + late, (r, logs)
     assert r.far_ahead_lost == 0, r
