@@ -10,9 +10,10 @@ from geometry_msgs.msg import PoseStamped, TransformStamped
 from modules_fixture import random_module
 import pytest
 import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 import rosproc
-from scripted import PrivateGraph, QOS
+from scripted import PrivateGraph
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
@@ -24,6 +25,10 @@ TASK = 'articulated:reach+obstacle'
 DT_NS = 20_000_000  # articulated: 4 physics steps of 5 ms
 LEVELS = {DiagnosticStatus.OK: 'OK', DiagnosticStatus.WARN: 'WARN',
           DiagnosticStatus.ERROR: 'ERROR'}
+
+# The probe reads every topic of the graph in one loaded process: a queue of 10 lost a state
+# message once in CI while its action and reward arrived.
+QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class Probe:

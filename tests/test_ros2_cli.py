@@ -124,7 +124,9 @@ def test_pub_reaches_echo_and_hz_measures_the_rate():
     assert code == 0, err
     rates = [float(line.split()[-1]) for line in out.splitlines()
              if line.startswith('average rate:')]
-    assert rates and all(10 < r < 30 for r in rates), out
+    # The last line's window is the longest (as ros2cli's); a loaded reader may take the first
+    # few messages in one batch, so an early short window can read high.
+    assert rates and 10 < rates[-1] < 30, out
     pub.send_signal(signal.SIGINT)
     code, out, err = rosproc.finish(pub, 20)
     assert code == 0 and out.startswith('publisher: beginning loop\npublishing #1: '
@@ -132,8 +134,12 @@ def test_pub_reaches_echo_and_hz_measures_the_rate():
 
 
 def test_lifecycle_verbs_drive_a_standard_lifecycle_node(graph):
-    nodes, get, transitions = run_all(('lifecycle', 'nodes'), ('lifecycle', 'get', '/lc_talker'),
-                                      ('lifecycle', 'list', '/lc_talker'))
+    for attempt in range(3):  # read-only queries: asked again when discovery was late
+        nodes, get, transitions = run_all(('lifecycle', 'nodes'),
+                                          ('lifecycle', 'get', '/lc_talker'),
+                                          ('lifecycle', 'list', '/lc_talker'))
+        if '/lc_talker' in nodes[1].split() and get[0] == 0 and transitions[0] == 0:
+            break
     # Only managed nodes: sim_node is not one. (A lifecycle node of an earlier test that is
     # still being undiscovered may appear beside the talker on a loaded machine.)
     listed = nodes[1].split()
