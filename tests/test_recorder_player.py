@@ -158,7 +158,9 @@ def test_player_replays_with_the_original_timing(tmp_path, rate):
     times = [stamp * 1e-9 for stamp, _ in got]
     span = times[-1] - times[0]
     expected = (count - 1) * spacing / rate
-    assert abs(span - expected) < 0.1 * expected, (span, expected)
+    # Never early; late by at most one stall of a loaded machine (CI saw 68 ms), far from the
+    # other rate's span (1.2 s against 0.6 s).
+    assert 0.9 * expected < span < 1.1 * expected + 0.1, (span, expected)
     # Paced, not sent in one burst: the median gap is the bag's spacing at that rate. (One
     # gap may be short: a player stalled by a loaded machine publishes the late message at
     # once, on the bag's schedule, as rosbag2's player does.)
