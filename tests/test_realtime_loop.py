@@ -9,6 +9,7 @@ What the realtime loop's speed rests on (issue 17), with real sim_node processes
 """
 
 import os
+import re
 import signal
 import time
 
@@ -86,8 +87,11 @@ def test_a_late_step_falls_back_once_and_the_next_are_on_time(graph):
     fell_back = [k for k, r in steps.items() if r.fallback and k >= 3]
     assert fell_back == [LATE_STEP], (fell_back, err)
     assert steps[LATE_STEP].fallback_reason == 'timeout'
-    # The late action was refused, never applied to the next step.
-    assert 'rejected=1 (wrong step: 1)' in err, err
+    # The late action was refused, never applied to the next step (an action for a step that
+    # fell back while discovery was settling is refused the same way).
+    refused = [int(k) for k in re.findall(r'rejected action: action for episode 0 step (\d+) ', err)]
+    assert [k for k in refused if k >= 3] == [LATE_STEP], (refused, err)
+    assert re.search(r'rejected=%d \(wrong step: %d\)' % (len(refused), len(refused)), err), err
     # Every step after it got a whole period: no catch-up.
     stamps = [steps[k].stamp_ns * 1e-9 for k in range(LATE_STEP, 30)]
     gaps = [b - a for a, b in zip(stamps, stamps[1:])]
