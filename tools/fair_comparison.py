@@ -82,7 +82,10 @@ class Task:
 
 TASKS = {
     'point_mass': Task('point_mass:reach+obstacle', 'reach=can_policy/models/point_mass_base',
-                       tune_steps=2_000_000, final_steps=6_000_000, lower_level=0.5),
+                       tune_steps=2_000_000, final_steps=20_000_000, lower_level=0.5,
+                       note='Final budget 20M env steps (28 times the CAN arm\'s median time to '
+                       'the terminal level); the CAN and reverse runs stop 100 iterations after '
+                       'reaching it, so only runs that have not reached it use the whole budget.'),
     'articulated': Task('articulated:reach+obstacle',
                         'reach=can_policy/models/articulated_base',
                         tune_steps=500_000, final_steps=1_000_000, lower_level=0.5,
