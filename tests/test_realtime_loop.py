@@ -89,7 +89,8 @@ def test_a_late_step_falls_back_once_and_the_next_are_on_time(graph):
     assert steps[LATE_STEP].fallback_reason == 'timeout'
     # The late action was refused, never applied to the next step (an action for a step that
     # fell back while discovery was settling is refused the same way).
-    refused = [int(k) for k in re.findall(r'rejected action: action for episode 0 step (\d+) ', err)]
+    refused = [int(k) for k in
+               re.findall(r'rejected action: action for episode 0 step (\d+) ', err)]
     assert [k for k in refused if k >= 3] == [LATE_STEP], (refused, err)
     assert re.search(r'rejected=%d \(wrong step: %d\)' % (len(refused), len(refused)), err), err
     # Every step after it got a whole period: no catch-up.

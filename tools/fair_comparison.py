@@ -26,7 +26,6 @@ docs/figures/ and section 6 of docs/results.md).
 """
 
 import argparse
-import csv
 import dataclasses
 import itertools
 import math
@@ -37,6 +36,7 @@ import subprocess
 import sys
 from typing import Optional, Sequence
 
+from can_policy.rl import progress
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,7 +83,7 @@ class Task:
 TASKS = {
     'point_mass': Task('point_mass:reach+obstacle', 'reach=can_policy/models/point_mass_base',
                        tune_steps=2_000_000, final_steps=20_000_000, lower_level=0.5,
-                       note='Final budget 20M env steps (28 times the CAN arm\'s median time to '
+                       note="Final budget 20M env steps (28 times the CAN arm's median time to "
                        'the terminal level); the CAN and reverse runs stop 100 iterations after '
                        'reaching it, so only runs that have not reached it use the whole budget.'),
     'articulated': Task('articulated:reach+obstacle',
@@ -156,17 +156,8 @@ def tune_runs(task_key: str) -> list[tuple[str, dict, Path, list[str]]]:
 # --- reading runs ---------------------------------------------------------------------------
 
 def read_log(run: Path) -> Optional[dict[str, np.ndarray]]:
-    """Columns env_steps, random_level, episode_reward of a run's progress.csv, or None."""
-    path = run / 'progress.csv'
-    if not path.is_file():
-        return None
-    with open(path) as stream:
-        rows = list(csv.DictReader(stream))
-    if not rows:
-        return None
-    return {key: np.array([float(r[key]) if r[key] not in ('', 'nan') else np.nan
-                           for r in rows])
-            for key in ('env_steps', 'random_level', 'episode_reward', 'wall_time')}
+    """Columns env_steps, random_level, episode_reward, wall_time of a run's log, or None."""
+    return progress.read_columns(run / 'progress.csv')
 
 
 def terminal_level(arm: str) -> float:
