@@ -32,7 +32,6 @@ command; the document is then built from their JSON files, as with ``--skip-eval
 
 import argparse
 import contextlib
-import csv
 import datetime
 import io
 import json
@@ -47,6 +46,7 @@ from typing import Optional, Sequence
 from can_bringup import fanout
 from can_policy.cli import evaluate as can_evaluate
 from can_policy.model.modules import load_cascade
+from can_policy.rl import progress
 import can_sim
 import numpy as np
 
@@ -270,21 +270,6 @@ def fmt(value: Optional[float], digits: int = 2) -> str:
 
 
 # --- training logs --------------------------------------------------------------------------
-
-def read_progress(path: Path) -> Optional[dict[str, np.ndarray]]:
-    """Read a progress.csv into float columns, or None when missing or empty."""
-    if not path.is_file():
-        return None
-    with open(path) as stream:
-        rows = list(csv.DictReader(stream))
-    if not rows:
-        return None
-    columns = {}
-    for key in ('env_steps', 'random_level', 'episode_reward', 'success_rate', 'wall_time'):
-        columns[key] = np.array([float(r[key]) if r[key] not in ('', 'nan') else np.nan
-                                 for r in rows])
-    return columns
-
 
 def steps_to_terminal(log: dict[str, np.ndarray], terminal: float = 1.0) -> Optional[int]:
     """Return the env steps of the first iteration at the terminal random level."""
@@ -654,7 +639,7 @@ def build_document(args: argparse.Namespace, skip: bool) -> list[str]:
         logs = {}
         for kind in ('base',) + KINDS:
             name = f'{robot}_{kind}'
-            log = read_progress(ROOT / MODELS / 'logs' / name / 'progress.csv')
+            log = progress.read_columns(ROOT / MODELS / 'logs' / name / 'progress.csv')
             if not shipped(name) or log is None:
                 lines.append(f'| {name} | | not shipped | | | | | |')
                 continue
