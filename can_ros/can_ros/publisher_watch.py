@@ -7,11 +7,18 @@ that should not be there: with no DDS-Security, anything on the domain may publi
 use the first valid action of each step and count the rest (:mod:`can_ros.step_gate`); this
 watch makes the situation visible: a warning naming the publishing nodes each time their number
 rises above one, and counters (:attr:`PublisherWatch.values`) for the node's diagnostics.
+
+Fast DDS announces a participant's endpoints before the message that names its nodes; until
+then rmw reports them under ``_NODE_NAME_UNKNOWN_``. A check that sees such an endpoint waits
+for the next one, so the warning names the real nodes.
 """
 
 from typing import Callable
 
 from rclpy.node import Node
+
+UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
+"""What rmw reports as the node of an endpoint whose node is not discovered yet."""
 
 
 class PublisherWatch:
@@ -29,9 +36,11 @@ class PublisherWatch:
     def check(self) -> None:
         """Look at the graph; warn when a publisher was added and there are now several."""
         topic = self.topic()
-        names = tuple(sorted(
-            f'{info.node_namespace.rstrip("/")}/{info.node_name}'
-            for info in self.node.get_publishers_info_by_topic(topic)))
+        infos = self.node.get_publishers_info_by_topic(topic)
+        if any(info.node_name == UNKNOWN_NODE_NAME for info in infos):
+            return  # discovery has not named every publisher yet: look again next period
+        names = tuple(sorted(f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                             for info in infos))
         if len(names) > 1 and len(names) > len(self.publishers):
             self.warnings += 1
             self.node.get_logger().warning(

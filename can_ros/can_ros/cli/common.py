@@ -14,6 +14,7 @@ import time
 from typing import Any, Callable, Optional
 
 from can_ros.convert import dict_to_message, get_interface_class, MessageTypeError
+from can_ros.publisher_watch import UNKNOWN_NODE_NAME
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -32,10 +33,6 @@ SETTLED_S = 1.0
 """A graph that has not changed for this long counts as discovered, s: node names arrive on
 ros_discovery_info after the participants, and half a second missed one of three nodes on a
 loaded machine."""
-
-
-UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
-"""What rmw reports as the node of an endpoint whose participant has not yet named its nodes."""
 
 
 class CliError(Exception):
