@@ -210,7 +210,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               f'({media["backend"]}); plot {media["plot"]}; replay matches the bag to '
               f'{media["replay_max_deviation_m"]:.1e} m; {time.monotonic() - t0:.0f} s',
               flush=True)
-        summary.append({'phase': name, 'task': task, 'bag': str(bag), **media,
+        summary.append({'phase': name, 'task': task, 'seed': args.seed,
+                        'random_level': args.random_level, 'bag': str(bag), **media,
                         'episodes': {k: {x: v[x] for x in ('steps', 'clean', 'success',
                                                            'return', 'contact_steps',
                                                            'fallbacks')}
