@@ -68,13 +68,21 @@ models=can_policy/models
 # run without the penalty got 79.5 % clean, 83.5 % with it (runs/trial/, docs/results.md);
 # shaping (--shaping 0.3), a wider gate (--gate-range 0.6 0.15), a look-ahead gate
 # (--gate-range 0.45 0.1 0.5), lr 3e-4 with 64 envs: no better.
+# Since 0.4 it times out at -3 instead of -1: the 0.3 module's failures
+# on the tuning seed were mostly timeouts without contact (10 % of 400 episodes, ending 0.39 m
+# from the target and 0.12 m from the obstacle: held behind it, base and compensation in
+# balance), and with -1 waiting out the episode costs less than a few contact steps. Tuning
+# seed, 200 episodes: -1 84.5 % clean / 89.5 % reached, -3 88.5 / 98.0, -5 88.5 / 98.0,
+# -3 with gamma 0.995 77.5 / 96.0, -1 with gamma 0.995 86.0 / 93.0 (runs/trial/pmo_h*).
+# The same -3 on the point-mass door: 57 % clean against 58 % (runs/trial/pmd_s7_timeout3).
 # articulated_speed_limit gates in from 0.6 of the limit (--gate-range 0.6 0.9): with the
 # default (0.8, 0.95) its curriculum stalled at level 0.53 for 2M env steps (the arm's first
 # joint carries the whole arm and cannot brake within the last 20 % of the limit).
 attribute_args() {
   local common="--reward-threshold 0.5 --action-scale 3 --log-std-init -1.1 --timeout-penalty -1.0"
   case $1 in
-    point_mass_obstacle) echo "--total-env-steps 8000000 --stop-after-terminal 2500 $common" \
+    point_mass_obstacle) echo "--total-env-steps 8000000 --stop-after-terminal 2500" \
+      "--reward-threshold 0.5 --action-scale 3 --log-std-init -1.1 --timeout-penalty -3.0" \
       "--violation-penalty -0.3" ;;
     articulated_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
       "--violation-penalty -0.3 --gate-range 0.6 0.9" ;;
