@@ -177,7 +177,7 @@ def test_player_plays_a_rosbag2_fixture_and_a_truncated_bag(tmp_path):
     player = rosproc.start('can_bag', 'player', '-p', f'bag:={FIXTURES / "talker"}',
                            '-p', 'rate:=10.0', '-p', 'topics:=[/topic]',
                            '-p', 'wait_subscribers:=1', '-p', 'wait_timeout:=30.0',
-                           '-r', '/topic:=/fixture/topic')
+                           '-p', 'delay:=1.0', '-r', '/topic:=/fixture/topic')
     code, _, err = rosproc.finish(player, timeout=60)
     assert code == 0, err
     code, out, _ = rosproc.finish(echo, timeout=30)
@@ -193,8 +193,11 @@ def test_player_plays_a_rosbag2_fixture_and_a_truncated_bag(tmp_path):
         complete = len(list(open_bag(tmp_path / 'cut').messages()))
     assert 0 < complete < 40
     echo = _echo(ACTION, '/cut/action', complete)
+    # delay: the echo's side of discovery completes a little after the player sees it (the
+    # first messages of a 10 ms-spaced bag were lost once on a loaded machine without it).
     player = rosproc.start('can_bag', 'player', '-p', f'bag:={tmp_path / "cut"}',
-                           '-p', 'wait_subscribers:=1', '-p', 'wait_timeout:=30.0')
+                           '-p', 'wait_subscribers:=1', '-p', 'wait_timeout:=30.0',
+                           '-p', 'delay:=1.0')
     code, _, err = rosproc.finish(player, timeout=60)
     assert code == 0 and 'truncated' in err, err
     code, out, _ = rosproc.finish(echo, timeout=30)
