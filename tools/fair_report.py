@@ -13,7 +13,6 @@ bootstrap over seeds.
 """
 
 import contextlib
-import io
 import json
 from pathlib import Path
 import shlex
@@ -44,12 +43,7 @@ def cached_evaluate(argv: list[str], out: Path) -> Optional[dict]:
     """Run can_evaluate with ``argv`` (it writes ``out``) unless ``out`` exists; its JSON."""
     if not out.is_file():
         from can_policy.cli import evaluate as can_evaluate
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with contextlib.redirect_stdout(io.StringIO()):
-            code = can_evaluate.main(argv)
-        if code != 0:
-            raise RuntimeError(f'python -m can_policy.cli.evaluate {shlex.join(argv)} exited '
-                               f'with {code}')
+        can_evaluate.run_quietly(argv)
     return json.loads(out.read_text()) if out.is_file() else None
 
 

@@ -31,9 +31,7 @@ command; the document is then built from their JSON files, as with ``--skip-eval
 """
 
 import argparse
-import contextlib
 import datetime
-import io
 import json
 import os
 from pathlib import Path
@@ -149,12 +147,7 @@ def evaluate_cached(argv: list[str], out: Path, skip: bool) -> Optional[dict]:
         if PLAN is not None:
             PLAN.append(argv)
             return None
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with contextlib.redirect_stdout(io.StringIO()):
-            code = can_evaluate.main(argv)
-        if code != 0:
-            raise RuntimeError(f'python -m can_policy.cli.evaluate {" ".join(argv)} exited with '
-                               f'{code}')
+        can_evaluate.run_quietly(argv)
     with open(out) as stream:
         return json.load(stream)
 

@@ -16,7 +16,11 @@ A policy trained from scratch (``can_train --scratch``) is evaluated alone:
 """
 
 import argparse
+import contextlib
+import io
 import json
+from pathlib import Path
+import shlex
 import sys
 from typing import Any, Callable, NamedTuple, Optional
 
@@ -204,6 +208,22 @@ def main(argv: Optional[list[str]] = None) -> int:
         with open(args.json, 'w') as stream:
             json.dump(result._asdict(), stream, indent=1)
     return 0
+
+
+def run_quietly(argv: list[str]) -> None:
+    """
+    Run :func:`main` in this process with its printout discarded (tools that cache results).
+
+    The parent folder of ``--json`` is created first. Raises RuntimeError naming the command
+    when it exits non-zero (its one-line reason went to stderr).
+    """
+    if '--json' in argv:
+        Path(argv[argv.index('--json') + 1]).parent.mkdir(parents=True, exist_ok=True)
+    with contextlib.redirect_stdout(io.StringIO()):
+        code = main(argv)
+    if code != 0:
+        raise RuntimeError(f'python -m can_policy.cli.evaluate {shlex.join(argv)} exited with '
+                           f'{code}')
 
 
 if __name__ == '__main__':
