@@ -52,3 +52,43 @@ def test_a_reproduction_is_compared_with_the_shipped_document_not_written_over_i
     assert text.endswith('2 lines differ from the shipped document; `--ship` replaces it')
     new.write_text(shipped.read_text())
     assert tool.compare_with_shipped(shipped, new).endswith('is the same as docs/results.md')
+
+
+def _load(name):
+    import importlib.util
+    if str(ROOT / 'tools') not in sys.path:
+        sys.path.insert(0, str(ROOT / 'tools'))
+    spec = importlib.util.spec_from_file_location(name, ROOT / 'tools' / f'{name}.py')
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    return tool
+
+
+def test_sections_built_from_untracked_runs_are_kept_where_the_runs_are_absent(monkeypatch):
+    # runs/ is not tracked: regenerating on a fresh clone must not erase the trial table or the
+    # comparison measured elsewhere; it keeps them, and says so.
+    tool = _load('make_results')
+    report = _load('fair_report')
+    document = '\n'.join([
+        '# Results', '', '## 5. Compensation sparsity', '', tool.TRIAL_HEADING, '',
+        'Every run in runs/trial/ ...', '',
+        "| run | task | settings beyond the paper's defaults | reached level 1.0 | env steps | "
+        'clean success | success | median change, inactive |',
+        '|---|---|---|---|---|---|---|---|',
+        '| trial_a | point_mass:reach+obstacle | action_scale=5.0 | yes | 10 | 90.5 % | 96.5 % '
+        '| 0.009 |',
+        '| trial_b | point_mass:reach+door | timeout_penalty=-3.0 | no | 20 | 57.0 % | 85.5 % '
+        '| 0.060 |', '',
+        '## 6. Comparison (paper Fig. 8), measured fairly (issue 19)', '', 'measured text', '',
+        '## 7. Later', 'other'])
+    rows = tool.trial_rows(document)
+    assert list(rows) == ['trial_a', 'trial_b']
+    assert rows['trial_b'].endswith('| 85.5 % | 0.060 |')
+    assert tool.trial_rows('# no table\n') == {}
+    monkeypatch.setattr(report, 'has_runs', lambda: False)
+    lines, kept = report.section_or_kept(document)
+    assert kept and lines[0].startswith(report.SECTION) and 'measured text' in lines
+    assert 'other' not in lines
+    # A document without section 6 gets the freshly built one (here: no run yet).
+    lines, kept = report.section_or_kept('# Results\n')
+    assert not kept and lines[-2] == 'No comparison run yet.'

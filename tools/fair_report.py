@@ -16,6 +16,7 @@ import contextlib
 import json
 from pathlib import Path
 import shlex
+import sys
 from typing import Callable, Optional
 
 import fair_comparison as fc
@@ -361,15 +362,49 @@ def section_lines(episodes: int = fc.EPISODES, evaluate: Evaluate = cached_evalu
     return lines
 
 
+def has_runs() -> bool:
+    """Whether runs/comparison/ holds any tuning run of any task (this machine's runs)."""
+    return any(tuning_lines(task_key) for task_key in fc.TASKS)
+
+
+def _bounds(lines: list[str]) -> Optional[tuple[int, int]]:
+    """(first, past-the-end) line of section 6 in ``lines``: to the next '## ' or the end."""
+    start = next((k for k, line in enumerate(lines) if line.startswith(SECTION)), None)
+    if start is None:
+        return None
+    end = next((k for k in range(start + 1, len(lines)) if lines[k].startswith('## ')),
+               len(lines))
+    return start, end
+
+
+def section_of(document: str) -> list[str]:
+    """Section 6 of ``document`` (its heading to the next '## ' heading), [] if it has none."""
+    lines = document.rstrip('\n').split('\n')
+    bounds = _bounds(lines)
+    return lines[bounds[0]:bounds[1]] if bounds else []
+
+
+def section_or_kept(previous: str, **kwargs) -> tuple[list[str], bool]:
+    """
+    Return section 6 and whether it was kept: built from runs/comparison/, or kept.
+
+    Where this machine has none of the runs, the section of the ``previous`` document is
+    returned unchanged (runs/ is not tracked: a fresh clone regenerating the other sections
+    must not erase the measured comparison).
+    """
+    kept = section_of(previous)
+    if not has_runs() and kept:
+        return kept + [''], True
+    return section_lines(**kwargs), False
+
+
 def splice(document: str, section: list[str]) -> str:
     """Replace section 6 of ``document`` (to the next '## ' heading or the end) by ``section``."""
     lines = document.rstrip('\n').split('\n')
-    start = next((k for k, line in enumerate(lines) if line.startswith(SECTION)), None)
-    if start is None:
+    bounds = _bounds(lines)
+    if bounds is None:
         return '\n'.join(lines + [''] + section).rstrip() + '\n'
-    end = next((k for k in range(start + 1, len(lines)) if lines[k].startswith('## ')),
-               len(lines))
-    return '\n'.join(lines[:start] + section + lines[end:]).rstrip() + '\n'
+    return '\n'.join(lines[:bounds[0]] + section + lines[bounds[1]:]).rstrip() + '\n'
 
 
 def main(ship: bool) -> int:
@@ -377,7 +412,11 @@ def main(ship: bool) -> int:
     doc = Path('docs/results.md') if ship else Path('runs/results/results.md')
     figures = Path('docs/figures') if ship else Path('runs/results/figures')
     source = doc if doc.is_file() else Path('docs/results.md')
-    section = section_lines(figures=figures)
+    section, kept = section_or_kept(source.read_text(), figures=figures)
+    if kept:
+        print(f'fair_report: runs/comparison/ holds no run here; section 6 of {source} kept '
+              'as it is', file=sys.stderr)
+        return 0
     doc.parent.mkdir(parents=True, exist_ok=True)
     doc.write_text(splice(source.read_text(), section))
     print(f'wrote section 6 of {doc} and {figures}/fig8_*.png')

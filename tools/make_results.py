@@ -60,6 +60,7 @@ DOC = Path('runs/results/results.md')
 FIGURES = Path('runs/results/figures')
 
 TRIAL_DIR = Path('runs/trial')
+TRIAL_HEADING = '### Attempts that were not shipped'
 EVAL_SEED = 20261215
 """Seed of every evaluation in the document: used by no training run and no tuning trial."""
 TUNING_SEED = 1
@@ -724,27 +725,35 @@ def build_document(args: argparse.Namespace, skip: bool) -> list[str]:
                      f'{fmt(o and o["inactive_change"].get(inst), 3)} |')
     lines.append('')
 
-    # Attempts.
+    # Attempts: this machine's runs/trial/, and the rows of earlier ones kept (runs/ is not
+    # tracked, so a fresh clone has none of them).
+    previous = (ROOT / SHIPPED_DOC).read_text() if (ROOT / SHIPPED_DOC).is_file() else ''
     trials = sorted(TRIAL_DIR.glob('*/module.json')) if TRIAL_DIR.is_dir() else []
-    if trials:
-        lines += ['### Attempts that were not shipped', '',
+    rows = {}
+    for meta in trials:
+        run = meta.parent
+        data = json.loads(meta.read_text())
+        kind = data['kind']
+        result = run_eval_trial(run, kind, n, skip)
+        rows[run.name] = (
+            f'| {run.name} | {data["training"]["task"]} | {trial_settings(data)} | '
+            f'{"yes" if data["training"]["reached_terminal_level"] else "no"} | '
+            f'{data["training"]["env_steps"]} | {pct(clean(result))} | '
+            f'{pct(result and result["success_rate"])} | '
+            f'{fmt(result and result["inactive_change"].get(f"{kind}_0"), 3)} |')
+    kept = {name: row for name, row in trial_rows(previous).items() if name not in rows}
+    if rows or kept:
+        lines += [TRIAL_HEADING, '',
                   f'Every run in runs/trial/ (not tracked), judged on the tuning seed '
                   f'{TUNING_SEED} ({n} episodes, level 1.0): how each setting was chosen. The '
-                  "settings are the trainer flags in each run's module.json.", '',
+                  "settings are the trainer flags in each run's module.json."
+                  + (f' {len(kept)} of the rows are kept from the previous docs/results.md '
+                     '(their runs were not on the machine that regenerated it).' if kept
+                     else ''), '',
                   "| run | task | settings beyond the paper's defaults | reached level 1.0 | "
                   'env steps | clean success | success | median change, inactive |',
                   '|---|---|---|---|---|---|---|---|']
-        for meta in trials:
-            run = meta.parent
-            data = json.loads(meta.read_text())
-            kind = data['kind']
-            result = run_eval_trial(run, kind, n, skip)
-            lines.append(
-                f'| {run.name} | {data["training"]["task"]} | {trial_settings(data)} | '
-                f'{"yes" if data["training"]["reached_terminal_level"] else "no"} | '
-                f'{data["training"]["env_steps"]} | {pct(clean(result))} | '
-                f'{pct(result and result["success_rate"])} | '
-                f'{fmt(result and result["inactive_change"].get(f"{kind}_0"), 3)} |')
+        lines += [row for _, row in sorted({**kept, **rows}.items())]
         lines.append('')
 
     # 6. Comparison (issue 19): tools/fair_report.py builds it from runs/comparison/. The tools
@@ -752,10 +761,28 @@ def build_document(args: argparse.Namespace, skip: bool) -> list[str]:
     if str(ROOT / 'tools') not in sys.path:
         sys.path.insert(0, str(ROOT / 'tools'))
     import fair_report
-    lines += fair_report.section_lines(
-        episodes=n, evaluate=lambda argv, out: evaluate_cached(argv, out, skip),
+    section, kept_section = fair_report.section_or_kept(
+        previous, episodes=n, evaluate=lambda argv, out: evaluate_cached(argv, out, skip),
         eval_dir=EVAL_DIR, figures=FIGURES)
-    return lines
+    if kept_section:
+        print('make_results: runs/comparison/ holds no run here; section 6 is kept from '
+              f'{SHIPPED_DOC}', file=sys.stderr)
+    return lines + section
+
+
+def trial_rows(document: str) -> dict[str, str]:
+    """{run name: table row} of the attempts table of ``document`` ({} where it has none)."""
+    lines = document.split('\n')
+    if TRIAL_HEADING not in lines:
+        return {}
+    rows = {}
+    for line in lines[lines.index(TRIAL_HEADING) + 1:]:
+        if line.startswith('#'):
+            break
+        cells = line.split(' | ')
+        if line.startswith('| ') and len(cells) == 8 and not line.startswith('| run |'):
+            rows[cells[0][2:]] = line
+    return rows
 
 
 if __name__ == '__main__':
