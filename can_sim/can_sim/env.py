@@ -152,10 +152,21 @@ class BatchedEnv:
         """Column names of ``observe(instance)``."""
         return state_fields(self.spec.kind_of(instance), self.spec.robot)
 
-    def reset(self, seed: Optional[int] = None, random_level: Union[float, np.ndarray] = 1.0
-              ) -> None:
-        """Reset every env; a seed reseeds one generator per env (SeedSequence.spawn)."""
-        if seed is not None or self._rngs is None:
+    def reset(self, seed: Optional[int] = None, random_level: Union[float, np.ndarray] = 1.0,
+              same_episode: bool = False) -> None:
+        """
+        Reset every env; a seed reseeds one generator per env (SeedSequence.spawn).
+
+        With ``same_episode`` every env's generator is seeded alike instead, so all N envs
+        draw the same episode (robot start, target, attributes): N copies of one episode, for
+        sampling many action sequences from one initial state (tools/feasibility_probe.py).
+        """
+        if same_episode:
+            if seed is None:
+                raise ValueError('same_episode needs a seed')
+            self._rngs = [np.random.default_rng(np.random.SeedSequence(seed))
+                          for _ in range(self.num_envs)]
+        elif seed is not None or self._rngs is None:
             children = np.random.SeedSequence(seed).spawn(self.num_envs)
             self._rngs = [np.random.default_rng(c) for c in children]
         self._reset_idx(np.arange(self.num_envs), self._levels(random_level))

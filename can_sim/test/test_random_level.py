@@ -73,3 +73,22 @@ def test_obstacles_are_put_across_the_path():
         s = ((att.c0 - rec.end_effector) * path).sum(1) / (path * path).sum(1)
         assert (s >= 0.25 - 1e-9).all() and (s <= 0.75 + 1e-9).all()
         np.testing.assert_allclose((att.normal * path).sum(1), 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize('robot', ['point_mass', 'articulated'])
+def test_same_episode_gives_every_env_one_episode_and_steps_them_alike(robot):
+    env = can_sim.make_env(TASK.format(robot), 4)
+    env.reset(seed=11, random_level=1.0, same_episode=True)
+    obs = env.observe_all()
+    for instance in obs:
+        np.testing.assert_array_equal(obs[instance], obs[instance][:1].repeat(4, 0))
+    # One episode, not four: equal actions keep the copies equal; another seed, another one.
+    action = np.tile((env.action_low + env.action_high) / 2 + 0.3 * env.action_high, (4, 1))
+    for _ in range(5):
+        result = env.step(action)
+    np.testing.assert_array_equal(result.reward, result.reward[:1].repeat(4))
+    other = can_sim.make_env(TASK.format(robot), 4)
+    other.reset(seed=12, random_level=1.0, same_episode=True)
+    assert not np.array_equal(other.robot_record().target, env.robot_record().target)
+    with pytest.raises(ValueError, match='same_episode needs a seed'):
+        env.reset(same_episode=True)
