@@ -31,7 +31,9 @@ command; the document is then built from their JSON files, as with ``--skip-eval
 """
 
 import argparse
+import contextlib
 import datetime
+import io
 import json
 import os
 from pathlib import Path
@@ -49,6 +51,8 @@ import can_sim
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT / 'tools') not in sys.path:  # the tools import each other by module name, and
+    sys.path.insert(0, str(ROOT / 'tools'))  # this file may be loaded from elsewhere (tests)
 MODELS = 'can_policy/models'
 ROBOTS = ('point_mass', 'articulated')
 KINDS = ('obstacle', 'door', 'speed_limit', 'force')
@@ -169,6 +173,38 @@ def run_eval(robot: str, kinds: Sequence[str], base_only: bool, episodes: int,
     if not all(shipped(name) for name in needed):
         return None, command
     return evaluate_cached(argv, out, skip), command
+
+
+PROBE_SAMPLES = 1024
+"""Copies of each episode the feasibility probe (tools/feasibility_probe.py) searches over."""
+PROBE_EPISODES = 100
+
+
+def probe_argv(robot: str, kind: str, out: Path) -> list[str]:
+    """Arguments of tools/feasibility_probe.py around the shipped cascade of one task."""
+    return ['--task', task_of(robot, [kind]), '--modules', *module_args(robot, [kind], False),
+            '--episodes', str(PROBE_EPISODES), '--samples', str(PROBE_SAMPLES),
+            '--seed', str(EVAL_SEED), '--json', str(out)]
+
+
+def run_probe(robot: str, kind: str, skip: bool) -> tuple[Optional[dict], str]:
+    """Run the feasibility probe of one task (cached like the evaluations); (JSON, command)."""
+    out = EVAL_DIR / f'probe__{robot}_{kind}.json'
+    argv = probe_argv(robot, kind, out)
+    command = 'python tools/feasibility_probe.py ' + ' '.join(argv)
+    if not all(shipped(name) for name in (f'{robot}_base', module_name(robot, kind))):
+        return None, command
+    if not (skip and out.is_file()):
+        if PLAN is not None:  # planning the Ray evaluations: the probes run afterwards
+            return None, command
+        import feasibility_probe
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with contextlib.redirect_stdout(io.StringIO()):
+            code = feasibility_probe.main(argv)
+        if code != 0:
+            raise RuntimeError(f'{command} exited with {code}')
+    with open(out) as stream:
+        return json.load(stream), command
 
 
 OLD_COMMIT = 'ed452a4'
@@ -607,6 +643,7 @@ def build_document(args: argparse.Namespace, skip: bool) -> list[str]:
     shares = ', '.join(f'{task} {100 * r:.1f} %' for task, r in rejected.items())
     lines += ['- Share of level-1 draws redrawn as infeasible (`rejection_rates()`, 4000 '
               f'draws each): {shares}.']
+    lines += probe_lines(skip)
     lines += ['- **The force disturbance keeps its 0.2 strength.** The issue asked for a force '
               'the base alone fails on in half the episodes while a policy can still reach. '
               'Both bases drive their actuators to the limits toward the target (most steps '
@@ -756,10 +793,7 @@ def build_document(args: argparse.Namespace, skip: bool) -> list[str]:
         lines += [row for _, row in sorted({**kept, **rows}.items())]
         lines.append('')
 
-    # 6. Comparison (issue 19): tools/fair_report.py builds it from runs/comparison/. The tools
-    # import each other by module name, and this file may be loaded from elsewhere (tests).
-    if str(ROOT / 'tools') not in sys.path:
-        sys.path.insert(0, str(ROOT / 'tools'))
+    # 6. Comparison (issue 19): tools/fair_report.py builds it from runs/comparison/.
     import fair_report
     section, kept_section = fair_report.section_or_kept(
         previous, episodes=n, evaluate=lambda argv, out: evaluate_cached(argv, out, skip),
@@ -768,6 +802,35 @@ def build_document(args: argparse.Namespace, skip: bool) -> list[str]:
         print('make_results: runs/comparison/ holds no run here; section 6 is kept from '
               f'{SHIPPED_DOC}', file=sys.stderr)
     return lines + section
+
+
+def probe_lines(skip: bool) -> list[str]:
+    """Return the feasibility probe's lower bounds: one bullet, its table and commands."""
+    rows, commands = [], []
+    for robot in ROBOTS:
+        for kind in KINDS:
+            if kind == 'force':  # no reward term: every reached episode is clean
+                continue
+            data, command = run_probe(robot, kind, skip)
+            commands.append(command)
+            if data is None:
+                continue
+            share = data['share']
+            rows.append(f'| {task_of(robot, [kind])} | **{pct(share["any_clean"])}** | '
+                        f'{pct(share["cascade_clean"])} | {pct(share["cascade_success"])} |')
+    if not rows:
+        return []
+    return ['- **How many episodes can be done cleanly at all** (a lower bound, '
+            f'`tools/feasibility_probe.py`): each of {PROBE_EPISODES} level-1 episodes (seed '
+            f'{EVAL_SEED}) is run as {PROBE_SAMPLES} copies, copy 0 the shipped cascade '
+            '(base and module) alone, the others perturbed at random around it (additive '
+            'offsets, or a detour toward a random action for a random first stretch). An '
+            'episode where some copy reaches the target with no violation is solvable, so the '
+            'share found is a lower bound on the solvable share; a target above it may be '
+            'out of reach, a module far below it is a learning failure, not the task.', '',
+            '  | task | a clean solution found | the cascade alone: clean | reached |',
+            '  |---|---|---|---|', *('  ' + row for row in rows), '',
+            '  ```', *('  ' + c for c in commands), '  ```', '']
 
 
 def trial_rows(document: str) -> dict[str, str]:
