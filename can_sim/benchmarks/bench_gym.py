@@ -6,7 +6,8 @@ For each task it measures env-steps/s of
 - the raw physics: the env's own model stepped by a persistent ``mujoco.rollout.Rollout`` of
   one env, ``substeps`` physics steps a call, one call per env step (what the env pays for
   MuJoCo, nothing else);
-- ``CanEnv.step`` (can_sim.gym_env), resetting at the end of each episode, random actions;
+- ``CanEnv.step`` (can_sim.gym_env, on the float fast path can_sim.fast.FastEnv), resetting
+  at the end of each episode, random actions;
 - the same through ``gymnasium.make`` (its checker and order wrappers).
 
 It prints the ratio to the raw physics beside the target (>= 0.3x), each figure with the load
@@ -28,7 +29,8 @@ from mujoco import rollout as mj_rollout
 import numpy as np
 
 TARGET = 0.3
-TASKS = ('point_mass:reach', 'point_mass:reach+obstacle', 'articulated:reach')
+TASKS = tuple(GYM_IDS.values())
+"""Every registered task: each robot's reach and its four single-attribute tasks."""
 
 
 def load() -> str:

@@ -10,9 +10,11 @@ Gymnasium views of one ``can_sim`` env, for libraries that step one env at a tim
 - :class:`CanReachEnv`: the base task (reach) only, in the robot's own action units: S_0 and
   R_0, as the SB3 comparison (can_policy/benchmarks/bench_vs_sb3.py) uses it.
 
-Both wrap the same simulator core as the CAN trainer (a batched env with num_envs = 1), so they
-see the same MDP, pass ``gymnasium.utils.env_checker.check_env`` without a warning for every
-task (tests/test_gym_env.py), and a reset draws the initial state at ``random_level``.
+Both step :class:`can_sim.fast.FastEnv`: the CAN trainer's MDP (its episodes are drawn by a
+one-env batched env, its steps equal BatchedEnv.step's, can_sim/test/test_fast.py) on plain
+floats, several times faster per call than a batched env of one (issue 17); they pass
+``gymnasium.utils.env_checker.check_env`` without a warning for every task
+(tests/test_gym_env.py), and a reset draws the initial state at ``random_level``.
 
 Observation bounds: every S_i column is O(1) in the default configurations
 (can_sim/observations.py), but velocities and clearances have no physical bound; the Box is
@@ -49,8 +51,8 @@ class _SingleEnv(gym.Env):
     metadata: dict[str, Any] = {'render_modes': []}
 
     def __init__(self, task: str, random_level: float) -> None:
-        import can_sim
-        self.sim = can_sim.make_env(task, 1)
+        from can_sim.fast import FastEnv
+        self.sim = FastEnv(task)
         self.task = str(self.sim.spec)
         self.random_level = float(random_level)
         self._seeded = False
@@ -69,8 +71,15 @@ class _SingleEnv(gym.Env):
             self.sim.reset(seed=seed, random_level=level)
             self._seeded = True
         else:
-            self.sim.reset_envs(np.ones(1, bool), level)
+            self.sim.reset(random_level=level)
         return self._observe(), {}
+
+    def _bounded(self, values: list) -> np.ndarray:
+        """Return the observation as an array, clipped to the Box (a no-op in practice)."""
+        obs = np.array(values)
+        if max(values) > OBS_LIMIT or min(values) < -OBS_LIMIT:
+            np.clip(obs, -OBS_LIMIT, OBS_LIMIT, out=obs)
+        return obs
 
 
 class CanEnv(_SingleEnv):
@@ -88,14 +97,17 @@ class CanEnv(_SingleEnv):
         high = np.asarray(self.sim.action_high, np.float64)
         self._centre = (high + low) / 2.0
         self._half = (high - low) / 2.0
+        self._centre_list = self._centre.tolist()  # the same map on floats, for step()
+        self._half_list = self._half.tolist()
         dim = sum(len(self.sim.state_fields(inst)) for inst in self.sim.instances)
         self.observation_space = self._box(dim)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (self.sim.action_dim,), np.float64)
 
     def _observe(self) -> np.ndarray:
-        obs = self.sim.observe_all()
-        return np.clip(np.concatenate([obs[inst][0] for inst in self.sim.instances]),
-                       -OBS_LIMIT, OBS_LIMIT)
+        values = []
+        for inst in self.sim.instances:
+            values += self.sim.observe(inst)
+        return self._bounded(values)
 
     def actuator_action(self, action) -> np.ndarray:
         """Map a normalised action in [-1, 1] onto the actuator limits (linear)."""
@@ -103,11 +115,14 @@ class CanEnv(_SingleEnv):
 
     def step(self, action):
         """Apply one normalised action; return (obs, total reward, terminated, truncated, info)."""
-        result = self.sim.step(self.actuator_action(action).reshape(1, -1))
-        info = {'success': bool(result.success[0]),
-                'terms': dict(zip(self.sim.term_names, result.terms[0].tolist()))}
-        return (self._observe(), float(result.reward[0]), bool(result.terminated[0]),
-                bool(result.truncated[0]), info)
+        values = np.asarray(action, dtype=np.float64).reshape(-1).tolist()
+        if len(values) != len(self._centre_list):
+            raise ValueError(f'action has {len(values)} entries, expected '
+                             f'{len(self._centre_list)}')
+        terms, terminated, truncated, success = self.sim.step(
+            [c + h * a for c, h, a in zip(self._centre_list, self._half_list, values)])
+        info = {'success': success, 'terms': dict(zip(self.sim.term_names, terms))}
+        return self._observe(), float(sum(terms)), terminated, truncated, info
 
 
 class CanReachEnv(_SingleEnv):
@@ -123,14 +138,13 @@ class CanReachEnv(_SingleEnv):
                                            dtype=np.float64)
 
     def _observe(self) -> np.ndarray:
-        return np.clip(self.sim.observe('reach')[0], -OBS_LIMIT, OBS_LIMIT)
+        return self._bounded(self.sim.observe('reach'))
 
     def step(self, action):
         """Apply one action; return (obs, R_0, terminated, truncated, info)."""
-        result = self.sim.step(np.asarray(action, dtype=np.float64).reshape(1, -1))
-        info = {'success': bool(result.success[0])}
-        return (self._observe(), float(result.terms[0, self._reach]),
-                bool(result.terminated[0]), bool(result.truncated[0]), info)
+        terms, terminated, truncated, success = self.sim.step(
+            np.asarray(action, dtype=np.float64).reshape(-1))
+        return self._observe(), terms[self._reach], terminated, truncated, {'success': success}
 
 
 def register_envs() -> None:
