@@ -64,3 +64,11 @@ def test_the_whole_task_env_is_the_simulator_with_normalised_actions(task):
                                            bool(result.truncated[0]))
         if terminated or truncated:
             break
+
+
+def test_the_views_step_the_float_fast_path():
+    # Their speed (issue 17: >= 0.3x the raw physics, can_sim/benchmarks/bench_gym.py) depends
+    # on it: a batched env of one runs at 0.05x to 0.2x.
+    from can_sim.fast import FastEnv
+    assert type(CanEnv('articulated:reach+obstacle').sim) is FastEnv
+    assert type(CanReachEnv('point_mass:reach').sim) is FastEnv
