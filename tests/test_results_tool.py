@@ -11,7 +11,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 def test_results_tool_writes_every_section_with_measured_numbers(tmp_path):
     out = tmp_path / 'results'
     proc = subprocess.run([sys.executable, str(ROOT / 'tools' / 'make_results.py'),
-                           '--episodes', '3', '--out', str(out)],
+                           '--episodes', '3', '--probe-episodes', '2', '--probe-samples', '16',
+                           '--out', str(out)],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     text = (out / 'results.md').read_text()
@@ -31,6 +32,12 @@ def test_results_tool_writes_every_section_with_measured_numbers(tmp_path):
         row = re.search(rf'^\| {robot}_obstacle \| [0-9]+ \| ([0-9.]+) \|', text, re.MULTILINE)
         assert row, f'no sparsity row for {robot}_obstacle'
     assert 'episodes per task at random level 1.0' in text
+    # The feasibility probe's lower bound, for every task with a reward term of its own.
+    for robot in ('point_mass', 'articulated'):
+        for kind in ('obstacle', 'door', 'speed_limit'):
+            assert re.search(rf'^  \| {robot}:reach\+{kind} \| \*\*[0-9.]+ %\*\* \| '
+                             r'[0-9.]+ % \| [0-9.]+ % \|$', text, re.MULTILINE), (robot, kind)
+    assert '--episodes 2 --samples 16' in text
     assert '3 episodes per task' in text
     assert (out / 'figures' / 'training_point_mass.png').stat().st_size > 0
     assert len(list((out / 'eval').glob('*.json'))) >= 16

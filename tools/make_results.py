@@ -176,8 +176,10 @@ def run_eval(robot: str, kinds: Sequence[str], base_only: bool, episodes: int,
 
 
 PROBE_SAMPLES = 1024
-"""Copies of each episode the feasibility probe (tools/feasibility_probe.py) searches over."""
+"""Copies of each episode the feasibility probe (tools/feasibility_probe.py) searches over
+(``--probe-samples``)."""
 PROBE_EPISODES = 100
+"""Episodes of each task the probe runs (``--probe-episodes``)."""
 
 
 def probe_argv(robot: str, kind: str, out: Path) -> list[str]:
@@ -487,7 +489,7 @@ def compare_with_shipped(shipped: Path, new: Path) -> str:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Write results.md and figures/*.png (runs/results/, or docs/ with --ship); exit code."""
-    global DOC, FIGURES, EVAL_DIR, EVAL_SEED, EVAL_SEED_NOTE
+    global DOC, FIGURES, EVAL_DIR, EVAL_SEED, EVAL_SEED_NOTE, PROBE_EPISODES, PROBE_SAMPLES
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--episodes', type=int, default=200)
     parser.add_argument('--seed', type=int, default=EVAL_SEED,
@@ -500,12 +502,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                             'instead of runs/results/')
     where.add_argument('--ship', action='store_true',
                        help='replace the tracked docs/results.md and docs/figures/')
+    parser.add_argument('--probe-episodes', type=int, default=PROBE_EPISODES,
+                        help='episodes of each task the feasibility probe runs')
+    parser.add_argument('--probe-samples', type=int, default=PROBE_SAMPLES,
+                        help='copies of each episode the feasibility probe searches over')
     parser.add_argument('--ray', action='store_true',
                         help='run the evaluations as Ray tasks (local Ray: one per core)')
     parser.add_argument('--address', default='',
                         help='with --ray: the Ray cluster to run them on (HEAD:PORT)')
     args = parser.parse_args(argv)
     os.chdir(ROOT)
+    if args.probe_episodes < 1 or args.probe_samples < 2:
+        parser.error('--probe-episodes >= 1, --probe-samples >= 2')
+    PROBE_EPISODES, PROBE_SAMPLES = args.probe_episodes, args.probe_samples
     EVAL_SEED = args.seed
     EVAL_SEED_NOTE = (f'{args.episodes} episodes per task at random level 1.0, deterministic '
                       f'policy, evaluation seed {EVAL_SEED} (no training run or tuning trial '
