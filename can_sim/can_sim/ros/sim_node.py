@@ -245,6 +245,7 @@ class SimNode(Node):
         self.start_timer = self.create_timer(0.05, self.on_start_timer, clock=steady)
         self.period = 1.0 / self.config.rate_hz
         self.late_ticks = 0
+        self.stale_ticks = 0
         self.latest_tick = 0.0
         """The latest a tick came, s (realtime)."""
         if self.config.mode == 'realtime':
@@ -451,9 +452,17 @@ class SimNode(Node):
         step made the next one late too. Re-phased, every state has a whole period for its
         action: a late step falls back once, and the steps after it are on time. The cost is
         a rate that slips by the lateness (counted: ``late_ticks`` in the summary).
+
+        A tick that comes more than that fraction of a period *before* it is due is one the
+        executor queued before the re-phasing (seen under load: a second tick 2.8 ms after
+        the late one, at 20 Hz); it is dropped, not stepped, so a hold-up never gives two
+        steps in a burst (counted: ``stale_ticks``).
         """
         now = time.monotonic()
         lateness = now - self.tick_due
+        if lateness < -LATE_TICK * self.period:
+            self.stale_ticks += 1
+            return
         if lateness > LATE_TICK * self.period:
             self.tick_timer.reset()
             self.tick_due = now + self.period
@@ -664,6 +673,7 @@ class SimNode(Node):
                 f"fallbacks={self.counters['fallbacks']} rejected={self.rejections.total}"
                 + (f' ({reasons})' if reasons else '')
                 + (f' late_ticks={self.late_ticks} (latest {1e3 * self.latest_tick:.1f} ms)'
+                   f' stale_ticks={self.stale_ticks}'
                    if self.config.mode == 'realtime' else ''))
 
 
