@@ -90,6 +90,8 @@ def main(argv=None) -> int:
         parser.error('--episodes >= 1, --samples >= 2, --sigma > 0')
     import can_sim
     from can_policy.cli.train import check_task
+    import torch
+    torch.set_num_threads(1)  # batches of 1024 rows: threads only contend with the physics
     from can_policy.model.checkpoint import CheckpointError
     from can_policy.model.modules import load_cascade
     from can_policy.rl.trainer import parse_upstream

@@ -74,7 +74,20 @@ models=can_policy/models
 # balance), and with -1 waiting out the episode costs less than a few contact steps. Tuning
 # seed, 200 episodes: -1 84.5 % clean / 89.5 % reached, -3 88.5 / 98.0, -5 88.5 / 98.0,
 # -3 with gamma 0.995 77.5 / 96.0, -1 with gamma 0.995 86.0 / 93.0 (runs/trial/pmo_h*).
-# The same -3 on the point-mass door: 57 % clean against 58 % (runs/trial/pmd_s7_timeout3).
+# The same -3 on the point-mass door: 57 % clean against 58 % (runs/trial/pmd_s7_timeout3);
+# -3 with gamma 0.995: 60 / 59 % on tuning seeds 1 / 2 against 58 / 59 (pmd_s8).
+# Action scale 5 (-3 too) against 3, three training seeds each (--seed 0, 1, 2; clean % on
+# tuning seeds 1 / 2, one obstacle and two zero-shot): scale 3 86.5 83.0 83.0 / 90.5 91.5 86.5,
+# two obstacles 75.0 70.5 71.0 / 75.5 69.0 74.5; scale 5 87.5 86.5 86.5 / 93.5 90.5 86.0, two
+# 76.0 71.5 68.5 / 73.0 71.0 66.0. Means 86.8 against 88.4 alone, 72.6 against 71.0 cascaded:
+# no difference beyond the spread between training seeds of one setting (up to 5 points alone,
+# 11 cascaded), which is as large as any setting's effect above; scale 3 stays.
+# Re-shipped (issue 12, sixth session) as this command's run on the current machine: the
+# earlier weights were trained on another CPU, whose kernels round differently from
+# the first iteration on (README, "What is reproducible"); they scored 88.5 / 85.0 alone and
+# 64.5 / 71.5 cascaded on the tuning seeds, this machine's run 86.5 / 90.5 and 75.0 / 75.5.
+# Articulated obstacle with -3 and --violation-penalty -0.3: the curriculum stalled at level
+# 0.53 (5M env steps), 20.5 / 13.5 % clean against the shipped 23 / 15 (ao_h1).
 # articulated_speed_limit gates in from 0.6 of the limit (--gate-range 0.6 0.9): with the
 # default (0.8, 0.95) its curriculum stalled at level 0.53 for 2M env steps (the arm's first
 # joint carries the whole arm and cannot brake within the last 20 % of the limit).

@@ -20,6 +20,7 @@ in scalar form, term for term, so that the two agree to the rounding.
 import math
 from typing import Optional
 
+from can_sim import attributes as attrs
 from can_sim.config import EnvConfig
 from can_sim.env import make_env
 from can_sim.geometry import DOOR_HALF_LENGTH
@@ -155,22 +156,24 @@ class FastEnv:
         self._target_radius = float(env._target_radius[0])
         self._params = []
         for attribute in self._attrs:
-            kind = attribute.kind
-            if kind == 'obstacle':
+            p: tuple
+            if isinstance(attribute, attrs.Obstacle):
                 p = (*attribute.c0[0].tolist(), *attribute.normal[0].tolist(),
                      float(attribute.amplitude[0]), float(attribute.omega[0]),
                      float(attribute.phase[0]), float(attribute.radius[0]))
-            elif kind == 'door':
+            elif isinstance(attribute, attrs.Door):
                 p = (float(attribute.wall_x[0]), float(attribute.opening_low[0]),
                      float(attribute.opening_high[0]), float(attribute.period[0]),
                      float(attribute.open_duration[0]), float(attribute.phase[0]),
                      attribute.mocap_ids[2])
-            elif kind == 'speed_limit':
+            elif isinstance(attribute, attrs.SpeedLimit):
                 p = (float(attribute.omega[0]), float(attribute.phase[0]))
-            else:
+            elif isinstance(attribute, attrs.ForceDisturbance):
                 onehot = [0.0] * self.action_dim
                 onehot[int(attribute.joint_index[0])] = 1.0
                 p = tuple(onehot) + (float(attribute.force[0]),)
+            else:
+                raise TypeError(f'FastEnv does not know attribute {attribute.kind!r}')
             self._params.append(p)
         self._loaded = True
         self._refresh()
