@@ -622,8 +622,11 @@ def build_document(args: argparse.Namespace, skip: bool) -> list[str]:
         '`./can-env python tools/fair_comparison.py run` (section 6).',
         '',
         f'Machine of this run: `nproc` = {info["nproc"]}, CPU {info["cpu"]}, Python '
-        f'{info["python"]}, {info["date"]}. The training ran on the same machine, sharing its '
-        'two cores with other jobs (load 4 to 10), so wall times are upper bounds.',
+        f'{info["python"]}, {info["date"]}. The modules were trained on machines of this kind '
+        '(2 cores shared with other jobs, load 4 to 10, so wall times are upper bounds), not '
+        'all with this CPU model: kernels that round differently make a rerun differ in its '
+        'digits (README, "What is reproducible"), and evaluations move by a few steps of '
+        'violation counts between CPU models.',
         '',
         f'All evaluations: {EVAL_SEED_NOTE}. **Clean success**: the episode reached the target '
         'and no step had a negative attribute term (obstacle contact, door contact, speed above '
