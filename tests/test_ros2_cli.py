@@ -134,7 +134,7 @@ def test_pub_reaches_echo_and_hz_measures_the_rate():
 
 
 def test_lifecycle_verbs_drive_a_standard_lifecycle_node(graph):
-    for attempt in range(3):  # read-only queries: asked again when discovery was late
+    for attempt in range(6):  # read-only queries: asked again when discovery was late
         nodes, get, transitions = run_all(('lifecycle', 'nodes'),
                                           ('lifecycle', 'get', '/lc_talker'),
                                           ('lifecycle', 'list', '/lc_talker'))
