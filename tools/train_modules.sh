@@ -75,7 +75,8 @@ models=can_policy/models
 # seed, 200 episodes: -1 84.5 % clean / 89.5 % reached, -3 88.5 / 98.0, -5 88.5 / 98.0,
 # -3 with gamma 0.995 77.5 / 96.0, -1 with gamma 0.995 86.0 / 93.0 (runs/trial/pmo_h*).
 # The same -3 on the point-mass door: 57 % clean against 58 % (runs/trial/pmd_s7_timeout3);
-# -3 with gamma 0.995: 60 / 59 % on tuning seeds 1 / 2 against 58 / 59 (pmd_s8).
+# -3 with gamma 0.995: 60 / 59 % on tuning seeds 1 / 2 against 58 / 59 (pmd_s8); a wider
+# initial policy (--log-std-init -0.5, the rest as shipped): 58.5 / 57.5 (pmd_s9).
 # Action scale 5 (-3 too) against 3, three training seeds each (--seed 0, 1, 2; clean % on
 # tuning seeds 1 / 2, one obstacle and two zero-shot): scale 3 86.5 83.0 83.0 / 90.5 91.5 86.5,
 # two obstacles 75.0 70.5 71.0 / 75.5 69.0 74.5; scale 5 87.5 86.5 86.5 / 93.5 90.5 86.0, two
