@@ -1,5 +1,8 @@
 """The graph in one process (can_bringup.composed) equals the in-process cascade, step for step."""
 
+import subprocess
+import time
+
 from can_bringup.composed import ComposedGraph
 from can_bringup.graph import cascade
 from can_msgs.msg import Action, RobotState
@@ -10,6 +13,7 @@ import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation
+import rosproc
 from scripted import QOS
 
 pytestmark = pytest.mark.ros
@@ -56,3 +60,55 @@ def test_one_process_lockstep_run_equals_the_in_process_cascade(tmp_path, record
         out = reference.act({inst: env.observe(inst)[0] for inst in env.instances})
         np.testing.assert_array_equal(msg.action, out.action)
         env.step(out.action[None, :])
+
+
+def test_composed_executable_runs_a_realtime_loop_from_sim_params():
+    # --sim-param reaches sim_node: a realtime loop (its summary counts late ticks), 20 steps.
+    done = subprocess.run(
+        [rosproc.executable('can_bringup', 'composed'), '--task', 'point_mass:reach',
+         '--modules', 'reach=point_mass_base', '--namespace', '/composed_rt',
+         '--sim-param', 'mode:=realtime', '--sim-param', 'rate_hz:=50.0',
+         '--sim-param', 'episode_steps:=20', '--sim-param', 'start_delay:=0.3'],
+        capture_output=True, text=True, timeout=120)
+    err = done.stderr
+    assert done.returncode == 0, err
+    summary = [line for line in err.splitlines() if line.startswith('composed: steps=')]
+    assert len(summary) == 1, err
+    assert 'steps=20 episodes=1' in summary[0] and 'late_ticks=' in summary[0], summary
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--sim-param', 'rate_hz'], 'expected INSTANCE=MODULE or NAME:=VALUE, got rate_hz'),
+    (['--sim-param', 'rate_hz:=abc'], "parameter 'rate_hz' must be a number, got 'abc'"),
+], ids=['no_separator', 'not_a_number'])
+def test_composed_executable_names_a_bad_sim_param_in_one_line(args, message):
+    done = subprocess.run(
+        [rosproc.executable('can_bringup', 'composed'), '--task', 'point_mass:reach',
+         '--modules', 'reach=point_mass_base', '--namespace', '/composed_bad', *args],
+        capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stderr
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert message in lines[-1], done.stderr
+    assert 'Traceback' not in done.stderr + done.stdout
+
+
+def test_composed_executable_prints_its_counters_at_ctrl_c(tmp_path):
+    log = tmp_path / 'composed.log'
+    with open(log, 'w') as stream:
+        proc = subprocess.Popen(
+            [rosproc.executable('can_bringup', 'composed'), '--task', 'point_mass:reach',
+             '--modules', 'reach=point_mass_base', '--namespace', '/composed_int',
+             '--episodes', '1000', '--sim-param', 'mode:=realtime', '--sim-param', 'rate_hz:=50.0',
+             '--sim-param', 'episode_steps:=1000000', '--sim-param', 'start_delay:=0.3'],
+            stdout=stream, stderr=subprocess.STDOUT, text=True)
+    try:
+        time.sleep(3.0)  # start-up, then some steps
+        assert proc.poll() is None, log.read_text()
+    finally:
+        code, _, _ = rosproc.interrupt(proc)
+    text = log.read_text()
+    assert code == 0, text
+    summary = [line for line in text.splitlines() if line.startswith('composed: steps=')]
+    assert len(summary) == 1, text
+    assert int(summary[0].split()[1].split('=')[1]) > 0, summary
+    assert 'Traceback' not in text and 'remap rule' not in text, text

@@ -12,10 +12,20 @@ process instead of one per node (the EventsExecutor spins them, unless the graph
         --modules reach=point_mass_base obstacle_0=point_mass_obstacle --episodes 2
 
 In lockstep mode a composed run gives the same actions as the processes of the same graph (and
-as the in-process cascade). The run ends when sim_node has finished ``max_episodes``.
+as the in-process cascade). The run ends when sim_node has finished ``max_episodes`` (or at
+Ctrl-C). ``--sim-param NAME:=VALUE`` sets any sim_node parameter, a realtime loop for
+instance::
+
+    ./can-env ros2 run can_bringup composed --task point_mass:reach+obstacle \
+        --modules reach=point_mass_base obstacle_0=point_mass_obstacle \
+        --sim-param mode:=realtime --sim-param rate_hz:=200.0
+
+Like every node process, it takes ``CAN_SCHED_FIFO`` / ``CAN_CPUS`` (:mod:`can_ros.realtime`)
+before init, for the one executor thread and the middleware's threads alike.
 """
 
 import argparse
+import signal
 import sys
 import time
 from typing import Any, Callable, Optional, Sequence
@@ -24,6 +34,7 @@ from can_bag import BagError
 from can_bag.ros.recorder_node import Recorder
 from can_bringup.graph import cascade, Graph, NodeSpec
 from can_policy.ros.attribute_node import AttributeNode
+from can_ros import realtime
 from can_ros.node_main import freeze_heap
 from can_sim.ros.sim_node import SimNode
 import rclpy
@@ -31,6 +42,7 @@ from rclpy.context import Context
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 NODE_CLASSES: dict[tuple[str, str], Callable[..., Node]] = {
     ('can_sim', 'sim_node'): SimNode,
@@ -59,13 +71,23 @@ def make_executor(graph: Graph, context: Context) -> Executor:
 class ComposedGraph:
     """Every node of a graph on one executor, in a context of its own."""
 
-    def __init__(self, graph: Graph, context: Optional[Context] = None):
-        """Build the nodes (modules first, sim_node last, as the graph lists them)."""
+    def __init__(self, graph: Graph, context: Optional[Context] = None,
+                 ros_args: Sequence[str] = ()):
+        """
+        Build the nodes (modules first, sim_node last, as the graph lists them).
+
+        ``ros_args`` (``--ros-args ...``, for the whole process: a log level, say) initialise
+        the context it owns; never ``sys.argv``, whose ``NAME:=VALUE`` entries rcl would take
+        for remap rules.
+        """
         self.graph = graph
         self.owns_context = context is None
         self.context = context or Context()
         if self.owns_context:
-            rclpy.init(context=self.context)
+            # No rclpy signal handlers: Ctrl-C is the caller's (main() below stops the spin
+            # between callbacks; rclpy's handler would raise KeyboardInterrupt inside one).
+            rclpy.init(args=['composed', *ros_args], context=self.context,
+                       signal_handler_options=SignalHandlerOptions.NO)
         self.executor = make_executor(graph, self.context)
         self.nodes: dict[str, Node] = {}
         try:
@@ -106,9 +128,10 @@ class ComposedGraph:
             self.executor.spin_once(timeout_sec=0.05)
         return True
 
-    def run(self, timeout: float = 3600.0) -> bool:
-        """Spin until sim_node has finished its episodes; return whether it did in time."""
-        return self.spin_until(lambda: self.sim.finished, timeout)
+    def run(self, timeout: float = 3600.0, stop: Callable[[], bool] = lambda: False) -> bool:
+        """Spin until sim_node has finished its episodes (or ``stop()``); return if it did."""
+        self.spin_until(lambda: self.sim.finished or stop(), timeout)
+        return bool(self.sim.finished)
 
     def close(self) -> None:
         """Destroy the nodes (the recorder closes its bag) and shut the context down."""
@@ -133,24 +156,48 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--episodes', type=int, default=1)
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--record', default='', help='bag directory (default: no recorder)')
-    args = parser.parse_args(argv)
+    parser.add_argument('--sim-param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='a sim_node parameter, as -p takes it (repeatable; after '
+                             '--episodes and --seed, so it overrides them)')
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args = argv[argv.index('--ros-args'):] if '--ros-args' in argv else []
+    args = parser.parse_args(argv[:len(argv) - len(ros_args)])
+    bad = [entry for entry in args.modules if '=' not in entry]
+    bad += [entry for entry in args.sim_param if ':=' not in entry]
+    if bad:
+        parser.error(f'expected INSTANCE=MODULE or NAME:=VALUE, got {" ".join(bad)}')
     modules = dict(entry.split('=', 1) for entry in args.modules)
-    graph = cascade(args.task, modules, args.namespace, recorder=bool(args.record),
-                    sim={'mode': 'lockstep', 'seed': args.seed, 'max_episodes': args.episodes},
-                    recorder_parameters={'output': args.record} if args.record else {})
+    sim = {'mode': 'lockstep', 'seed': args.seed, 'max_episodes': args.episodes,
+           **dict(entry.split(':=', 1) for entry in args.sim_param)}
     try:
-        composed = ComposedGraph(graph)
-    except (ValueError, BagError) as exc:  # a bad module, an existing --record bag
+        scheduling = realtime.from_environment()
+    except ValueError as exc:
         print(f'composed: {exc}', file=sys.stderr)
         return 2
+    for line in realtime.apply(scheduling):
+        print(f'composed: warning: {line}', file=sys.stderr, flush=True)
     try:
-        done = composed.run()
-        print(f'composed: {composed.sim.summary()}', file=sys.stderr)
-        return 0 if done else 1
+        graph = cascade(args.task, modules, args.namespace, recorder=bool(args.record),
+                        sim=sim,
+                        recorder_parameters={'output': args.record} if args.record else {})
+        composed = ComposedGraph(graph, ros_args=ros_args)
+    except (ValueError, BagError) as exc:  # a bad task or module, an existing --record bag
+        print(f'composed: {exc}', file=sys.stderr)
+        return 2
+    # Ctrl-C (or SIGTERM) ends the spin between two callbacks, never inside one.
+    signals: list[int] = []
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda number, _: signals.append(number))
+    done = False
+    try:
+        done = composed.run(stop=lambda: bool(signals))
     except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
+        signals.append(signal.SIGINT)
     finally:
+        # The counters, at the end of the episodes and at Ctrl-C alike (as sim_node prints them).
+        print(f'composed: {composed.sim.summary()}', file=sys.stderr, flush=True)
         composed.close()
+    return 0 if done or signals else 1
 
 
 if __name__ == '__main__':
