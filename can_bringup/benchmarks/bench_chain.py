@@ -29,7 +29,12 @@ through ``CAN_SCHED_FIFO`` / ``CAN_CPUS`` (:mod:`can_ros.realtime`): sim_node on
 base, module i i below it (``--flat``: all at PRIO), the recorder ten below; the hogs stay
 under the default policy.
 
-    ./can-env --isolated python can_bringup/benchmarks/bench_chain.py --sched-fifo 50
+With ``--composed`` both realtime runs are repeated with sim_node and the five modules in one
+``composed`` process on one EventsExecutor (ROS composition, the documented option beside a
+process per node; the recorder stays a process of its own), and the lockstep latency of the
+deepest chain is measured composed too.
+
+    ./can-env --isolated python can_bringup/benchmarks/bench_chain.py --sched-fifo 50 --composed
 """
 
 import argparse
@@ -45,6 +50,7 @@ from typing import Callable, NamedTuple
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / 'tests'))
 
+from can_bringup.graph import action_topic  # noqa: E402
 from can_msgs.msg import Action, RobotState, StepReward  # noqa: E402
 from can_ros import realtime  # noqa: E402
 from modules_fixture import random_module  # noqa: E402
@@ -181,16 +187,20 @@ class Chain:
     """sim_node and ``depth`` module processes (plus, optionally, a recorder)."""
 
     def __init__(self, workdir: pathlib.Path, depth: int, sim_params: list,
-                 record: bool = False) -> None:
+                 record: bool = False, composed: bool = False) -> None:
         self.workdir = workdir
         self.procs = []
         self.probe = Probe()
         self.finals: list = []
         self.rewards: list = []
+        final = (action_topic('/bench', INSTANCES[depth - 1]) if composed else '/bench/action')
         self.probe.node.create_subscription(
-            Action, '/bench/action', lambda m: self.finals.append((time.time_ns(), m)), QOS)
+            Action, final, lambda m: self.finals.append((time.time_ns(), m)), QOS)
         self.probe.node.create_subscription(StepReward, '/bench/reward', self.rewards.append,
                                             QOS)
+        if composed:
+            self._start_composed(depth, sim_params, record)
+            return
         topics = [f'/bench/{inst}/action' for inst in INSTANCES[:depth]]
         topics[-1] = '/bench/action'
         for i in range(depth):
@@ -204,15 +214,7 @@ class Chain:
                                             log=str(workdir / f'm{i}.log'),
                                             env=priority_env(-i * LADDER[0]),
                                             preexec_fn=_default_policy))
-        subscribers = depth  # state/robot subscribers: the modules (and the recorder)
-        if record:
-            # The recorder is off the control path: below the chain, so that its ~2800
-            # messages/s at 200 Hz never delay a module's answer.
-            self.procs.append(rosproc.start(
-                'can_bag', 'recorder', '-r', '__ns:=/bench', '-p',
-                f'output:={workdir / "bag"}', log=str(workdir / 'recorder.log'),
-                env=priority_env(-RECORDER_BELOW), preexec_fn=_default_policy))
-            subscribers += 1
+        subscribers = depth + self._start_recorder(record)  # state/robot subscribers
         assert self.probe.spin_until(
             lambda: self.probe.node.count_publishers('/bench/action') >= 1, timeout=60)
         self.sim = rosproc.start('can_sim', 'sim_node', '-r', '__ns:=/bench',
@@ -220,6 +222,40 @@ class Chain:
                                  '-p', 'start_delay:=1.0', *sim_params,
                                  log=str(workdir / 'sim.log'), env=priority_env(LADDER[0]),
                                  preexec_fn=_default_policy)
+        self.procs.append(self.sim)
+
+    def _start_recorder(self, record: bool) -> int:
+        """Start the recorder if ``record``; return how many state subscribers that adds."""
+        if not record:
+            return 0
+        # The recorder is off the control path: below the chain, so that its ~2800
+        # messages/s at 200 Hz never delay a module's answer.
+        self.procs.append(rosproc.start(
+            'can_bag', 'recorder', '-r', '__ns:=/bench', '-p',
+            f'output:={self.workdir / "bag"}', log=str(self.workdir / 'recorder.log'),
+            env=priority_env(-RECORDER_BELOW), preexec_fn=_default_policy))
+        return 1
+
+    def _start_composed(self, depth: int, sim_params: list, record: bool) -> None:
+        """
+        Start sim_node and the modules in one ``composed`` process (EventsExecutor).
+
+        The recorder stays a process of its own (its raw subscriptions need the
+        SingleThreadedExecutor, which would spin the whole chain), below the chain's priority.
+        """
+        subscribers = depth + self._start_recorder(record)
+        instances = INSTANCES[:depth]
+        modules = [f'{inst}={random_module(self.workdir, "point_mass", kind, seed=i)}'
+                   for i, (inst, kind) in enumerate(zip(instances, ('reach',) + KINDS))]
+        params = [p for p in sim_params if p != '-p'] + [
+            f'min_subscribers:={subscribers}', 'start_delay:=1.0']
+        cmd = [rosproc.executable('can_bringup', 'composed'), '--namespace', '/bench',
+               '--task', 'point_mass:' + '+'.join(('reach',) + KINDS[:depth - 1]),
+               '--modules', *modules, *(arg for p in params for arg in ('--sim-param', p))]
+        with open(self.workdir / 'sim.log', 'w') as log:
+            self.sim = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, text=True,
+                                        env=priority_env(LADDER[0]),
+                                        preexec_fn=_default_policy)
         self.procs.append(self.sim)
 
     def spin(self, seconds: float) -> None:
@@ -239,7 +275,8 @@ class Chain:
             log = self.workdir / f'{name}.log'
             if log.exists():
                 found = [line for line in log.read_text().splitlines()
-                         if line.startswith(('sim_node: steps=', 'recorder: wrote'))]
+                         if line.startswith(('sim_node: steps=', 'composed: steps=',
+                                             'recorder: wrote'))]
                 lines[name] = found[-1] if found else '(no closing line)'
         return lines
 
@@ -309,10 +346,16 @@ class Realtime(NamedTuple):
                 f'[{self.load}]')
 
 
-def run_realtime(workdir: pathlib.Path, rate: float, duration: float, hogs: int) -> Realtime:
-    """Run the base, 4 attribute modules and the recorder at ``rate`` Hz for ``duration`` s."""
+def run_realtime(workdir: pathlib.Path, rate: float, duration: float, hogs: int,
+                 composed: bool = False) -> Realtime:
+    """
+    Run the base, 4 attribute modules and the recorder at ``rate`` Hz for ``duration`` s.
+
+    ``composed``: sim_node and the modules in one process, the recorder in another.
+    """
     chain = Chain(workdir, 5, ['-p', 'mode:=realtime', '-p', f'rate_hz:={rate}',
-                               '-p', 'episode_steps:=1000000'], record=True)
+                               '-p', 'episode_steps:=1000000'], record=True,
+                  composed=composed)
     hog_procs = []
     try:
         assert chain.probe.spin_until(lambda: len(chain.rewards) > 0, timeout=60)
@@ -380,7 +423,8 @@ def main() -> int:
     parser.add_argument('--flat', action='store_true',
                         help='one SCHED_FIFO priority for sim_node and every module')
     parser.add_argument('--composed', action='store_true',
-                        help='also the deepest chain composed in one process (lockstep)')
+                        help='also the deepest chain composed in one process (lockstep, and '
+                             'the realtime runs)')
     parser.add_argument('--keep', default='', help='keep the logs in this (new) folder')
     args = parser.parse_args()
     if args.steps < 10 or min(args.runs, args.realtime_runs) < 0 or args.duration <= 0 \
@@ -430,18 +474,26 @@ def main() -> int:
                 composed.append(q)
                 print(f'run {run}: {args.max_depth} module(s) composed in one process '
                       f'(EventsExecutor), state -> final action: {q} [{load()}]', flush=True)
-        quiet_runs, loaded_runs = [], []
+        layouts = {'processes': ('a process per node', False)}
+        if args.composed:
+            layouts['composed'] = ('sim_node and the modules composed in one process', True)
+        quiet_runs: dict = {layout: [] for layout in layouts}
+        loaded_runs: dict = {layout: [] for layout in layouts}
         for run in range(1, args.realtime_runs + 1):
-            work = root / f'quiet{run}'
-            work.mkdir(exist_ok=True)
-            quiet_runs.append(run_realtime(work, args.rate, args.duration, 0))
-            print(f'realtime run {run}: {args.rate:g} Hz, {args.duration:g} s, base + 4 '
-                  f'modules + recorder: {quiet_runs[-1]}', flush=True)
-            work = root / f'loaded{run}'
-            work.mkdir(exist_ok=True)
-            loaded_runs.append(run_realtime(work, args.loaded_rate, args.duration, args.hogs))
-            print(f'realtime run {run}: {args.loaded_rate:g} Hz, {args.duration:g} s, base + 4 '
-                  f'modules + recorder, {args.hogs} CPU hog(s): {loaded_runs[-1]}', flush=True)
+            for layout, (words, one_process) in layouts.items():
+                work = root / f'quiet{run}_{layout}'
+                work.mkdir(exist_ok=True)
+                quiet_runs[layout].append(run_realtime(work, args.rate, args.duration, 0,
+                                                       one_process))
+                print(f'realtime run {run}, {words}: {args.rate:g} Hz, {args.duration:g} s, '
+                      f'base + 4 modules + recorder: {quiet_runs[layout][-1]}', flush=True)
+                work = root / f'loaded{run}_{layout}'
+                work.mkdir(exist_ok=True)
+                loaded_runs[layout].append(run_realtime(work, args.loaded_rate, args.duration,
+                                                        args.hogs, one_process))
+                print(f'realtime run {run}, {words}: {args.loaded_rate:g} Hz, '
+                      f'{args.duration:g} s, base + 4 modules + recorder, {args.hogs} CPU '
+                      f'hog(s): {loaded_runs[layout][-1]}', flush=True)
 
     print(f'\n== issue 17 targets ({realtime.describe()}; {args.runs} runs, medians of the '
           f'runs; {load()})')
@@ -462,19 +514,20 @@ def main() -> int:
         print(f'(composed, one process: {args.max_depth}-module median '
               f'{np.median([q.median for q in composed]):.3f} ms, p99 '
               f'{np.median([q.p99 for q in composed]):.3f} ms)')
-    if quiet_runs:
-        counts = ', '.join(f'{r.fallbacks} of {r.steps} [{r.load}]' for r in quiet_runs)
-        print(f'{args.rate:g} Hz for {args.duration:g} s, 0 fallbacks, quiet machine: {counts}: '
-              f'{verdict(all(r.fallbacks == 0 for r in quiet_runs))}')
-        shares = [r.fallbacks / max(r.steps, 1) for r in loaded_runs]
+    for layout, (words, _) in layouts.items() if args.realtime_runs else ():
+        quiet, loaded = quiet_runs[layout], loaded_runs[layout]
+        counts = ', '.join(f'{r.fallbacks} of {r.steps} [{r.load}]' for r in quiet)
+        print(f'{words}: {args.rate:g} Hz for {args.duration:g} s, 0 fallbacks, quiet '
+              f'machine: {counts}: {verdict(all(r.fallbacks == 0 for r in quiet))}')
+        shares = [r.fallbacks / max(r.steps, 1) for r in loaded]
         counts = ', '.join(f'{100 * share:.2f} % ({r.fallbacks} of {r.steps}) [{r.load}]'
-                           for share, r in zip(shares, loaded_runs))
-        print(f'{args.loaded_rate:g} Hz for {args.duration:g} s beside {args.hogs} CPU hog(s), '
-              f'<= {100 * LOADED_TARGET:g} % fallbacks: {counts}: '
+                           for share, r in zip(shares, loaded))
+        print(f'{words}: {args.loaded_rate:g} Hz for {args.duration:g} s beside {args.hogs} CPU '
+              f'hog(s), <= {100 * LOADED_TARGET:g} % fallbacks: {counts}: '
               f'{verdict(all(share <= LOADED_TARGET for share in shares))}')
-        bursts = [r.bursts for r in quiet_runs + loaded_runs]
-        print(f'no catch-up bursts (3 steps within one period), quiet then loaded runs: '
-              f'{bursts}: {verdict(sum(bursts) == 0)}')
+        bursts = [r.bursts for r in quiet + loaded]
+        print(f'{words}: no catch-up bursts (3 steps within one period), quiet then loaded '
+              f'runs: {bursts}: {verdict(sum(bursts) == 0)}')
     return 0
 
 
