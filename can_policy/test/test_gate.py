@@ -170,3 +170,36 @@ def test_obstacle_gate_with_a_horizon_opens_for_an_approaching_obstacle():
     state = np.zeros((1, len(DOOR_FIELDS)))
     state[0, -3:] = [1.0, 1.3, 0.065]
     np.testing.assert_allclose(gate_values(first, state), [0.5])
+
+
+def test_progress_potential_routes_through_the_doorway_while_the_wall_is_between():
+    from can_policy.model.gate import progress_potential
+    reach_fields = ('root_x', 'root_y', 'root_x_vel', 'root_y_vel', 'target_x', 'target_y',
+                    'target_dx', 'target_dy')
+    reach = np.zeros((3, len(reach_fields)))
+    reach[:, 6:8] = [1.0, 0.0]  # the target 1 m ahead on x
+    door = _spec('door', DOOR_FIELDS, (0.5, 0.15, 0.05, 0.015))
+    state = np.zeros((3, len(DOOR_FIELDS)))
+    fields = list(DOOR_FIELDS)
+    # Wall 0.5 m ahead, doorway centred 0.3 m aside at y = 0.3 (edges 0.15 and 0.45): the
+    # route is |(0.5, 0.3)| twice. Wall behind the robot (crossed) or beyond the target: direct.
+    state[:, fields.index('door_dx')] = [0.5, -0.2, 1.5]
+    state[:, fields.index('door_low_dy')] = 0.15
+    state[:, fields.index('door_high_dy')] = 0.45
+    np.testing.assert_allclose(progress_potential(door, state, reach_fields, reach),
+                               [-2 * np.hypot(0.5, 0.3), -1.0, -1.0])
+    obstacle = _spec('obstacle', OBSTACLE_FIELDS, (0.45, 0.1))
+    reach[:, 6:8] = [[0.3, 0.4], [0.0, 0.0], [-1.0, 0.0]]
+    np.testing.assert_allclose(progress_potential(obstacle, np.zeros((3, 10)), reach_fields,
+                                                  reach), [-0.5, 0.0, -1.0])
+
+
+def test_progress_term_keeps_the_potential_at_a_timeout():
+    from can_policy.rl.rollout import potential_term
+    phi, phi_next = np.array([-1.0, -1.0, -1.0]), np.array([-0.9, -1.0, -0.05])
+    ended = np.array([False, False, True])  # the third reached the target
+    # Progress pays, standing still costs nothing but the discount, reaching ends at 0; a
+    # timeout is not 'ended' (the env truncates it), so it is paid as a standing step.
+    np.testing.assert_allclose(potential_term(2.0, 0.99, phi, phi_next, ended),
+                               [2.0 * (0.99 * -0.9 + 1.0), 2.0 * (0.99 * -1.0 + 1.0), 2.0])
+

@@ -44,7 +44,8 @@ DOOR_ALIGN_RAMP = 0.02
 """Width of the ramp from lined up with the doorway to not, m."""
 
 
-__all__ = ['DEFAULT_GATES', 'DOOR_CLOSING_S', 'GATE_COLUMNS', 'default_gate', 'gate_values']
+__all__ = ['DEFAULT_GATES', 'DOOR_CLOSING_S', 'GATE_COLUMNS', 'default_gate', 'gate_values',
+           'progress_potential', 'shaping_potential']
 
 DEFAULT_GATES = {
     'obstacle': (0.45, 0.1),
@@ -159,6 +160,34 @@ def shaping_potential(spec: ModuleSpec, state: np.ndarray) -> np.ndarray:
             _column(fields, state, 'limit'), 1e-6)
         closeness = (ratio - (1.0 - margin)) / margin
     return -np.maximum(closeness, 0.0).astype(state.dtype, copy=False)
+
+
+def progress_potential(spec: ModuleSpec, state: np.ndarray, reach_fields: Sequence[str],
+                       reach_state: np.ndarray) -> np.ndarray:
+    """
+    Return Phi_p(s) = -(the end effector's route length to the target), m (...,).
+
+    The route is the straight line, but through the doorway's centre while a door's wall lies
+    between the end effector and the target (``door_dx`` and the target on its far side):
+    |c| + |t - c| with c the doorway centre and t the target, both relative to the end
+    effector (``reach_state``: the base's S_0, which alone holds the target). The trainer
+    adds kappa_p (gamma Phi_p(s') - Phi_p(s)) (TrainConfig.progress_shaping): potential-based,
+    so the optimal policy is unchanged (Ng, Harada, Russell 1999), and it pays for progress
+    toward the target at every step, where the paper's +1 comes only at the end: a module
+    that holds the robot before a wall or behind an obstacle sees what waiting costs.
+    """
+    state = np.asarray(state)
+    reach_state = np.asarray(reach_state)
+    tx = _column(reach_fields, reach_state, 'target_dx')
+    ty = _column(reach_fields, reach_state, 'target_dy')
+    route = np.hypot(tx, ty)
+    if spec.kind == 'door':
+        fields = spec.state_fields
+        cx = _column(fields, state, 'door_dx')
+        cy = 0.5 * (_column(fields, state, 'door_low_dy') + _column(fields, state, 'door_high_dy'))
+        between = np.sign(cx) == np.sign(tx - cx)
+        route = np.where(between, np.hypot(cx, cy) + np.hypot(tx - cx, ty - cy), route)
+    return -route.astype(state.dtype, copy=False)
 
 
 INACTIVE = {'obstacle_clearance': 0.3, 'door_time_to_change': 1.0, 'speed_fraction': 0.8}

@@ -136,6 +136,13 @@ class TrainConfig:
     added to an attribute module's training reward (Phi: can_policy.model.gate.shaping_potential,
     0 far from the attribute, -1 at contact): a dense warning before a violation that leaves
     the optimal policy unchanged. 0: the paper's reward."""
+    progress_shaping: float = 0.0
+    """Coefficient kappa_p of a second potential-based term kappa_p (gamma Phi_p(s') -
+    Phi_p(s)), Phi_p = minus the end effector's route length to the target (through the
+    doorway while a door's wall is in the way; can_policy.model.gate.progress_potential), for
+    attribute modules: progress pays at every step, so holding the robot before a wall costs
+    what it delays. Phi_p is not zeroed at a timeout (only where the env terminates), so
+    giving up earns nothing. 0: the paper's reward."""
     violation_penalty: float = 0.0
     """Training reward added at every step where one of the module's attribute terms is
     negative (e.g. -0.3). The paper's door term (-0.01 a step) makes pushing on the closed

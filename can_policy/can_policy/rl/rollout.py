@@ -16,10 +16,10 @@ same expressions and draw the same noise from the torch generator.
 import dataclasses
 from typing import Any, NamedTuple, Optional, Protocol, Sequence
 
-from can_policy.model.gate import gate_values, shaping_potential
+from can_policy.model.gate import gate_values, progress_potential, shaping_potential
 from can_policy.model.inference import clip_to_limits, gaussian_log_prob
 from can_policy.model.modules import Cascade, GaussianModule, ValueNetwork
-from can_policy.model.spec import ROLE_MONOLITHIC
+from can_policy.model.spec import BASE_KIND, ROLE_MONOLITHIC
 from can_policy.rl.config import TrainConfig
 from can_policy.rl.numpy_update import NumpyPolicy, NumpyValue, upstream_mean_action
 from can_policy.rl.ppo import compute_gae, RolloutBatch
@@ -239,6 +239,18 @@ def with_timeout(reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarr
             np.zeros_like(truncated))
 
 
+def potential_term(kappa: float, gamma: float, phi: np.ndarray, phi_next: np.ndarray,
+                   ended: np.ndarray) -> np.ndarray:
+    """
+    Return kappa (gamma Phi(s') - Phi(s)), Phi(s') = 0 where the env ``ended`` the episode.
+
+    ``ended`` is the env's own termination (the target reached), not a timeout the trainer
+    made terminal: a timeout keeps Phi(s'), so ending an episode far from the target earns
+    nothing (zeroing a potential <= 0 there would pay -kappa Phi(s) for giving up).
+    """
+    return kappa * (gamma * np.where(ended, 0.0, phi_next) - phi)
+
+
 def observe(env: Any, instances: Sequence[str]) -> dict[str, np.ndarray]:
     """Return S_j of ``instances``."""
     return {inst: env.observe(inst) for inst in instances}
@@ -267,6 +279,13 @@ def collect_rollout(env: Any, learner: Learner, policy: RolloutPolicy, weight: f
     timeout_penalty = float(config.timeout_penalty)
     violation_penalty = float(config.violation_penalty)
     shaping = float(config.shaping) if is_attr else 0.0
+    progress = float(config.progress_shaping) if is_attr else 0.0
+    if progress and BASE_KIND not in needed:
+        raise ValueError("progress_shaping needs the base instance in the critic's state")
+    reach_fields = env.state_fields(BASE_KIND) if progress else ()
+
+    def progress_phi(o: dict[str, np.ndarray]) -> np.ndarray:
+        return progress_potential(module.spec, o[learner.instance], reach_fields, o[BASE_KIND])
     # A monolithic policy reads the whole state, which is the critic's input.
     whole_state = module.spec.role == ROLE_MONOLITHIC
     finished = FinishedEpisodes([], [], [])
@@ -288,6 +307,8 @@ def collect_rollout(env: Any, learner: Learner, policy: RolloutPolicy, weight: f
             action = a_prev + weight * gate * buffers.outputs[t]
         else:
             action = buffers.outputs[t]
+        if progress:
+            phi_now = progress_phi(obs)
         result = env.step(action.astype(np.float64))
         # The curriculum reads R_0 (+ R_i) and the violation penalty, not the timeout
         # penalty and the shaping (training_step_reward, computed once).
@@ -301,6 +322,9 @@ def collect_rollout(env: Any, learner: Learner, policy: RolloutPolicy, weight: f
                                 shaping_potential(module.spec, obs[learner.instance]))
             buffers.rewards[t] += shaping * (config.gamma * phi_next
                                              - shaping_potential(module.spec, state))
+        if progress:
+            buffers.rewards[t] += potential_term(progress, config.gamma, phi_now,
+                                                 progress_phi(obs), result.terminated)
         buffers.next_critic_raw[t] = concat_obs(obs, needed)
         episodes.episode_reward += step_reward
         episodes.episode_return += result.reward
