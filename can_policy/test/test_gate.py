@@ -203,3 +203,28 @@ def test_progress_term_keeps_the_potential_at_a_timeout():
     np.testing.assert_allclose(potential_term(2.0, 0.99, phi, phi_next, ended),
                                [2.0 * (0.99 * -0.9 + 1.0), 2.0 * (0.99 * -1.0 + 1.0), 2.0])
 
+
+def test_door_gate_with_a_horizon_lines_up_where_the_robot_will_cross():
+    fields = list(DOOR_FIELDS)
+    spec = _spec('door', DOOR_FIELDS, (0.5, 0.15, 0.05, 0.015, 0.3, 0.1, 0.05, 0.5))
+    now = _spec('door', DOOR_FIELDS, (0.5, 0.15, 0.05, 0.015, 0.3, 0.1, 0.05))
+    state = np.zeros((3, len(DOOR_FIELDS)))
+    # Open for long, 0.1 m before the wall's plane, lined up now (edges 0.15 m either side),
+    # far from every box; moving toward the plane at 0.5 m/s (0.2 s to it) and sideways at
+    # +1 m/s: it crosses 0.2 m up, past the upper edge. Sideways at -0.2 m/s: 0.04 m down,
+    # lined up. Moving away from the plane: judged where it is.
+    state[:, fields.index('door_dx')] = 0.1
+    state[:, fields.index('door_low_dy')] = -0.15
+    state[:, fields.index('door_high_dy')] = 0.15
+    state[:, fields.index('door_open')] = 1.0
+    state[:, fields.index('door_time_to_change')] = 2.0
+    state[:, fields.index('door_clearance')] = 0.3
+    state[:, fields.index('root_x_vel')] = [0.5, 0.5, -0.5]
+    state[:, fields.index('root_y_vel')] = [1.0, -0.2, 1.0]
+    np.testing.assert_allclose(gate_values(spec, state), [1.0, 0.0, 0.0])
+    np.testing.assert_allclose(gate_values(now, state), [0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match='horizon > 0'):
+        _spec('door', DOOR_FIELDS, (0.5, 0.15, 0.05, 0.015, 0.3, 0.1, 0.05, 0.0))
+    with pytest.raises(ValueError, match='root_y_vel'):
+        _spec('door', DOOR_FIELDS[:3] + DOOR_FIELDS[4:],
+              (0.5, 0.15, 0.05, 0.015, 0.3, 0.1, 0.05, 0.5))

@@ -21,7 +21,9 @@ door           ``door_clearance`` (m), with (off, on) while the panel is closed 
                robot about to touch a wall, and with (plane_off, plane_on, margin) a robot
                near the wall's plane (``|door_dx|``) whose end effector is not lined up
                with the doorway (within ``margin`` of an edge or outside it): gate =
-               (off, on, wall_off, wall_on[, plane_off, plane_on, margin])
+               (off, on, wall_off, wall_on[, plane_off, plane_on, margin[, horizon]]);
+               with a horizon (s), lined up where the robot will cross the plane at its
+               velocity (point mass)
 speed_limit    ``v_max / limit`` (the robot near or above the limit)
 force          none: a constant disturbance matters everywhere (g = 1)
 =============  ==============================================================================
@@ -89,6 +91,18 @@ def predicted_clearance(fields: Sequence[str], state: np.ndarray, horizon: float
     return closest - contact
 
 
+def crossing_time(fields: Sequence[str], state: np.ndarray, horizon: float) -> np.ndarray:
+    """
+    Return when the robot reaches the door's wall plane at its x velocity, capped at horizon.
+
+    0 for a robot that does not move toward the plane (``door_dx`` = wall - robot).
+    """
+    dx = _column(fields, state, 'door_dx')
+    vx = _column(fields, state, 'root_x_vel')
+    toward = dx * vx > 0.0
+    return np.where(toward, np.minimum(dx / np.where(toward, vx, 1.0), horizon), 0.0)
+
+
 def gate_values(spec: ModuleSpec, state: np.ndarray) -> np.ndarray:
     """
     Return g_i (...,) for raw S_i ``state`` (..., len(spec.state_fields)).
@@ -111,11 +125,19 @@ def gate_values(spec: ModuleSpec, state: np.ndarray) -> np.ndarray:
                    | (_column(fields, state, 'door_time_to_change') <= DOOR_CLOSING_S))
         # A 2-value door gate is the first 0.3 form, trained with the wall gate (0.1, 0.03).
         g_open = _ramp(clearance, *(spec.gate[2:4] if len(spec.gate) > 2 else (0.1, 0.03)))
-        if len(spec.gate) == 7:
+        if len(spec.gate) >= 7:
             # Near the wall's plane and not lined up with the doorway: steer into it.
             plane_off, plane_on, margin = spec.gate[4:7]
-            outside = np.maximum(_column(fields, state, 'door_low_dy') + margin,
-                                 margin - _column(fields, state, 'door_high_dy'))
+            low = _column(fields, state, 'door_low_dy')
+            high = _column(fields, state, 'door_high_dy')
+            if len(spec.gate) == 8:
+                # Lined up where the robot will cross the plane at its velocity, within the
+                # horizon (not where it is now: a robot heading across the doorway at an
+                # angle is lined up now and hits an edge when it gets there).
+                shift = _column(fields, state, 'root_y_vel') * crossing_time(fields, state,
+                                                                             spec.gate[7])
+                low, high = low - shift, high - shift
+            outside = np.maximum(low + margin, margin - high)
             g_open = np.maximum(g_open, _ramp(np.abs(_column(fields, state, 'door_dx')),
                                               plane_off, plane_on)
                                 * _ramp(outside, -DOOR_ALIGN_RAMP, 0.0))
@@ -224,7 +246,7 @@ def default_gate(kind: str, fields: Sequence[str],
     ungated kind (force), or when ``fields`` lack the gate's columns (a custom env).
     """
     gate = tuple(float(v) for v in override) or tuple(DEFAULT_GATES.get(kind, ()))
-    lookahead = kind == 'obstacle' and len(gate) == 3
+    lookahead = (kind == 'obstacle' and len(gate) == 3) or (kind == 'door' and len(gate) == 8)
     if kind not in DEFAULT_GATES or missing_gate_columns(kind, fields, lookahead):
         return ()
     return gate

@@ -49,10 +49,14 @@ LOOKAHEAD_COLUMNS = ('obstacle_dx', 'obstacle_dy', 'obstacle_vx', 'obstacle_vy',
                      'root_y_vel')
 """What an obstacle gate with a horizon also reads (the point mass's S_i has them)."""
 
+DOOR_LOOKAHEAD_COLUMNS = ('root_x_vel', 'root_y_vel')
+"""What a door gate with a horizon also reads (the point mass's S_i has them)."""
+
 
 def missing_gate_columns(kind: str, fields, lookahead: bool = False) -> tuple[str, ...]:
     """Return the columns a gate of ``kind`` (lookahead: with a horizon) needs, not in fields."""
-    need = GATE_COLUMNS.get(kind, ()) + (LOOKAHEAD_COLUMNS if lookahead else ())
+    extra = {'obstacle': LOOKAHEAD_COLUMNS, 'door': DOOR_LOOKAHEAD_COLUMNS}.get(kind, ())
+    need = GATE_COLUMNS.get(kind, ()) + (extra if lookahead else ())
     return tuple(c for c in need if c not in fields)
 
 
@@ -120,23 +124,26 @@ class ModuleSpec:
         if any(lo > hi for lo, hi in zip(self.action_low, self.action_high)):
             raise ValueError(f'action_low {self.action_low} exceeds action_high '
                              f'{self.action_high}')
-        sizes = {'obstacle': (2, 3), 'door': (2, 4, 7), 'speed_limit': (2,)}
+        sizes = {'obstacle': (2, 3), 'door': (2, 4, 7, 8), 'speed_limit': (2,)}
         if self.gate and (not self.is_attribute
                           or len(self.gate) not in sizes.get(self.kind, (2,))
                           or self.gate[0] == self.gate[1]
                           or (self.kind == 'door' and len(self.gate) > 2
                               and self.gate[2] == self.gate[3])
                           or (self.kind == 'obstacle' and len(self.gate) == 3
-                              and not self.gate[2] > 0.0)):
+                              and not self.gate[2] > 0.0)
+                          or (self.kind == 'door' and len(self.gate) == 8
+                              and not self.gate[7] > 0.0)):
             raise ValueError(f'gate must be (off, on) with off != on on an attribute module '
                              '((off, on, horizon > 0) may be given to an obstacle module, '
-                             '(off, on, wall_off, wall_on[, plane_off, plane_on, margin]) to '
-                             f'a door module), got {self.gate}')
+                             '(off, on, wall_off, wall_on[, plane_off, plane_on, margin'
+                             f'[, horizon > 0]]) to a door module), got {self.gate}')
         if self.gate:
             if self.kind not in GATE_COLUMNS:
                 raise ValueError(f'a {self.kind} module has no gate, got gate {self.gate}')
             missing = missing_gate_columns(self.kind, self.state_fields,
-                                           self.kind == 'obstacle' and len(self.gate) == 3)
+                                           (self.kind == 'obstacle' and len(self.gate) == 3)
+                                           or (self.kind == 'door' and len(self.gate) == 8))
             if missing:
                 raise ValueError(f'the {self.kind} gate reads S_i columns {missing}, which the '
                                  'module does not have')
