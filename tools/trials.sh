@@ -1,0 +1,94 @@
+#!/usr/bin/env bash
+# Train the tuning trials behind a shipped module's settings (runs/trial/<trial>/, resumable).
+#   tools/trials.sh --list              the trial sets and their trials
+#   tools/trials.sh --print SET|TRIAL...   print each trial's trainer command, train nothing
+#   tools/trials.sh SET|TRIAL...        train them one after another (already finished: skipped;
+#                                       a second trials.sh beside it skips what the first trains)
+# A trial is the module's shipped command (tools/train_modules.sh --print MODULE) written to
+# runs/trial/<trial> with its flags appended (a later flag wins: --gate undoes --no-gate, and
+# --gate-range with no values restores the kind's default gate), so that each trial names the
+# gate it trains with and means the same whatever the shipped command holds.
+# tools/make_results.py evaluates every runs/trial/*/ on the tuning seed (200 episodes) and
+# lists it in docs/results.md, section 5; the comments in tools/train_modules.sh quote them.
+# Run it inside the environment: ./can-env tools/trials.sh point_mass_door
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$root"
+
+# trial | module | flags appended to the module's shipped command
+TRIALS='
+pmd_gated         point_mass_door --gate --gate-range
+pmd_gated_seed1   point_mass_door --gate --gate-range --seed 1
+pmd_gated_seed2   point_mass_door --gate --gate-range --seed 2
+pmd_t1_margin     point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.3 0.1 0.1
+pmd_t2_progress   point_mass_door --gate --gate-range --progress-shaping 0.5
+pmd_t3_lookahead  point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.3 0.1 0.05 0.5
+pmd_t4_plane      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5
+pmd_t4_seed1      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --seed 1
+pmd_t4_seed2      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --seed 2
+pmd_t7_plane1s    point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.6 0.2 0.05 1.0
+pmd_t8_plane_progress point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --progress-shaping 0.5
+pmd_t9_plane_wall point_mass_door --gate --gate-range 0.5 0.15 0.08 0.03 0.5 0.15 0.05 0.5
+pmd_nogate        point_mass_door --no-gate
+pmd_nogate_seed1  point_mass_door --no-gate --seed 1
+pmd_nogate_seed2  point_mass_door --no-gate --seed 2
+pmd_t6_nogate_progress point_mass_door --no-gate --progress-shaping 0.5
+pmd_nogate_pen0.1 point_mass_door --no-gate --compensation-penalty 0.1
+pmd_nogate_pen1   point_mass_door --no-gate --compensation-penalty 1.0
+ad_nogate         articulated_door --no-gate
+ao_nogate         articulated_obstacle --no-gate'
+# Sets: the first word of a trial name (pmd: point_mass_door, ad: articulated_door,
+# ao: articulated_obstacle); pmd_key is the part that decided the shipped door settings.
+set_members() {
+  case $1 in
+    point_mass_door) trial_names | grep '^pmd_' ;;
+    pmd_key) printf '%s\n' pmd_gated_seed1 pmd_gated_seed2 pmd_nogate_seed1 pmd_nogate_seed2 \
+      pmd_t4_plane pmd_gated pmd_t4_seed1 pmd_t4_seed2 ;;
+    articulated) trial_names | grep -E '^(ad|ao)_' ;;
+    *) return 1 ;;
+  esac
+}
+
+trial_names() { awk 'NF {print $1}' <<<"$TRIALS"; }
+
+trial_command() {
+  local line module flags base
+  line=$(awk -v t="$1" '$1 == t' <<<"$TRIALS")
+  [[ -n $line ]] || { echo "trials.sh: unknown trial or set $1 (tools/trials.sh --list)" >&2; return 1; }
+  module=$(awk '{print $2}' <<<"$line")
+  flags=$(cut -d' ' -f3- <<<"$(tr -s ' ' <<<"$line")")
+  base=$(tools/train_modules.sh --print "$module")
+  base=${base/--out-dir runs --run-name $module/--out-dir runs/trial --run-name $1}
+  echo "$base $flags"
+}
+
+print_only=0
+case ${1:-} in
+  --list) for s in point_mass_door pmd_key articulated; do echo "$s: $(set_members $s | xargs)"; done
+          exit 0 ;;
+  --print) print_only=1; shift ;;
+  '') sed -n '2,10p' "$0"; exit 2 ;;
+esac
+names=()
+for arg in "$@"; do
+  if members=$(set_members "$arg"); then names+=($members); else names+=("$arg"); fi
+done
+for name in "${names[@]}"; do
+  cmd=$(trial_command "$name") || exit 2
+  if ((print_only)); then echo "$cmd"; continue; fi
+  if [[ -f runs/trial/$name/module.json ]]; then
+    echo "== $name: done (runs/trial/$name/module.json)"
+    continue
+  fi
+  # Another trials.sh may be training it (two side by side use both cores): skip it here.
+  mkdir -p runs/trial
+  exec {lock}>"runs/trial/.$name.lock"
+  if ! flock -n "$lock"; then
+    echo "== $name: being trained by another tools/trials.sh, skipped"
+    exec {lock}>&-
+    continue
+  fi
+  echo "== $name: $cmd"
+  $cmd
+  exec {lock}>&-
+done
