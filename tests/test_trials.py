@@ -1,0 +1,63 @@
+"""
+tools/trials.sh prints the trainer commands of the tuning trials, each as its name says.
+
+The trials are the evidence behind the settings tools/train_modules.sh ships (its comments
+quote them), so each must stay the shipped command with its own flags, written to
+runs/trial/<name>, and mean the same gate whatever the shipped command holds.
+"""
+
+from pathlib import Path
+import shlex
+import subprocess
+
+from can_policy.cli.train import build_parser
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / 'tools' / 'trials.sh'
+
+
+def _printed(*names):
+    done = subprocess.run(['bash', str(SCRIPT), '--print', *names], capture_output=True,
+                          text=True, check=True, cwd=ROOT)
+    return done.stdout.splitlines()
+
+
+def _parsed(line):
+    argv = shlex.split(line)
+    assert argv[:3] == ['python', '-m', 'can_policy.cli.train'], line
+    return build_parser().parse_args(argv[3:])
+
+
+def test_every_trial_is_a_trainer_command_writing_runs_trial():
+    listing = subprocess.run(['bash', str(SCRIPT), '--list'], capture_output=True, text=True,
+                             check=True, cwd=ROOT).stdout
+    sets = dict(line.split(': ', 1) for line in listing.splitlines())
+    names = sets['point_mass_door'].split() + sets['articulated'].split()
+    assert set(sets['pmd_key'].split()) <= set(names)
+    lines = _printed('point_mass_door', 'articulated')
+    assert len(lines) == len(names)
+    for name, line in zip(names, lines):
+        args = _parsed(line)
+        assert (args.out_dir, args.run_name, args.resume) == ('runs/trial', name, True)
+
+
+def test_each_trial_names_its_gate_and_seed():
+    gated, gated_seed2, plane, ungated, articulated = (
+        _parsed(line) for line in _printed('pmd_gated', 'pmd_gated_seed2', 'pmd_t4_plane',
+                                           'pmd_nogate_seed1', 'ad_nogate'))
+    assert gated.gate and list(gated.gate_range) == [] and gated.seed == 0
+    assert gated_seed2.seed == 2
+    assert plane.gate and list(plane.gate_range) == [0.5, 0.15, 0.05, 0.015, 0.5, 0.15, 0.05, 0.5]
+    assert not ungated.gate and ungated.seed == 1
+    assert not articulated.gate and articulated.task == 'articulated:reach+door'
+    # the rest of each command is the shipped module's
+    assert gated.violation_penalty == -0.3 and gated.timeout_penalty == -1.0
+    assert gated.upstream == plane.upstream
+
+
+def test_an_unknown_trial_is_one_line_and_exit_2():
+    done = subprocess.run(['bash', str(SCRIPT), '--print', 'pmd_gated', 'no_such_trial'],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        'trials.sh: unknown trial or set no_such_trial (tools/trials.sh --list)']
