@@ -41,11 +41,13 @@ def test_every_trial_is_a_trainer_command_writing_runs_trial():
         assert (args.out_dir, args.run_name, args.resume) == ('runs/trial', name, True)
 
 
-def test_each_trial_names_its_gate_and_seed():
-    gated, gated_seed2, plane, ungated, articulated = (
+def test_each_trial_names_its_gate_shaping_and_seed():
+    gated, gated_seed2, plane, ungated, progress, articulated = (
         _parsed(line) for line in _printed('pmd_gated', 'pmd_gated_seed2', 'pmd_t4_plane',
-                                           'pmd_nogate_seed1', 'ad_nogate'))
+                                           'pmd_nogate_seed1', 'pmd_t6_seed2', 'ad_nogate'))
     assert gated.gate and list(gated.gate_range) == [] and gated.seed == 0
+    assert (gated.progress_shaping, plane.progress_shaping, ungated.progress_shaping) == (0, 0, 0)
+    assert not progress.gate and progress.progress_shaping == 0.5 and progress.seed == 2
     assert gated_seed2.seed == 2
     assert plane.gate and list(plane.gate_range) == [0.5, 0.15, 0.05, 0.015, 0.5, 0.15, 0.05, 0.5]
     assert not ungated.gate and ungated.seed == 1

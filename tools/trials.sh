@@ -7,7 +7,7 @@
 # A trial is the module's shipped command (tools/train_modules.sh --print MODULE) written to
 # runs/trial/<trial> with its flags appended (a later flag wins: --gate undoes --no-gate, and
 # --gate-range with no values restores the kind's default gate), so that each trial names the
-# gate it trains with and means the same whatever the shipped command holds.
+# gate and the shaping it trains with and means the same whatever the shipped command holds.
 # tools/make_results.py evaluates every runs/trial/*/ on the tuning seed (200 episodes) and
 # lists it in docs/results.md, section 5; the comments in tools/train_modules.sh quote them.
 # Run it inside the environment: ./can-env tools/trials.sh point_mass_door
@@ -17,33 +17,37 @@ cd "$root"
 
 # trial | module | flags appended to the module's shipped command
 TRIALS='
-pmd_gated         point_mass_door --gate --gate-range
-pmd_gated_seed1   point_mass_door --gate --gate-range --seed 1
-pmd_gated_seed2   point_mass_door --gate --gate-range --seed 2
-pmd_t1_margin     point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.3 0.1 0.1
+pmd_gated         point_mass_door --gate --gate-range --progress-shaping 0
+pmd_gated_seed1   point_mass_door --gate --gate-range --seed 1 --progress-shaping 0
+pmd_gated_seed2   point_mass_door --gate --gate-range --seed 2 --progress-shaping 0
+pmd_t1_margin     point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.3 0.1 0.1 --progress-shaping 0
 pmd_t2_progress   point_mass_door --gate --gate-range --progress-shaping 0.5
-pmd_t3_lookahead  point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.3 0.1 0.05 0.5
-pmd_t4_plane      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5
-pmd_t4_seed1      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --seed 1
-pmd_t4_seed2      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --seed 2
-pmd_t7_plane1s    point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.6 0.2 0.05 1.0
+pmd_t3_lookahead  point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.3 0.1 0.05 0.5 --progress-shaping 0
+pmd_t4_plane      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --progress-shaping 0
+pmd_t4_seed1      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --seed 1 --progress-shaping 0
+pmd_t4_seed2      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --seed 2 --progress-shaping 0
+pmd_t7_plane1s    point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.6 0.2 0.05 1.0 --progress-shaping 0
 pmd_t8_plane_progress point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --progress-shaping 0.5
-pmd_t9_plane_wall point_mass_door --gate --gate-range 0.5 0.15 0.08 0.03 0.5 0.15 0.05 0.5
-pmd_nogate        point_mass_door --no-gate
-pmd_nogate_seed1  point_mass_door --no-gate --seed 1
-pmd_nogate_seed2  point_mass_door --no-gate --seed 2
+pmd_t9_plane_wall point_mass_door --gate --gate-range 0.5 0.15 0.08 0.03 0.5 0.15 0.05 0.5 --progress-shaping 0
+pmd_nogate        point_mass_door --no-gate --progress-shaping 0
+pmd_nogate_seed1  point_mass_door --no-gate --seed 1 --progress-shaping 0
+pmd_nogate_seed2  point_mass_door --no-gate --seed 2 --progress-shaping 0
 pmd_t6_nogate_progress point_mass_door --no-gate --progress-shaping 0.5
-pmd_nogate_pen0.1 point_mass_door --no-gate --compensation-penalty 0.1
-pmd_nogate_pen1   point_mass_door --no-gate --compensation-penalty 1.0
+pmd_t6_seed1      point_mass_door --no-gate --progress-shaping 0.5 --seed 1
+pmd_t6_seed2      point_mass_door --no-gate --progress-shaping 0.5 --seed 2
+pmd_nogate_pen0.1 point_mass_door --no-gate --compensation-penalty 0.1 --progress-shaping 0
+pmd_nogate_pen1   point_mass_door --no-gate --compensation-penalty 1.0 --progress-shaping 0
 ad_nogate         articulated_door --no-gate
 ao_nogate         articulated_obstacle --no-gate'
 # Sets: the first word of a trial name (pmd: point_mass_door, ad: articulated_door,
-# ao: articulated_obstacle); pmd_key is the part that decided the shipped door settings.
+# ao: articulated_obstacle); pmd_key is the part that decided the shipped door setting
+# (three training seeds of each of four settings).
 set_members() {
   case $1 in
     point_mass_door) trial_names | grep '^pmd_' ;;
-    pmd_key) printf '%s\n' pmd_gated_seed1 pmd_gated_seed2 pmd_nogate_seed1 pmd_nogate_seed2 \
-      pmd_t4_plane pmd_gated pmd_t4_seed1 pmd_t4_seed2 ;;
+    pmd_key) printf '%s\n' pmd_t6_nogate_progress pmd_t6_seed1 pmd_t6_seed2 pmd_t4_plane \
+      pmd_t4_seed1 pmd_t4_seed2 pmd_gated pmd_gated_seed1 pmd_gated_seed2 pmd_nogate \
+      pmd_nogate_seed1 pmd_nogate_seed2 ;;
     articulated) trial_names | grep -E '^(ad|ao)_' ;;
     *) return 1 ;;
   esac
