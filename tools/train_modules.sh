@@ -92,22 +92,30 @@ models=can_policy/models
 # articulated_speed_limit gates in from 0.6 of the limit (--gate-range 0.6 0.9): with the
 # default (0.8, 0.95) its curriculum stalled at level 0.53 for 2M env steps (the arm's first
 # joint carries the whole arm and cannot brake within the last 20 % of the limit).
-# point_mass_door gates with the plane ramp widened to (0.5, 0.15) and a 0.5 s horizon: "lined
-# up with the doorway" is judged where the robot will cross the wall's plane at its velocity
-# (--gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5; issue 12, seventh and eighth sessions).
-# The shipped module's most common failure (43 of 92 on the tuning seed) was touching a
-# doorway edge while the door is open, judged lined up at the robot's current y. Three training
-# seeds each (--seed 0 / 1 / 2), clean % on tuning seed 1, 200 episodes (tools/trials.sh
-# point_mass_door, runs/trial/pmd_*): this gate 63.5 / 63.5 / 61.0 (mean 62.7), the default
-# 7-value gate 50.0 / 61.0 / 60.5 (57.2), no gate 55.0 / 43.0 / 77.5 (58.5: as good on average,
-# with three times the spread, and not sparse: median change 0.38 to 0.45 where the door is
-# inactive, against 0.17 to 0.22). The cascade of all four point-mass modules, tuning seed 1:
-# 22.0 / 17.0 % clean with this gate (seeds 0 / 1), 14.5 / 16.0 with the default, 19.0 ungated
-# (seed 2). The sparsity target (0.05) is out of reach for the door with any gate tried: where
-# the door is "inactive" (open, not closing within 1 s) the robot is mostly at the doorway (825
-# of 1412 such steps before crossing within 0.1 m of the wall's plane), where the module must
-# line it up. The doorway margin at 0.1 instead of 0.05: 56.5; progress shaping
-# (--progress-shaping 0.5) with the default gate: 53.0.
+# point_mass_door is ungated and adds progress shaping (--no-gate --progress-shaping 0.5:
+# kappa (gamma Phi(s') - Phi(s)), Phi = minus the route length to the target through the
+# doorway while the wall is in the way; potential-based, so the optimal policy is unchanged,
+# and Phi is kept at a timeout, so giving up far from the target earns nothing). Issue 12,
+# seventh and eighth sessions, tools/trials.sh point_mass_door (runs/trial/pmd_*): three
+# training seeds (--seed 0 / 1 / 2) per setting, clean % on tuning seeds 1 | 2, 200 episodes:
+#   ungated + progress 0.5       72.5 73.0 79.0 | 65.0 66.0 77.5   mean 72.2
+#   plane gate (0.5, 0.15) with a 0.5 s horizon (--gate-range 0.5 0.15 0.05 0.015 0.5 0.15
+#     0.05 0.5: lined up with the doorway judged where the robot will cross the wall's plane)
+#                                63.5 63.5 61.0 | 71.0 63.0 64.0   mean 64.3
+#   the default 7-value gate     50.0 61.0 60.5 | 52.0 60.5 59.5   mean 57.3 (shipped before,
+#     from another machine: 58.0 | 59.0; its command gives 50.0 | 52.0 here)
+#   ungated, no shaping          55.0 43.0 77.5 | 55.5 41.5 69.0   mean 56.9
+# The cascade of all four point-mass modules (tuning seed 1): 18.5 / 20.0 / 21.5 % clean
+# ungated with progress, 22.0 / 17.0 / 19.5 with the plane gate, 14.5 / 16.0 with the default.
+# Single seed-0 trials on tuning seed 1: the doorway margin 0.1 instead of 0.05 56.5, the
+# horizon without the wider ramp 57.0, a 1 s horizon with (0.6, 0.2) 61.5, the plane gate with
+# progress 63.5, with the wall gate (0.08, 0.03) 61.0, the default gate with progress 53.0.
+# Sparsity is out of reach for the door: where it is "inactive" (open, not closing within 1 s)
+# the robot is mostly at the doorway (825 of 1412 such steps before crossing within 0.1 m of
+# the wall's plane), where the module must line it up: median change there 0.33 to 0.38 of the
+# action range ungated, 0.17 to 0.22 with the plane gate, target 0.05. A penalty on ||mu^c||^2
+# of 0.1 / 1.0 instead of 0.01 (ungated) makes it sparse, 0.112 / 0.021, and loses the task:
+# 14.0 / 13.0 % clean. So the door ships the setting that solves the most episodes.
 attribute_args() {
   local common="--reward-threshold 0.5 --action-scale 3 --log-std-init -1.1 --timeout-penalty -1.0"
   case $1 in
@@ -117,7 +125,7 @@ attribute_args() {
     articulated_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
       "--violation-penalty -0.3 --gate-range 0.6 0.9" ;;
     point_mass_door) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
-      "--violation-penalty -0.3 --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5" ;;
+      "--violation-penalty -0.3 --no-gate --progress-shaping 0.5" ;;
     *_door|*_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
       "--violation-penalty -0.3" ;;
     *_force) echo "--total-env-steps 3000000 --reward-threshold 0.8 --stop-after-terminal 100" \
