@@ -37,8 +37,10 @@ pmd_t6_seed1      point_mass_door --no-gate --progress-shaping 0.5 --seed 1
 pmd_t6_seed2      point_mass_door --no-gate --progress-shaping 0.5 --seed 2
 pmd_nogate_pen0.1 point_mass_door --no-gate --compensation-penalty 0.1 --progress-shaping 0
 pmd_nogate_pen1   point_mass_door --no-gate --compensation-penalty 1.0 --progress-shaping 0
-ad_nogate         articulated_door --no-gate
-ao_nogate         articulated_obstacle --no-gate'
+ad_nogate         articulated_door --no-gate --progress-shaping 0
+ad_progress       articulated_door --gate --gate-range --progress-shaping 0.5
+ao_nogate         articulated_obstacle --no-gate --progress-shaping 0
+ao_progress       articulated_obstacle --gate --gate-range --progress-shaping 0.5'
 # Sets: the first word of a trial name (pmd: point_mass_door, ad: articulated_door,
 # ao: articulated_obstacle); pmd_key is the part that decided the shipped door setting
 # (three training seeds of each of four settings).
