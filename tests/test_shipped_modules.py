@@ -36,7 +36,7 @@ SPARSITY_LIMIT = 0.05
 """Largest median applied change / action range where the attribute is inactive (issue 12)."""
 MAX_SPARSITY = {'point_mass_door': 0.35, 'articulated_speed_limit': 0.09, 'articulated_door': 0.45}
 """Per module, where above ``SPARSITY_LIMIT``: those modules miss the sparsity target (measured
-when shipped, 16 episodes: 0.332, 0.086 and 0.42; the point-mass door module is ungated), so
+when shipped, 16 episodes: 0.332, 0.086 and 0.338; the point-mass door module is ungated), so
 the bound only catches a regression."""
 
 EXPECTED = tuple(f'{robot}_base' for robot in ROBOTS) + tuple(

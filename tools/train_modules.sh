@@ -89,6 +89,17 @@ models=can_policy/models
 # 64.5 / 71.5 cascaded on the tuning seeds, this machine's run 86.5 / 90.5 and 75.0 / 75.5.
 # Articulated obstacle with -3 and --violation-penalty -0.3: the curriculum stalled at level
 # 0.53 (5M env steps), 20.5 / 13.5 % clean against the shipped 23 / 15 (ao_h1).
+# The articulated obstacle and door modules were re-shipped (issue 12, eighth session) as this
+# machine's runs of their unchanged commands (the earlier weights came from another machine or
+# code state; this command did not reproduce them). Clean % on tuning seeds 1 / 2, 200
+# episodes: obstacle 19.0 / 15.5 (the earlier weights 23.0 / 15.0), door 9.5 / 7.0 (10.0 /
+# 11.0). Trials, one training seed each (tools/trials.sh articulated): ungated obstacle 16.5 /
+# -, door 9.0 / -; progress shaping 0.5 (--progress-shaping 0.5, default gate) obstacle 23.0 /
+# 15.0, door 12.0 / 10.0: within the spread between training seeds of one setting (up to 5
+# points on the point mass), so the settings stay. Every one stalls where the shipped ones do
+# (obstacle level 0.64, door 0.37 to 0.45). Wall time here, two other training jobs sharing
+# the two cores: obstacle 842 s, door 1264 s (over 20 min; the ungated door trial beside one
+# or two jobs: 751 s).
 # articulated_speed_limit gates in from 0.6 of the limit (--gate-range 0.6 0.9): with the
 # default (0.8, 0.95) its curriculum stalled at level 0.53 for 2M env steps (the arm's first
 # joint carries the whole arm and cannot brake within the last 20 % of the limit).
