@@ -399,6 +399,29 @@ TRIAL_IGNORED = ('task', 'upstream', 'module_name', 'run_name', 'out_dir', 'prog
                  'tensorboard', 'instance')
 
 
+def method_exceptions() -> str:
+    """Return the sentence naming shipped attribute modules without a gate or with shaping."""
+    ungated, shaped = [], []
+    for robot in ROBOTS:
+        for kind in KINDS:
+            meta = ROOT / MODELS / f'{robot}_{kind}.json'
+            if not meta.is_file():
+                continue
+            data = json.loads(meta.read_text())
+            if not data.get('gate'):
+                ungated.append(f'{robot}_{kind}')
+            kappa = data.get('config', {}).get('progress_shaping') or 0.0
+            if kappa:
+                shaped.append(f'{robot}_{kind} ({kappa:g})')
+    text = ''
+    if ungated:
+        text += f' Without a gate (g_i = 1): {", ".join(ungated)}.'
+    if shaped:
+        text += (' With potential-based progress shaping toward the target (kappa; '
+                 f'tools/train_modules.sh says why): {", ".join(shaped)}.')
+    return text
+
+
 def trial_settings(data: dict) -> str:
     """Return the trainer settings of a run that differ from TrainConfig's defaults."""
     import dataclasses
@@ -673,7 +696,7 @@ def build_document(args: argparse.Namespace, skip: bool) -> list[str]:
               'S_i (0 where the attribute cannot matter); training reward R_0 + R_i, a timeout '
               'penalty of -1 (the step is terminal), for door and speed limit a violation '
               'penalty of -0.3 per violating step; the curriculum (Algorithm 1) reads R_0 + R_i '
-              'plus the violation penalty.', '',
+              'plus the violation penalty.' + method_exceptions(), '',
               '| module | curriculum | reached level 1.0 | env steps to level 1.0 | '
               'env steps total | wall time (s) | <= 20 min | last episode reward |',
               '|---|---|---|---|---|---|---|---|']
