@@ -89,6 +89,11 @@ def shipped(name: str) -> bool:
     return (ROOT / MODELS / f'{name}.json').is_file()
 
 
+def shipped_meta(name: str) -> Optional[dict]:
+    """Return the metadata (``module.json``) of ``can_policy/models/<name>``, or None."""
+    return json.loads((ROOT / MODELS / f'{name}.json').read_text()) if shipped(name) else None
+
+
 def machine() -> dict[str, str]:
     """Return nproc, the CPU model and the date of this run."""
     model = platform.processor() or 'unknown'
@@ -404,15 +409,15 @@ def method_exceptions() -> str:
     ungated, shaped = [], []
     for robot in ROBOTS:
         for kind in KINDS:
-            meta = ROOT / MODELS / f'{robot}_{kind}.json'
-            if not meta.is_file():
+            name = module_name(robot, kind)
+            data = shipped_meta(name)
+            if data is None:
                 continue
-            data = json.loads(meta.read_text())
             if not data.get('gate'):
-                ungated.append(f'{robot}_{kind}')
+                ungated.append(name)
             kappa = data.get('config', {}).get('progress_shaping') or 0.0
             if kappa:
-                shaped.append(f'{robot}_{kind} ({kappa:g})')
+                shaped.append(f'{name} ({kappa:g})')
     text = ''
     if ungated:
         text += f' Without a gate (g_i = 1): {", ".join(ungated)}.'
@@ -706,11 +711,11 @@ def build_document(args: argparse.Namespace, skip: bool) -> list[str]:
         for kind in ('base',) + KINDS:
             name = f'{robot}_{kind}'
             log = progress.read_columns(ROOT / MODELS / 'logs' / name / 'progress.csv')
-            if not shipped(name) or log is None:
+            data = shipped_meta(name)
+            if data is None or log is None:
                 lines.append(f'| {name} | | not shipped | | | | | |')
                 continue
             logs[name] = log
-            data = json.loads((ROOT / MODELS / f'{name}.json').read_text())
             meta, config = data['training'], data['config']
             curriculum = config['curriculum']
             if curriculum == 'random_level':
