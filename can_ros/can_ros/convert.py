@@ -9,7 +9,7 @@ and back (:func:`record_from_message`, :func:`message_from_record`). It imports 
 cores use it on messages decoded from bags.
 """
 
-import dataclasses
+import array
 import importlib
 from typing import Any, Protocol, TypeVar
 
@@ -96,6 +96,10 @@ class Record(Protocol):
     def from_single(cls, **fields: Any) -> Any:
         """Build an N = 1 record from one message's fields."""
 
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        """Names of the record's fields (the message fields it is built from)."""
+
 
 R = TypeVar('R', bound=Record)
 
@@ -107,8 +111,16 @@ def record_from_message(record_type: type[R], msg: Any) -> R:
     ``msg`` is an rclpy message or one decoded from a bag (any object with those attributes);
     float64 values are kept bit for bit.
     """
-    names = [f.name for f in dataclasses.fields(record_type)]  # type: ignore[arg-type]
-    return record_type.from_single(**{name: _to_plain(getattr(msg, name)) for name in names})
+    values = {}
+    for name in record_type.field_names():
+        value = getattr(msg, name)
+        # Arrays and scalars go to from_single as they are (it copies arrays); the rest
+        # (lists of strings, nested values of a bag's decoder) through _to_plain.
+        values[name] = value if isinstance(value, _AS_THEY_ARE) else _to_plain(value)
+    return record_type.from_single(**values)
+
+
+_AS_THEY_ARE = (array.array, np.ndarray, float, int, str)
 
 
 def message_from_record(cls: type, record: Record, i: int = 0, **extra: Any) -> Any:

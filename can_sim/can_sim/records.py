@@ -12,6 +12,7 @@ with ``Record.from_single(**fields)``; float64 values survive both ways bit for 
 :func:`can_sim.observation_from_records` gives the same S_i on either side.
 """
 
+import array
 import dataclasses
 from typing import Any, Tuple, TypeVar, Union
 
@@ -35,31 +36,38 @@ class _Record:
     def to_single(self, i: int = 0) -> dict[str, Any]:
         """Fields of env ``i`` as plain Python values (lists for vectors), ready for a message."""
         out = {}
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]  # every subclass is one
-            value = getattr(self, f.name)
-            if f.metadata.get('shared'):
-                out[f.name] = list(value) if isinstance(value, tuple) else value
+        for name, kind, _ in _single_plan(type(self)):
+            value = getattr(self, name)
+            if kind is _KIND_SHARED:
+                out[name] = list(value) if isinstance(value, tuple) else value
             elif isinstance(value, tuple):
-                out[f.name] = value[i]
+                out[name] = value[i]
             else:
                 item = value[i]
-                out[f.name] = item.tolist() if isinstance(item, np.ndarray) else item.item()
+                out[name] = item.tolist() if isinstance(item, np.ndarray) else item.item()
         return out
 
     @classmethod
     def from_single(cls: type[R], **fields: Any) -> R:
         """Build an N = 1 record from one message's fields (extra keys, e.g. stamp_ns, ignored)."""
         kwargs: dict[str, Any] = {}
-        for f in dataclasses.fields(cls):  # type: ignore[arg-type]
-            value = fields[f.name]
-            if f.metadata.get('shared'):
-                kwargs[f.name] = tuple(value) if isinstance(value, (list, tuple)) else str(value)
-            elif f.type in _STRING_TUPLES:
-                kwargs[f.name] = (str(value),)
+        for name, kind, dtype in _single_plan(cls):
+            value = fields[name]
+            if kind is _KIND_SHARED:
+                kwargs[name] = tuple(value) if isinstance(value, (list, tuple)) else str(value)
+            elif kind is _KIND_STRING:
+                kwargs[name] = (str(value),)
+            elif isinstance(value, (array.array, np.ndarray)):
+                # A message's sequence<float64> (array.array) or fixed array (ndarray), copied.
+                kwargs[name] = np.array(value, dtype=dtype)[None]
             else:
-                dtype = _DTYPES.get(f.name, np.float64)
-                kwargs[f.name] = np.asarray([value], dtype=dtype)
+                kwargs[name] = np.asarray([value], dtype=dtype)
         return cls(**kwargs)
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        """Names of the fields, in order: those of the message the record is built from."""
+        return tuple(name for name, _, _ in _single_plan(cls))
 
     @property
     def num_envs(self) -> int:
@@ -71,6 +79,31 @@ _DTYPES = {
     'episode': np.int64, 'step': np.int64, 'joint_index': np.int64,
     'in_contact': bool, 'open': bool,
 }
+
+_KIND_SHARED, _KIND_STRING, _KIND_ARRAY = 'shared', 'string', 'array'
+_PLANS: dict[type, tuple[tuple[str, str, Any], ...]] = {}
+
+
+def _single_plan(cls: type) -> tuple[tuple[str, str, Any], ...]:
+    """
+    Return (name, kind, dtype) of each field of ``cls``, worked out once per record type.
+
+    ``dataclasses.fields`` and the per-field checks were a third of a message's conversion
+    (~37 us for a RobotState; five modules convert each step's in a composed process).
+    """
+    plan = _PLANS.get(cls)
+    if plan is None:
+        rows = []
+        for f in dataclasses.fields(cls):
+            if f.metadata.get('shared'):
+                kind = _KIND_SHARED
+            elif f.type in _STRING_TUPLES:
+                kind = _KIND_STRING
+            else:
+                kind = _KIND_ARRAY
+            rows.append((f.name, kind, _DTYPES.get(f.name, np.float64)))
+        plan = _PLANS[cls] = tuple(rows)
+    return plan
 
 
 @dataclasses.dataclass(frozen=True)
