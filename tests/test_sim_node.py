@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import time
 
 from can_msgs.msg import Action, ObstacleState
 from can_msgs.srv import Reset
@@ -9,6 +10,8 @@ from can_sim.config import default_config
 from can_sim.env import make_env
 import numpy as np
 import pytest
+import rclpy
+from rclpy.context import Context
 import rosproc
 from scripted import p_controller, PrivateGraph, QOS, ScriptedController
 
@@ -173,3 +176,48 @@ def test_parameter_file_applies_in_a_namespace(tmp_path, repo_root):
     code, _, err = rosproc.finish(proc, timeout=60)
     assert code == 0, err
     assert 'point_mass:reach+door in realtime mode' in err
+
+
+@pytest.mark.parametrize('rate_hz, period_s', [(50.0, 1.0 / 30), (200.0, 4.0 / 30)])
+def test_the_realtime_scene_comes_30_times_a_wall_second(rate_hz, period_s):
+    # Simulated time runs rate_hz * control_dt (0.02 s) times as fast as the wall: at 200 Hz
+    # 30 Hz of simulated time was a scene on 60 % of the steps, each ~1 ms of marker building.
+    from can_sim.ros.sim_node import SimNode
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = SimNode(context=context, cli_args=[
+            '--ros-args', '-p', 'mode:=realtime', '-p', f'rate_hz:={rate_hz}'])
+        try:
+            assert node.scene_period_ns == round(period_s * 1e9)
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_no_scene_is_built_while_no_one_subscribes_to_it():
+    # A scene is ~1 ms of markers on the control thread (a quarter of a composed 5-module
+    # lockstep step, profiled): with no rviz, recorder or other subscriber it is not built.
+    from can_sim.ros.sim_node import SimNode
+    from visualization_msgs.msg import MarkerArray
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = SimNode(context=context, cli_args=['--ros-args', '-p', 'mode:=lockstep',
+                                                  '-p', f'task:={TASK}'])
+        viewer = rclpy.create_node('viewer', context=context)
+        try:
+            node.publish_state()
+            assert not node.scene_wanted() and len(node.pending_scenes) == 0
+            viewer.create_subscription(MarkerArray, 'scene/markers', lambda m: None, QOS)
+            deadline = time.monotonic() + 10
+            while not node.scene_wanted() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            node.publish_state()
+            assert len(node.pending_scenes) == 1
+        finally:
+            viewer.destroy_node()
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

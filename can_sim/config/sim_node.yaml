@@ -15,5 +15,5 @@
     episode_steps: 0        # 0: the robot's default time limit
     action_topic: action    # the final action; `ros2 param set` moves it at runtime
     paused: false           # settable at runtime: hold the simulation between two steps
-    scene_rate_hz: -1.0     # scene topics: -1 every step (lockstep) / 30 Hz (realtime); 0 off
+    scene_rate_hz: -1.0     # scene topics: -1 every step (lockstep) / 30 a wall second (realtime); 0 off
     use_sim_time: false     # the standard parameter: stamps from the simulated clock (/clock)

@@ -29,7 +29,8 @@ action (``fallback``: ``zero``, the default, applies no force; ``hold`` repeats 
 action), sets ``fallback`` and ``fallback_reason`` in that step's StepReward, and counts it.
 
 The scene, for RViz and Foxglove (frame ``world``, stamped as the step's messages), at
-``scene_rate_hz`` of simulated time (default: every step in lockstep, 30 Hz in realtime):
+``scene_rate_hz`` of simulated time (default: every step in lockstep, 30 a second of wall time in
+realtime):
 ``scene/markers`` (visualization_msgs/MarkerArray: target zone, robot, obstacles with their
 radii, the door and its state, the speed limit as text, the force as an arrow),
 ``scene/joint_states`` (sensor_msgs/JointState, joint names from the MJCF) and the end
@@ -54,6 +55,7 @@ and drains its queue at each delivery, so a flood of bad actions is read and cou
 and does not push the valid one out (issue 14).
 """
 
+import collections
 import dataclasses
 import math
 import time
@@ -82,7 +84,6 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA
@@ -107,7 +108,7 @@ MARKER_TYPES = {SPHERE: Marker.SPHERE, CYLINDER: Marker.CYLINDER, CUBE: Marker.C
 """can_sim.scene shape kind -> visualization_msgs/Marker type."""
 
 REALTIME_SCENE_HZ = 30.0
-"""Default scene rate in realtime mode, Hz."""
+"""Default scene rate in realtime mode, per second of wall time (at rate_hz)."""
 
 END_EFFECTOR_FRAME = 'end_effector'
 """child_frame_id of scene/end_effector_tf."""
@@ -157,7 +158,7 @@ class SimNodeConfig:
     resume."""
     scene_rate_hz: float = param(-1.0, low=-1.0, high=1000.0)
     """Rate of the scene topics in simulated time, Hz: -1 for the default (every step in
-    lockstep, 30 Hz in realtime), 0 for no scene."""
+    lockstep, 30 a second of wall time in realtime, whatever rate_hz), 0 for no scene."""
 
     def __post_init__(self) -> None:
         TaskSpec.parse(self.task)
@@ -200,20 +201,27 @@ class SimNode(Node):
 
         qos = control_qos()
         # rclpy's TimeSource subscribes best effort, keep last 1; a reliable offer matches it
-        # and a reliable subscriber (a recorder) too, which depth 10 keeps from losing ticks.
-        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, QoSProfile(depth=10))
+        # and a reliable subscriber (a recorder) too, which the control depth keeps from
+        # losing ticks.
+        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, qos)
         self.robot_pub = self.create_publisher(RobotState, 'state/robot', qos)
         self.attr_pubs: dict[str, Any] = {}
         self._make_attribute_publishers()
         self.reward_pub = self.create_publisher(StepReward, 'reward', qos)
         rate = self.config.scene_rate_hz
-        if rate == -1.0:
-            rate = 0.0 if self.config.mode == 'lockstep' else REALTIME_SCENE_HZ
-            self.scene_period_ns = int(round(1e9 / rate)) if rate else 0
+        if rate == -1.0 and self.config.mode == 'lockstep':
+            self.scene_period_ns = 0
+        elif rate == -1.0:
+            # REALTIME_SCENE_HZ of wall time: simulated time runs rate_hz * control_dt times
+            # as fast (4x at 200 Hz), and 30 Hz of it put a scene on 60 % of the steps.
+            self.scene_period_ns = int(round(
+                1e9 * self.config.rate_hz * self.env.control_dt / REALTIME_SCENE_HZ))
         else:
             self.scene_period_ns = int(round(1e9 / rate)) if rate else -1
         """Simulated ns between two scenes: 0 every step, -1 never."""
         self.next_scene_ns = 0
+        self.pending_scenes: collections.deque = collections.deque()
+        """(scene, stamp) built by publish_state, not yet published."""
         if self.scene_period_ns >= 0:
             self.scene_pubs = (self.create_publisher(MarkerArray, 'scene/markers', qos),
                                self.create_publisher(JointState, 'scene/joint_states', qos),
@@ -243,6 +251,8 @@ class SimNode(Node):
         # moves when these timers step the physics.
         steady = steady_clock()
         self.start_timer = self.create_timer(0.05, self.on_start_timer, clock=steady)
+        self.scene_timer = self.create_timer(0.0, self.flush_scenes, clock=steady)
+        self.scene_timer.cancel()
         self.period = 1.0 / self.config.rate_hz
         self.late_ticks = 0
         self.stale_ticks = 0
@@ -367,8 +377,13 @@ class SimNode(Node):
             frame = WORLD_FRAME if self.env.spec.kind_of(instance) in SPATIAL_KINDS else ''
             pub.publish(pub.msg_type(header=header(self.step_stamp_ns, frame), stamp_ns=stamp,
                                      **rec))
-        if self.scene_period_ns >= 0 and self.clock_ns >= self.next_scene_ns:
-            self.publish_scene(scene_of(self.env, 0))
+        if self.scene_period_ns >= 0 and self.clock_ns >= self.next_scene_ns \
+                and self.scene_wanted():
+            # Built now (the env moves on), published once the executor is free: the states
+            # go out first, and in a composed process (can_ros.intra) the modules are handed
+            # them before the ~1 ms of marker building.
+            self.pending_scenes.append((scene_of(self.env, 0), self.step_stamp_ns))
+            self.scene_timer.reset()
             self.next_scene_ns = max(self.next_scene_ns + self.scene_period_ns, self.clock_ns) \
                 if self.scene_period_ns else 0
         if final:
@@ -376,10 +391,26 @@ class SimNode(Node):
         self.gate.await_step((self.episode, self.step_index))
         self.deadline = time.monotonic() + self.config.action_timeout
 
-    def publish_scene(self, scene: Scene) -> None:
-        """Publish markers, joint state and end-effector pose of the current step."""
+    def scene_wanted(self) -> bool:
+        """
+        Whether a scene topic has a subscriber (rviz, a recorder, an in-process node).
+
+        Building a scene costs ~1 ms of markers a step (profiled: a quarter of a composed
+        5-module lockstep step), spent on the control thread; with no one listening it is not
+        built (the first subscriber gets the next one due).
+        """
+        return any(pub.get_subscription_count() > 0 for pub in self.scene_pubs)
+
+    def flush_scenes(self) -> None:
+        """Publish the scenes built since the last flush, in order (the scene timer)."""
+        self.scene_timer.cancel()
+        while self.pending_scenes:
+            self.publish_scene(*self.pending_scenes.popleft())
+
+    def publish_scene(self, scene: Scene, stamp_ns: int) -> None:
+        """Publish markers, joint state and end-effector pose of the step stamped ``stamp_ns``."""
         markers_pub, joints_pub, pose_pub, tf_pub = self.scene_pubs
-        stamped = header(self.step_stamp_ns, WORLD_FRAME)
+        stamped = header(stamp_ns, WORLD_FRAME)
         # DELETEALL first: instances a reset removed disappear; the rest is drawn again.
         markers = [Marker(header=stamped, action=Marker.DELETEALL)]
         for shape in scene.shapes:
@@ -395,7 +426,7 @@ class SimNode(Node):
             markers.append(marker)
         markers_pub.publish(MarkerArray(markers=markers))
         joints_pub.publish(JointState(
-            header=header(self.step_stamp_ns), name=list(scene.joint_names),
+            header=header(stamp_ns), name=list(scene.joint_names),
             position=list(scene.joint_positions), velocity=list(scene.joint_velocities)))
         x, y, z = scene.end_effector
         qz, qw = math.sin(scene.end_effector_yaw / 2), math.cos(scene.end_effector_yaw / 2)
@@ -681,11 +712,14 @@ def _spin_until_finished(node: SimNode) -> None:
     executor = events_executor(node)
     while rclpy.ok() and not node.finished:
         executor.spin_once(timeout_sec=0.1)
+    node.flush_scenes()
     # The last episode's final state and reward were just published: let every reliable
     # subscriber (a recorder) acknowledge them before the node goes away (else a loaded
     # machine loses them at exit).
     deadline = time.monotonic() + 2.0
-    for publisher in [node.robot_pub, node.reward_pub, *node.attr_pubs.values()]:
+    scene = list(node.scene_pubs) if node.scene_period_ns >= 0 else []
+    for publisher in [node.robot_pub, node.reward_pub, *node.attr_pubs.values(),
+                      node.clock_pub, *scene]:
         left = deadline - time.monotonic()
         if not rclpy.ok() or left <= 0 or not publisher.wait_for_all_acked(Duration(seconds=left)):
             break
