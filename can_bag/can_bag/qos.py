@@ -4,7 +4,10 @@ QoS choices of the recorder and the player, made as rosbag2 makes them (rosbag2_
 The recorder subscribes with the QoS that connects to every publisher it sees; the player
 offers the QoS the recorded publishers offered, where they agreed. Only reliability and
 durability decide whether a publisher and a subscription connect, so only those two are
-adapted; history is keep-last with a deep queue, the other policies stay at their defaults.
+adapted. The recorder keeps all it receives from reliable publishers (a queue that is full
+makes the reliable protocol resend later instead of dropping: what the publishers still hold is
+recorded, however long the recorder was held up); from best-effort ones, and the player's
+publishers, keep-last with a deep queue. The other policies stay at their defaults.
 """
 
 from typing import Sequence
@@ -22,11 +25,13 @@ def adapt_request_to_offers(offers: Sequence[QosProfile],
 
     Reliable only if every publisher is reliable (a reliable subscription does not connect to
     a best-effort publisher); transient-local only if every publisher is (then the latched
-    messages are recorded too). No publisher yet: reliable and volatile.
+    messages are recorded too). No publisher yet: reliable and volatile. Reliable: keep all
+    (the reader never drops what it was sent; ``depth`` is then only informative); best
+    effort: keep last ``depth``.
     """
     reliable = all(o.reliability == 'reliable' for o in offers)
     transient = bool(offers) and all(o.durability == 'transient_local' for o in offers)
-    return QosProfile(history='keep_last', depth=depth,
+    return QosProfile(history='keep_all' if reliable else 'keep_last', depth=depth,
                       reliability='reliable' if reliable else 'best_effort',
                       durability='transient_local' if transient else 'volatile')
 

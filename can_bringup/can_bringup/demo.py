@@ -29,6 +29,7 @@ import sys
 import time
 from typing import Optional, Sequence
 
+from can_bag import BagError, open_bag
 from can_bringup.graph import cascade
 from can_bringup.supervise import start_node, stop_node
 from can_policy.offline.bag_transitions import decoded_messages
@@ -102,14 +103,18 @@ def read_episodes(bag: Path) -> dict[int, dict]:
     report = {}
     for index, ep in sorted(episodes.items()):
         rewards = sorted(ep['rewards'], key=lambda r: r.step)
-        if not rewards or not (rewards[-1].terminated or rewards[-1].truncated):
+        if not rewards:
             continue
         terms = list(rewards[0].terms)
         contacts = {t: int(sum(r.rewards[terms.index(t)] < 0 for r in rewards))
                     for t in terms if t.startswith('obstacle')}
         success = bool(rewards[-1].success)
+        recorded = {r.step for r in rewards}
         report[index] = {
-            'steps': len(rewards), 'success': success,
+            'steps': rewards[-1].step + 1, 'success': success,
+            # Steps the bag has no reward of (the recorder lost them): not replayable.
+            'missing_steps': sorted(set(range(rewards[-1].step + 1)) - recorded),
+            'ended': bool(rewards[-1].terminated or rewards[-1].truncated),
             # The task done with its attributes satisfied: reached, no contact step.
             'clean': success and not any(contacts.values()),
             'return': float(sum(r.total for r in rewards)), 'contact_steps': contacts,
@@ -117,6 +122,49 @@ def read_episodes(bag: Path) -> dict[int, dict]:
             'actions': [list(r.applied_action) for r in rewards],
             'end_effector': [ep['states'].get(k) for k in range(len(rewards) + 1)]}
     return report
+
+
+def missing_parts(episodes: dict[int, dict]) -> dict[int, str]:
+    """Return what the bag misses of each incomplete episode (``steps 40-67``, ``its end``)."""
+    gaps = {k: 'all steps' for k in range(max(episodes, default=-1) + 1) if k not in episodes}
+    for index, ep in episodes.items():
+        parts = [f'steps {spans(ep["missing_steps"])}'] if ep['missing_steps'] else []
+        parts += [] if ep['ended'] else ['its end']
+        if parts:
+            gaps[index] = ' and '.join(parts)
+    return gaps
+
+
+def gap_line(phase: str, bag: Path, gaps: dict[int, str]) -> str:
+    """Return the one line that reports a phase whose bag misses parts of episodes."""
+    return (f'demo: {phase}: the bag {bag} misses '
+            + '; '.join(f'{v} of episode {k}' for k, v in sorted(gaps.items()))
+            + f' ({recorder_counts(bag)}): not replayed')
+
+
+def recorder_counts(bag: Path) -> str:
+    """Return ``lost L of P messages`` from the recorder's counts stored with the bag."""
+    try:
+        with open_bag(bag) as reader:
+            data = reader.info.custom_data or {}
+    except (BagError, OSError) as exc:
+        return f'no recorder counts ({exc})'
+    return (f'the recorder lost {data.get("recorder.lost", "?")} of '
+            f'{data.get("recorder.published", "?")} messages')
+
+
+def spans(steps: Sequence[int]) -> str:
+    """Return ``40-67, 80`` for the sorted steps [40, ..., 67, 80]."""
+    out: list[str] = []
+    start = prev = steps[0]
+    for step in list(steps[1:]) + [None]:
+        if step is not None and step == prev + 1:
+            prev = step
+            continue
+        out.append(f'{start}-{prev}' if prev > start else f'{start}')
+        if step is not None:
+            start = prev = step
+    return ', '.join(out)
 
 
 def outcome(episode: dict) -> str:
@@ -192,13 +240,22 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         bag = run_phase(name, task, args.out, args.episodes, args.seed, args.random_level,
                         args.base, args.obstacle)
         episodes = read_episodes(bag)
+        gaps = missing_parts(episodes)
         for index, ep in episodes.items():
+            if index in gaps:
+                continue
             contacts = ', '.join(f'{k} {v}' for k, v in ep['contact_steps'].items())
             outcome = ('clean success' if ep['clean'] else
                        'reached with contact' if ep['success'] else 'FAILED')
             print(f'   episode {index}: {outcome} in '
                   f'{ep["steps"]} steps, contact steps: {contacts}, return {ep["return"]:.2f}'
                   + (f', fallbacks {ep["fallbacks"]}' if ep['fallbacks'] else ''))
+        if gaps:
+            # A replay needs every action of every episode up to the last one it shows.
+            ok = False
+            print(gap_line(name, bag, gaps), flush=True)
+            summary.append({'phase': name, 'task': task, 'bag': str(bag), 'missing': gaps})
+            continue
         modules = ' + '.join([args.base] + [args.obstacle] * task.count('+obstacle'))
         media = render_episodes(task, modules, episodes, args.seed, args.random_level,
                                 args.out / name)

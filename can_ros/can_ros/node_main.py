@@ -24,9 +24,24 @@ ACTION_DRAIN_S = 0.005
 """How long an action subscription keeps taking queued messages per delivery, s."""
 
 
+CONTROL_DEPTH = 1000
+"""History depth of the control-loop publishers (see :func:`control_qos`)."""
+
+
 def control_qos() -> QoSProfile:
-    """Return the QoS of every control-loop topic: reliable, keep last 10."""
-    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    """
+    Return the QoS of every control-loop topic: reliable, keep last ``CONTROL_DEPTH`` (1000).
+
+    The depth is what a reliable subscriber that is held up gets resent: the writer keeps the
+    last 1000 messages until every reader acknowledged them. A lockstep graph takes hundreds
+    of steps a second, and with keep-last 10 a recorder whose process was held up for 40
+    steps on a busy machine lost 28 steps of every topic (the demo's bag; its replay then
+    ran out of actions). With 1000 it loses nothing up to a hold-up of 1000 steps (5 s at
+    200 Hz); the recorder counts what is lost beyond. Subscribers choose their own depth
+    (modules keep 10), and a keep-last writer never blocks, so the loop never waits for a
+    slow reader. Cost: 0.3 MiB more in a process with seven such publishers.
+    """
+    return QoSProfile(depth=CONTROL_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def action_qos() -> QoSProfile:
@@ -86,7 +101,7 @@ def freeze_heap() -> None:
     gc.freeze()
 
 
-def _shutting_down(timeout: float) -> bool:
+def shutting_down(timeout: float) -> bool:
     """Return whether the default context shuts down within ``timeout`` s."""
     deadline = time.monotonic() + timeout
     while rclpy.ok():
@@ -155,7 +170,7 @@ def run_node(make_node: Callable[[], Node], name: str, spin: Callable[[Node], No
         # A take or callback that ran while SIGINT/SIGTERM shut the context down fails with
         # whatever rclpy raises then; rclpy.ok() turns False a moment later (seen in CI: a
         # pybind11 RuntimeError from take_message). An error while running keeps it True.
-        if _shutting_down(timeout=1.0):
+        if shutting_down(timeout=1.0):
             return 0
         raise
     finally:

@@ -79,7 +79,7 @@ from can_bag.qos import adapt_request_to_offers
 from can_bag.ros.qos import from_rclpy, to_rclpy
 from can_ros.convert import get_interface_class, MessageTypeError
 from can_ros.diagnostics import Diagnostics, ERROR, OK, Report, WARN, worst
-from can_ros.node_main import freeze_heap, init_ros
+from can_ros.node_main import freeze_heap, init_ros, shutting_down
 from can_ros.params import declare_config, param
 from can_ros.stamps import steady_clock, uses_sim_time
 import rclpy
@@ -411,6 +411,17 @@ class Recorder(Node):
               flush=True)
 
 
+def _close(node: Optional[Recorder]) -> int:
+    """Close the bag; return the exit code (1 after a write failure, printed)."""
+    if node is None:
+        return 0
+    node.close()
+    if node.failure:
+        print(f'recorder: {node.failure}', file=sys.stderr, flush=True)
+        return 1
+    return 0
+
+
 def main(args: Optional[list[str]] = None) -> int:
     """Entry point of ``recorder``."""
     init_ros('recorder', args)
@@ -426,24 +437,23 @@ def main(args: Optional[list[str]] = None) -> int:
         executor.add_node(node)
         while rclpy.ok() and not node.done():
             executor.spin_once(timeout_sec=0.1)
-        node.close()
-        if node.failure:
-            print(f'recorder: {node.failure}', file=sys.stderr, flush=True)
-            return 1
-        return 0
+        return _close(node)
     except (KeyboardInterrupt, ExternalShutdownException):
-        if node is not None:
-            node.close()
-            if node.failure:
-                print(f'recorder: {node.failure}', file=sys.stderr, flush=True)
-                return 1
-        return 0
+        return _close(node)
     except (BagError, ValueError) as exc:
         print(f'recorder: {exc}', file=sys.stderr, flush=True)
         return 2
     except OSError as exc:
         print(f'recorder: cannot write the bag: {exc}', file=sys.stderr, flush=True)
         return 1
+    except Exception:
+        # Ctrl-C shuts the context down under a spin that is building its wait set: rclpy
+        # then raises RCLError ("the given context is not valid"), seen under load. A stop,
+        # not a failure: close the bag as on KeyboardInterrupt. An error while running
+        # keeps the context up and is raised.
+        if not shutting_down(timeout=1.0):
+            raise
+        return _close(node)
     finally:
         if node is not None:
             if not node.failure:
