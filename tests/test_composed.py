@@ -23,8 +23,9 @@ MODULES = {'reach': 'point_mass_base', 'obstacle_0': 'point_mass_obstacle',
            'obstacle_1': 'point_mass_obstacle'}
 
 
+@pytest.mark.parametrize('intra', [False, True], ids=['middleware', 'intra_process'])
 @pytest.mark.parametrize('record', [True, False], ids=['recorded', 'not_recorded'])
-def test_one_process_lockstep_run_equals_the_in_process_cascade(tmp_path, record):
+def test_one_process_lockstep_run_equals_the_in_process_cascade(tmp_path, record, intra):
     steps, seed = 30, 4
     # min_subscribers: the three modules, the recorder and the probe below.
     graph = cascade(TASK, MODULES, '/composed', recorder=record,
@@ -33,7 +34,7 @@ def test_one_process_lockstep_run_equals_the_in_process_cascade(tmp_path, record
                          'min_subscribers': 4 + int(record)},
                     recorder_parameters={'output': str(tmp_path / 'bag'),
                                          'discovery_interval': 0.05})
-    composed = ComposedGraph(graph)
+    composed = ComposedGraph(graph, intra_process=intra)
     # The speed of a composed chain rests on the EventsExecutor (1.7 ms a 5-module step against
     # 9.4 ms); the recorder's raw subscriptions need the SingleThreadedExecutor.
     # (rclpy.experimental.EventsExecutor is a factory of this C++ class.)
@@ -48,6 +49,11 @@ def test_one_process_lockstep_run_equals_the_in_process_cascade(tmp_path, record
         assert composed.run(timeout=120), composed.sim.summary()
         composed.spin_until(lambda: len(finals) >= steps, timeout=10)
         assert 'fallbacks=0 rejected=0' in composed.sim.summary()
+        if intra:
+            # Handed over in the process; through the middleware only for the recorder.
+            counters = composed.intra.counters
+            assert counters['handed'] > 10 * steps and counters['dropped'] == 0, counters
+            assert (counters['published'] > 0) == record, counters
     finally:
         composed.close()
     assert (tmp_path / 'bag' / 'metadata.yaml').is_file() == record

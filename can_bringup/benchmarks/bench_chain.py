@@ -32,12 +32,22 @@ under the default policy.
 With ``--composed`` both realtime runs are repeated with sim_node and the five modules in one
 ``composed`` process on one EventsExecutor (ROS composition, the documented option beside a
 process per node; the recorder stays a process of its own), and the lockstep latency of the
-deepest chain is measured composed too.
+deepest chain is measured composed too. ``--intra-process`` does the same once more with the
+composed process handing messages between its nodes directly (``composed --intra-process``,
+:mod:`can_ros.intra`; every topic still reaches the recorder and the probe through the
+middleware; the composed latency's probe is a node of that process, handed what sim_node is).
 
     ./can-env --isolated python can_bringup/benchmarks/bench_chain.py --sched-fifo 50 --composed
+    ./can-env --isolated python can_bringup/benchmarks/bench_chain.py --sched-fifo 50 \
+        --composed --intra-process
+
+``--realtime-only LAYOUT`` keeps the realtime runs of one layout (``--runs 0
+--realtime-runs 3 --intra-process --realtime-only intra``: three of the in-process layout,
+the issue's "medians over 3 runs", in 7 minutes).
 """
 
 import argparse
+import multiprocessing
 import os
 import pathlib
 import signal
@@ -69,6 +79,10 @@ HOP_TARGET = 1.5
 LATENCY_TARGET_MS = 3.0
 """5-module state -> final action median, ms."""
 LOADED_TARGET = 0.005
+RATE_HELD = 0.99
+"""A realtime run holds its rate when it takes at least this share of rate x duration steps: a
+late tick re-phases the timer (no catch-up), so an overloaded loop shows as a lower rate with
+few fallbacks, which is not holding 200 Hz either."""
 """Fallback fraction allowed at the loaded rate."""
 RECORDER_BELOW = 10
 """The recorder's SCHED_FIFO priority is this much below the chain's (0 at most: default)."""
@@ -187,7 +201,7 @@ class Chain:
     """sim_node and ``depth`` module processes (plus, optionally, a recorder)."""
 
     def __init__(self, workdir: pathlib.Path, depth: int, sim_params: list,
-                 record: bool = False, composed: bool = False) -> None:
+                 record: bool = False, composed: bool = False, intra: bool = False) -> None:
         self.workdir = workdir
         self.procs = []
         self.probe = Probe()
@@ -199,7 +213,7 @@ class Chain:
         self.probe.node.create_subscription(StepReward, '/bench/reward', self.rewards.append,
                                             QOS)
         if composed:
-            self._start_composed(depth, sim_params, record)
+            self._start_composed(depth, sim_params, record, intra)
             return
         topics = [f'/bench/{inst}/action' for inst in INSTANCES[:depth]]
         topics[-1] = '/bench/action'
@@ -236,7 +250,8 @@ class Chain:
             env=priority_env(-RECORDER_BELOW), preexec_fn=_default_policy))
         return 1
 
-    def _start_composed(self, depth: int, sim_params: list, record: bool) -> None:
+    def _start_composed(self, depth: int, sim_params: list, record: bool,
+                        intra: bool) -> None:
         """
         Start sim_node and the modules in one ``composed`` process (EventsExecutor).
 
@@ -252,6 +267,8 @@ class Chain:
         cmd = [rosproc.executable('can_bringup', 'composed'), '--namespace', '/bench',
                '--task', 'point_mass:' + '+'.join(('reach',) + KINDS[:depth - 1]),
                '--modules', *modules, *(arg for p in params for arg in ('--sim-param', p))]
+        if intra:
+            cmd.append('--intra-process')
         with open(self.workdir / 'sim.log', 'w') as log:
             self.sim = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, text=True,
                                         env=priority_env(LADDER[0]),
@@ -292,8 +309,30 @@ def latency(workdir: pathlib.Path, depth: int, steps: int) -> list:
     return [recv - m.state_stamp_ns for recv, m in chain.finals[5:]]
 
 
-def composed_latency(workdir: pathlib.Path, depth: int, steps: int) -> list:
-    """As :func:`latency`, with sim_node, the modules and the probe in this one process."""
+def composed_latency(workdir: pathlib.Path, depth: int, steps: int,
+                     intra_process: bool = False) -> list:
+    """
+    As :func:`latency`, with sim_node, the modules and the probe in one process.
+
+    That process is a child of the bench (spawned; its scheduling inherited), which ends
+    when the run is done: run here, the graph left threads behind after its close, and twice
+    the bench then spun at 137 % CPU under SCHED_FIFO with no child process, for 20 minutes.
+    """
+    with multiprocessing.get_context('spawn').Pool(1) as pool:
+        job = pool.apply_async(_composed_latency_here, (workdir, depth, steps, intra_process))
+        try:
+            return job.get(timeout=COMPOSED_TIMEOUT_S)
+        except multiprocessing.TimeoutError:
+            raise RuntimeError(f'the composed latency run ({depth} modules, {steps} steps) '
+                               f'did not finish in {COMPOSED_TIMEOUT_S} s') from None
+
+
+COMPOSED_TIMEOUT_S = 900
+
+
+def _composed_latency_here(workdir: pathlib.Path, depth: int, steps: int,
+                           intra_process: bool) -> list:
+    """:func:`composed_latency`'s run, in the process that calls it."""
     from can_bringup.composed import ComposedGraph
     from can_bringup.graph import cascade
     instances = INSTANCES[:depth]
@@ -303,7 +342,7 @@ def composed_latency(workdir: pathlib.Path, depth: int, steps: int) -> list:
     graph = cascade(task, modules, '/composed', recorder=False,
                     sim={'mode': 'lockstep', 'max_episodes': 1, 'episode_steps': steps,
                          'start_delay': 0.5})
-    composed = ComposedGraph(graph)
+    composed = ComposedGraph(graph, intra_process=intra_process)
     finals = []
     try:
         probe = composed.add_probe('chain_probe')
@@ -347,15 +386,16 @@ class Realtime(NamedTuple):
 
 
 def run_realtime(workdir: pathlib.Path, rate: float, duration: float, hogs: int,
-                 composed: bool = False) -> Realtime:
+                 composed: bool = False, intra: bool = False) -> Realtime:
     """
     Run the base, 4 attribute modules and the recorder at ``rate`` Hz for ``duration`` s.
 
-    ``composed``: sim_node and the modules in one process, the recorder in another.
+    ``composed``: sim_node and the modules in one process, the recorder in another;
+    ``intra``: that process hands messages between its nodes directly (can_ros.intra).
     """
     chain = Chain(workdir, 5, ['-p', 'mode:=realtime', '-p', f'rate_hz:={rate}',
                                '-p', 'episode_steps:=1000000'], record=True,
-                  composed=composed)
+                  composed=composed, intra=intra)
     hog_procs = []
     try:
         assert chain.probe.spin_until(lambda: len(chain.rewards) > 0, timeout=60)
@@ -425,8 +465,18 @@ def main() -> int:
     parser.add_argument('--composed', action='store_true',
                         help='also the deepest chain composed in one process (lockstep, and '
                              'the realtime runs)')
+    parser.add_argument('--intra-process', action='store_true',
+                        help='also the composed layout with in-process delivery '
+                             '(composed --intra-process; lockstep, and the realtime runs)')
     parser.add_argument('--keep', default='', help='keep the logs in this (new) folder')
+    parser.add_argument('--realtime-only', choices=('processes', 'composed', 'intra'),
+                        help='realtime runs of this layout only (composed and intra need '
+                             '--composed / --intra-process)')
     args = parser.parse_args()
+    needs = {'composed': ('--composed', args.composed),
+             'intra': ('--intra-process', args.intra_process)}.get(args.realtime_only)
+    if needs and not needs[1]:
+        parser.error(f'--realtime-only {args.realtime_only} needs {needs[0]}')
     if args.steps < 10 or min(args.runs, args.realtime_runs) < 0 or args.duration <= 0 \
             or not 1 <= args.max_depth <= 5:
         parser.error('--steps >= 10, --runs and --realtime-runs >= 0 (0: none), --duration > 0, '
@@ -443,7 +493,13 @@ def main() -> int:
         print(f'bench_chain: warning: {line}', flush=True)
     print(f'control path: {realtime.describe()}; {os.cpu_count()} CPUs; {load()}', flush=True)
 
-    hops, events_hops, per_module, deepest, composed = [], [], [], [], []
+    hops, events_hops, per_module, deepest, composed, intra = [], [], [], [], [], []
+    # The deepest chain in one process, lockstep: (words, in-process delivery, its runs).
+    in_one_process = {name: layout for name, layout, wanted in (
+        ('composed', ('composed in one process (EventsExecutor)', False, composed),
+         args.composed),
+        ('intra', ('composed, handed over in the process', True, intra), args.intra_process))
+        if wanted}
     with tempfile.TemporaryDirectory() as tmp:
         root = pathlib.Path(args.keep or tmp)
         root.mkdir(parents=True, exist_ok=True)
@@ -467,30 +523,36 @@ def main() -> int:
                 per_module.append(slope(list(range(1, args.max_depth + 1)), medians))
                 print(f'run {run}: per-module hop (slope) {per_module[-1]:.3f} ms', flush=True)
             deepest.append(q)
-            if args.composed:
-                work = root / f'composed{run}'
+            for name, (words, in_process, found) in in_one_process.items():
+                work = root / f'{name}{run}'
                 work.mkdir(exist_ok=True)
-                q = Quantiles.of(composed_latency(work, args.max_depth, args.steps))
-                composed.append(q)
-                print(f'run {run}: {args.max_depth} module(s) composed in one process '
-                      f'(EventsExecutor), state -> final action: {q} [{load()}]', flush=True)
-        layouts = {'processes': ('a process per node', False)}
+                q = Quantiles.of(composed_latency(work, args.max_depth, args.steps, in_process))
+                found.append(q)
+                print(f'run {run}: {args.max_depth} module(s) {words}, state -> final action: '
+                      f'{q} [{load()}]', flush=True)
+        layouts = {'processes': ('a process per node', False, False)}
         if args.composed:
-            layouts['composed'] = ('sim_node and the modules composed in one process', True)
+            layouts['composed'] = ('sim_node and the modules composed in one process', True,
+                                   False)
+        if args.intra_process:
+            layouts['intra'] = ('composed, handed over in the process (--intra-process)', True,
+                                True)
+        if args.realtime_only:
+            layouts = {args.realtime_only: layouts[args.realtime_only]}
         quiet_runs: dict = {layout: [] for layout in layouts}
         loaded_runs: dict = {layout: [] for layout in layouts}
         for run in range(1, args.realtime_runs + 1):
-            for layout, (words, one_process) in layouts.items():
+            for layout, (words, one_process, in_process) in layouts.items():
                 work = root / f'quiet{run}_{layout}'
                 work.mkdir(exist_ok=True)
                 quiet_runs[layout].append(run_realtime(work, args.rate, args.duration, 0,
-                                                       one_process))
+                                                       one_process, in_process))
                 print(f'realtime run {run}, {words}: {args.rate:g} Hz, {args.duration:g} s, '
                       f'base + 4 modules + recorder: {quiet_runs[layout][-1]}', flush=True)
                 work = root / f'loaded{run}_{layout}'
                 work.mkdir(exist_ok=True)
                 loaded_runs[layout].append(run_realtime(work, args.loaded_rate, args.duration,
-                                                        args.hogs, one_process))
+                                                        args.hogs, one_process, in_process))
                 print(f'realtime run {run}, {words}: {args.loaded_rate:g} Hz, '
                       f'{args.duration:g} s, base + 4 modules + recorder, {args.hogs} CPU '
                       f'hog(s): {loaded_runs[layout][-1]}', flush=True)
@@ -514,17 +576,31 @@ def main() -> int:
         print(f'(composed, one process: {args.max_depth}-module median '
               f'{np.median([q.median for q in composed]):.3f} ms, p99 '
               f'{np.median([q.p99 for q in composed]):.3f} ms)')
-    for layout, (words, _) in layouts.items() if args.realtime_runs else ():
+    if intra and args.max_depth == 5:
+        deep_ms = float(np.median([q.median for q in intra]))
+        print(f'composed, handed over in the process: 5-module state -> final action median '
+              f'<= {LATENCY_TARGET_MS:g} ms: {deep_ms:.3f} ms (p99 '
+              f'{np.median([q.p99 for q in intra]):.3f} ms): '
+              f'{verdict(deep_ms <= LATENCY_TARGET_MS)}')
+    for layout, (words, _, _) in layouts.items() if args.realtime_runs else ():
         quiet, loaded = quiet_runs[layout], loaded_runs[layout]
-        counts = ', '.join(f'{r.fallbacks} of {r.steps} [{r.load}]' for r in quiet)
-        print(f'{words}: {args.rate:g} Hz for {args.duration:g} s, 0 fallbacks, quiet '
-              f'machine: {counts}: {verdict(all(r.fallbacks == 0 for r in quiet))}')
+
+        def held(run: Realtime) -> bool:
+            return run.steps >= RATE_HELD * run.rate * args.duration
+
+        def rate(run: Realtime) -> str:
+            return f'{run.steps / args.duration:.1f} Hz held'
+        counts = ', '.join(f'{r.fallbacks} of {r.steps}, {rate(r)} [{r.load}]' for r in quiet)
+        print(f'{words}: {args.rate:g} Hz for {args.duration:g} s (>= {100 * RATE_HELD:g} % of '
+              f'its steps), 0 fallbacks, quiet machine: {counts}: '
+              f'{verdict(all(r.fallbacks == 0 and held(r) for r in quiet))}')
         shares = [r.fallbacks / max(r.steps, 1) for r in loaded]
-        counts = ', '.join(f'{100 * share:.2f} % ({r.fallbacks} of {r.steps}) [{r.load}]'
-                           for share, r in zip(shares, loaded))
+        counts = ', '.join(f'{100 * share:.2f} % ({r.fallbacks} of {r.steps}), {rate(r)} '
+                           f'[{r.load}]' for share, r in zip(shares, loaded))
         print(f'{words}: {args.loaded_rate:g} Hz for {args.duration:g} s beside {args.hogs} CPU '
-              f'hog(s), <= {100 * LOADED_TARGET:g} % fallbacks: {counts}: '
-              f'{verdict(all(share <= LOADED_TARGET for share in shares))}')
+              f'hog(s) (>= {100 * RATE_HELD:g} % of its steps), <= {100 * LOADED_TARGET:g} % '
+              f'fallbacks: {counts}: '
+              f'{verdict(all(s <= LOADED_TARGET and held(r) for s, r in zip(shares, loaded)))}')
         bursts = [r.bursts for r in quiet + loaded]
         print(f'{words}: no catch-up bursts (3 steps within one period), quiet then loaded '
               f'runs: {bursts}: {verdict(sum(bursts) == 0)}')

@@ -35,6 +35,7 @@ from can_bag.ros.recorder_node import Recorder
 from can_bringup.graph import cascade, Graph, NodeSpec
 from can_policy.ros.attribute_node import AttributeNode
 from can_ros import realtime
+from can_ros.intra import intra_process_class, IntraProcess
 from can_ros.node_main import freeze_heap
 from can_sim.ros.sim_node import SimNode
 import rclpy
@@ -72,9 +73,12 @@ class ComposedGraph:
     """Every node of a graph on one executor, in a context of its own."""
 
     def __init__(self, graph: Graph, context: Optional[Context] = None,
-                 ros_args: Sequence[str] = ()):
+                 ros_args: Sequence[str] = (), intra_process: bool = False):
         """
         Build the nodes (modules first, sim_node last, as the graph lists them).
+
+        ``intra_process``: hand messages between the graph's nodes in the process
+        (:mod:`can_ros.intra`; every topic still reaches subscribers outside it).
 
         ``ros_args`` (``--ros-args ...``, for the whole process: a log level, say) initialise
         the context it owns; never ``sys.argv``, whose ``NAME:=VALUE`` entries rcl would take
@@ -90,9 +94,12 @@ class ComposedGraph:
                        signal_handler_options=SignalHandlerOptions.NO)
         self.executor = make_executor(graph, self.context)
         self.nodes: dict[str, Node] = {}
+        self.intra = IntraProcess() if intra_process else None
         try:
             for spec in graph.nodes:
                 self.add(spec)
+            if self.intra is not None:
+                self.intra.start(self.sim)
         except BaseException:
             self.close()
             raise
@@ -101,6 +108,8 @@ class ComposedGraph:
     def add(self, spec: NodeSpec) -> Node:
         """Build the node of ``spec`` and put it on the executor."""
         cls = NODE_CLASSES[(spec.package, spec.executable)]
+        if self.intra is not None:
+            cls = intra_process_class(cls, self.intra)
         node = cls(context=self.context,
                    cli_args=['--ros-args', *spec.ros_args(self.graph.namespace)])
         self.nodes[spec.name] = node
@@ -108,8 +117,14 @@ class ComposedGraph:
         return node
 
     def add_probe(self, name: str) -> Node:
-        """Add a plain node (a test's probe) to the executor; closed with the graph."""
-        node = rclpy.create_node(name, context=self.context)
+        """
+        Add a plain node (a test's probe) to the executor; closed with the graph.
+
+        With ``intra_process`` its subscriptions are linked as the graph's are: it is handed
+        what sim_node is handed, at the same time.
+        """
+        cls = Node if self.intra is None else intra_process_class(Node, self.intra)
+        node = cls(name, context=self.context)
         self.nodes[name] = node
         self.executor.add_node(node)
         return node
@@ -131,6 +146,9 @@ class ComposedGraph:
     def run(self, timeout: float = 3600.0, stop: Callable[[], bool] = lambda: False) -> bool:
         """Spin until sim_node has finished its episodes (or ``stop()``); return if it did."""
         self.spin_until(lambda: self.sim.finished or stop(), timeout)
+        self.sim.flush_scenes()  # the last step's scene, built but not yet published
+        if self.intra is not None:
+            self.intra.flush()  # and what waits for the middleware (the recorder's share)
         return bool(self.sim.finished)
 
     def close(self) -> None:
@@ -156,6 +174,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--episodes', type=int, default=1)
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--record', default='', help='bag directory (default: no recorder)')
+    parser.add_argument('--intra-process', action='store_true',
+                        help='hand messages between the nodes in the process (can_ros.intra): '
+                             'faster; a topic published in the process does not hear '
+                             'publishers outside it')
     parser.add_argument('--sim-param', action='append', default=[], metavar='NAME:=VALUE',
                         help='a sim_node parameter, as -p takes it (repeatable; after '
                              '--episodes and --seed, so it overrides them)')
@@ -180,7 +202,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         graph = cascade(args.task, modules, args.namespace, recorder=bool(args.record),
                         sim=sim,
                         recorder_parameters={'output': args.record} if args.record else {})
-        composed = ComposedGraph(graph, ros_args=ros_args)
+        composed = ComposedGraph(graph, ros_args=ros_args, intra_process=args.intra_process)
     except (ValueError, BagError) as exc:  # a bad task or module, an existing --record bag
         print(f'composed: {exc}', file=sys.stderr)
         return 2
@@ -196,6 +218,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     finally:
         # The counters, at the end of the episodes and at Ctrl-C alike (as sim_node prints them).
         print(f'composed: {composed.sim.summary()}', file=sys.stderr, flush=True)
+        if composed.intra is not None:
+            print(f'composed: {composed.intra.summary()}', file=sys.stderr, flush=True)
         composed.close()
     return 0 if done or signals else 1
 

@@ -58,6 +58,9 @@ class SwitchableSubscription:
         hold-up of the node's own thread, a message that arrived in time can still be queued
         behind the overdue timer.
         """
+        intra = getattr(self.node, 'intra', None)
+        if intra is not None:
+            intra.drain()  # in a composed process: what is handed over in it, first
         for subscription, on_message in list(self._handlers.items()):
             self._take(subscription, on_message, time.monotonic() + limit)
 
@@ -88,6 +91,9 @@ class SwitchableSubscription:
         self._take(subscription, on_message, time.monotonic() + self.drain)
 
     def _take(self, subscription, on_message: Callable[[Any], None], deadline: float) -> None:
+        intra = getattr(self.node, 'intra', None)
+        if intra is not None and intra.is_linked(subscription):
+            return  # handed its messages in the process; the middleware has only copies
         while time.monotonic() < deadline:
             try:
                 # What the executor does for one message (rclpy.executors, _take_subscription).
