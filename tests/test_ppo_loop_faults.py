@@ -61,6 +61,19 @@ def _wait_for(tmp_path, proc, log, timeout=90):
     time.sleep(1.0)  # the child is up
 
 
+def _kill_with_children(proc) -> None:
+    """Kill a loop that did not end, and the nodes it runs: else they outlive the test."""
+    if proc.poll() is None:
+        leftovers = _children(proc.pid)
+        proc.kill()
+        proc.wait()
+        for pid in leftovers:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
 def test_a_child_that_dies_ends_the_loop_with_its_error(tmp_path):
     proc = _loop(tmp_path, random_module(tmp_path, 'point_mass', 'reach', 1))
     try:
@@ -73,8 +86,7 @@ def test_a_child_that_dies_ends_the_loop_with_its_error(tmp_path):
         os.kill(sim[0], signal.SIGKILL)
         out, err = proc.communicate(timeout=60)
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        _kill_with_children(proc)
     assert proc.returncode == 1 and time.monotonic() - start < 30, err
     assert "sim_node 'sim' exited with code -9" in err and 'Traceback' not in err, err
     assert not [pid for pid in children if _alive(pid)]
@@ -90,8 +102,7 @@ def test_ctrl_c_and_sigterm_end_every_child_the_recorder_too(tmp_path, sig, code
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=60)
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        _kill_with_children(proc)
     assert proc.returncode == code, err
     assert 'every node it started was stopped' in err and 'Traceback' not in err, err
     assert not [pid for pid in children if _alive(pid)]

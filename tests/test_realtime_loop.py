@@ -4,6 +4,7 @@ What the realtime loop's speed rests on (issue 17), with real sim_node processes
 - A step whose action comes late falls back once, and the steps after it are on time.
 - A sim_node held up (SIGSTOP, as a stalled machine would) does not catch up with a burst of
   steps: the step after the hold-up gets a whole period.
+- Ctrl-C while it steps at 200 Hz is a clean stop, without a traceback.
 - ``CAN_SCHED_FIFO`` / ``CAN_CPUS`` put every thread of a node, the middleware's included,
   under SCHED_FIFO on the CPUs asked for; a bad value is one line and exit 2.
 """
@@ -168,3 +169,63 @@ def test_a_held_up_sim_node_does_not_catch_up_in_a_burst(graph):
     assert 'late_ticks=' in err and 'late_ticks=0' not in err, err
     # At most the step awaited across the hold-up falls back; the steps after it do not.
     assert sum(r.fallback for r in rewards[hold_up + 2:]) == 0, err
+
+
+def test_ctrl_c_while_stepping_at_200_hz_is_a_clean_stop(graph):
+    # SIGINT shuts the context down under a running tick: its publish fails ("publisher's
+    # context is invalid"), which the events executor printed as a FATAL with a traceback.
+    for attempt in range(8):
+        sim = _start_sim('episode_steps:=100000', 'rate_hz:=200.0')
+        ctrl = graph.add(ScriptedController(graph.context, p_controller))
+        try:
+            assert graph.spin_until(lambda: len(ctrl.rewards) >= 20 + attempt, timeout=60)
+        finally:
+            code, _, err = rosproc.interrupt(sim)
+            graph.remove(ctrl)
+        assert code == 0, err
+        assert 'Exception in' not in err and 'Error occurred' not in err, err
+        assert err.strip().splitlines()[-1].startswith('sim_node: steps='), err
+
+
+def _threads(pid: int) -> list[int]:
+    return [int(tid) for tid in os.listdir(f'/proc/{pid}/task')]
+
+
+@pytest.mark.skipif(not hasattr(os, 'sched_setscheduler'), reason='Linux scheduling calls')
+def test_sched_fifo_and_cpus_reach_every_thread_of_a_node(graph):
+    probe = os.fork()
+    if probe == 0:  # a child that only asks: is SCHED_FIFO permitted here?
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            os._exit(0)
+        except OSError:
+            os._exit(1)
+    _, status = os.waitpid(probe, 0)
+    if status != 0:
+        pytest.skip('SCHED_FIFO is not permitted here (needs root or CAP_SYS_NICE)')
+    env = dict(os.environ, CAN_SCHED_FIFO='7', CAN_CPUS='0')
+    sim = _start_sim('episode_steps:=100000', env=env)
+    ctrl = graph.add(ScriptedController(graph.context, p_controller))
+    try:
+        assert graph.spin_until(lambda: len(ctrl.rewards) >= 5, timeout=60)
+        tids = _threads(sim.pid)
+        policies = {tid: realtime.describe(tid) for tid in tids}
+    finally:
+        code, _, err = rosproc.interrupt(sim)
+    assert code == 0, err
+    assert len(tids) > 3  # the executor's and Fast DDS's threads
+    assert set(policies.values()) == {'SCHED_FIFO 7 on CPUs [0]'}, policies
+
+
+@pytest.mark.parametrize('variable, value, says', [
+    ('CAN_SCHED_FIFO', 'high', 'a SCHED_FIFO priority is 1 to 99'),
+    ('CAN_SCHED_FIFO', '120', 'a SCHED_FIFO priority is 1 to 99'),
+    ('CAN_CPUS', '1-x', 'not a CPU list'),
+])
+def test_a_bad_scheduling_variable_is_one_line_and_exit_2(variable, value, says):
+    sim = _start_sim(env=dict(os.environ, **{variable: value}))
+    code, out, err = rosproc.finish(sim, timeout=30)
+    assert code == 2, err
+    lines = [line for line in (out + err).splitlines() if line.strip()]
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f'sim_node: {variable}=') and says in lines[0], lines

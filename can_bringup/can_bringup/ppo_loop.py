@@ -238,6 +238,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     # SIGTERM (a container stop, kill) ends the loop as Ctrl-C does: through run_loop's
     # finally, which stops every child; by default it would end this process alone.
     signal.signal(signal.SIGTERM, _terminate)
+    # Ctrl-C ends the loop even when it was started with SIGINT ignored (a job sent to the
+    # background by a shell without job control: nohup ... &, a CI script), as it ends every
+    # node (rclpy installs its handler either way); Python leaves an ignored SIGINT ignored,
+    # and the loop then ran on through a Ctrl-C.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         run_loop(args.task, args.init, args.workdir, args.iterations, args.episodes,
                  args.random_level, args.upstream, args.instance, args.seed,

@@ -7,9 +7,12 @@ parameter as one line with exit code 2, and in ``finally`` print the node's coun
 and ``rclpy.try_shutdown()``.
 """
 
+import functools
 import gc
 import os
+import signal
 import sys
+import threading
 import time
 from typing import Callable, Optional, Sequence
 
@@ -87,6 +90,30 @@ def spin_events(node: Node) -> None:
         executor.spin_once(timeout_sec=0.1)
 
 
+def quiet_after_shutdown(callback: Callable) -> Callable:
+    """
+    Wrap a node's callback: an error it raises once the node's context has shut down is dropped.
+
+    Ctrl-C shuts the context down from rclpy's signal thread, under a callback that may be
+    publishing: ``publish`` then fails with "publisher's context is invalid", which the events
+    executor prints as a FATAL with a traceback although the node is stopping as asked. An
+    error while the context is up is raised as before.
+    """
+    @functools.wraps(callback)
+    def wrapper(self: Node, *args: object) -> object:
+        try:
+            return callback(self, *args)
+        except Exception:
+            if self.context.ok():
+                raise
+            return None
+    return wrapper
+
+
+def _ctrl_c(signum: int, frame: object) -> None:
+    """SIGINT, after rclpy's own handler shut the context down: no KeyboardInterrupt."""
+
+
 def freeze_heap() -> None:
     """
     Collect once and move every object alive now out of the garbage collector's reach.
@@ -129,7 +156,8 @@ def init_ros(name: str, args: Optional[Sequence[str]] = None) -> None:
     and a traceback; a relative path is relative to the directory the command runs in.
     Before init, the scheduling asked for by ``CAN_SCHED_FIFO`` and ``CAN_CPUS`` is applied
     (:mod:`can_ros.realtime`), so that the middleware's threads inherit it; a bad value is one
-    line and exit 2, a refusal by the kernel one warning.
+    line and exit 2, a refusal by the kernel one warning. Ctrl-C shuts the context down and
+    raises nothing (the spin loops end on ``rclpy.ok()``).
     """
     for path in missing_params_files(args):
         where = '' if os.path.isabs(path) else f' (relative to {os.getcwd()})'
@@ -142,6 +170,12 @@ def init_ros(name: str, args: Optional[Sequence[str]] = None) -> None:
         raise SystemExit(2) from None
     for line in realtime.apply(scheduling):
         print(f'{name}: warning: {line}', file=sys.stderr, flush=True)
+    if threading.current_thread() is threading.main_thread():
+        # rclpy's SIGINT handler, installed by init, shuts the context down and then calls the
+        # handler it found: Python's would raise KeyboardInterrupt wherever the main thread is,
+        # inside a callback too (the events executor printed it as a FATAL with a traceback,
+        # at 200 Hz in 2 of 2 runs of 8 Ctrl-C). The spin loops stop on rclpy.ok() instead.
+        signal.signal(signal.SIGINT, _ctrl_c)
     rclpy.init(args=args)
 
 

@@ -49,7 +49,8 @@ from can_policy.model.shipped import resolve_module
 from can_policy.model.spec import instance_kind, ROLE_MONOLITHIC
 from can_ros.convert import get_interface_class
 from can_ros.diagnostics import Diagnostics, ERROR, OK, Report, WARN, Window, worst
-from can_ros.node_main import ACTION_DRAIN_S, action_qos, control_qos, run_node, spin_events
+from can_ros.node_main import (ACTION_DRAIN_S, action_qos, control_qos, quiet_after_shutdown,
+                               run_node, spin_events)
 from can_ros.params import check_changes, declare_config, param, ParameterError, read_config
 from can_ros.publisher_watch import PublisherWatch
 from can_ros.step_gate import Rejections, StepPairer
@@ -295,6 +296,7 @@ class AttributeNode(LifecycleNode):
                 self.get_logger().info(f'upstream moves to {value}')
         return SetParametersResult(successful=True)
 
+    @quiet_after_shutdown
     def on_robot_state(self, msg: RobotState) -> None:
         """Keep the state of step (episode, step) until its partners arrive."""
         if msg.robot != self.robot:
@@ -308,6 +310,7 @@ class AttributeNode(LifecycleNode):
         if not self._answer(self.pairer.add_state(key, msg)):
             self._prepare(key)
 
+    @quiet_after_shutdown
     def on_attribute_state(self, msg: Any) -> None:
         """Keep the attribute state of step (episode, step)."""
         key = (msg.episode, msg.step)
@@ -327,6 +330,7 @@ class AttributeNode(LifecycleNode):
         if slot is not None and slot.prepared is None:
             slot.prepared = observation_from_messages(self.kind, slot.state, slot.attribute)
 
+    @quiet_after_shutdown
     def on_upstream_action(self, msg: Action) -> None:
         """Keep the first valid upstream action of a step; log and count any other."""
         slot, line = self.pairer.add_upstream((msg.episode, msg.step), msg.action, msg,

@@ -66,7 +66,7 @@ from can_msgs.srv import Reset
 from can_ros.convert import get_interface_class
 from can_ros.diagnostics import Diagnostics, ERROR, OK, Report, WARN, worst
 from can_ros.node_main import (ACTION_DRAIN_S, action_qos, control_qos, events_executor,
-                               run_node)
+                               quiet_after_shutdown, run_node)
 from can_ros.params import check_changes, declare_config, param
 from can_ros.publisher_watch import PublisherWatch
 from can_ros.stamps import header, steady_clock, time_msg, uses_sim_time, WORLD_FRAME
@@ -472,6 +472,7 @@ class SimNode(Node):
             self.tick_timer.reset()
             self.tick_due = time.monotonic() + self.period
 
+    @quiet_after_shutdown
     def on_tick(self) -> None:
         """
         Realtime: step with the action that won this step, or the fallback.
