@@ -3,12 +3,18 @@
 import configparser
 import json
 import os
+import signal
+import time
 
 from ament_index_python.packages import get_package_prefix
+from can_msgs.msg import Action
+from can_ros.cli.common import CliNode
+from can_ros.cli.topic import publish_loop, wait_for_subscriptions
 from can_ros.convert import message_to_dict
 from can_ros.run import ExecutableNotFound, find_executable
 from msg_samples import msg_class, MSG_NAMES, sample_message, to_plain
 import pytest
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 import rosproc
 import yaml
 
@@ -60,7 +66,9 @@ def test_two_processes_exchange_every_message_with_remapped_topics():
     for name, msg, echo, pub in pairs:
         code, _, err = rosproc.finish(pub, timeout=90)
         assert code == 0, f'topic_pub {name} exited {code}: {err}'
-        code, out, err = rosproc.finish(echo, timeout=30)
+        assert 'acknowledged' not in err, err
+        # Longer than the echo's own timeout: a miss is its line, "timeout: 2 of 3 messages".
+        code, out, err = rosproc.finish(echo, timeout=90)
         assert code == 0, f'topic_echo {name} exited {code}: {err}'
         received = [json.loads(line) for line in out.splitlines()]
         assert len(received) == 3
@@ -79,6 +87,33 @@ def test_echo_on_another_topic_receives_nothing():
     code, out, _ = rosproc.finish(echo, timeout=30)
     rosproc.finish(pub, timeout=30)
     assert code == 1 and out == ''
+
+
+@pytest.mark.ros
+def test_publishing_waits_for_acknowledgement_and_says_when_none_came(capsys):
+    """A stopped subscriber acknowledges nothing: the publisher waits ack_timeout, then says so."""
+    topic = '/ack_test/action'
+    echo = rosproc.start('can_ros', 'topic_echo', '-p', 'type:=can_msgs/msg/Action',
+                         '-p', 'count:=3', '-p', 'timeout:=60.0', '-r', f'topic:={topic}')
+    try:
+        with CliNode() as cli:
+            qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+            publisher = cli.node.create_publisher(Action, topic, qos)
+            assert wait_for_subscriptions(cli, publisher, 1, timeout=60)
+            cli.spin_for(1.0)
+            os.kill(echo.pid, signal.SIGSTOP)
+            started = time.monotonic()
+            sent = publish_loop(cli, publisher, Action(step=7), rate=0.0, times=3,
+                                keep_alive=0.0, settle=0.0, ack_timeout=1.0)
+            waited = time.monotonic() - started
+    finally:
+        os.kill(echo.pid, signal.SIGCONT)
+        # What it had not acknowledged went with the publisher (here the resumed echo read
+        # none of it): the reason to wait.
+        rosproc.interrupt(echo)
+    said = capsys.readouterr().err
+    assert sent == 3 and waited >= 1.0, (sent, waited)
+    assert f'not every subscription on {topic} acknowledged the messages within 1.0 s' in said
 
 
 @pytest.mark.ros

@@ -44,6 +44,10 @@ class TopicPubConfig:
     delay: float = param(0.5, low=0.0, high=3600.0)
     """Wait this long after they matched, s: DDS discovery completes on the subscriber's side
     a little after the publisher sees the match, and messages sent at once can be missed."""
+    ack_timeout: float = param(10.0, low=0.0, high=3600.0)
+    """Before exiting, wait up to this long for every subscription to acknowledge the
+    messages, s (a warning line if one did not; a lost message is sent again only after the
+    writer's next heartbeat)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,7 +96,7 @@ def _publish(cli: CliNode) -> int:
         raise CliError(f'no subscriber on {publisher.topic_name} within '
                        f'{config.wait_timeout} s')
     publish_loop(cli, publisher, message, config.rate, config.count, keep_alive=0.5,
-                 settle=config.delay)
+                 settle=config.delay, ack_timeout=config.ack_timeout)
     return 0
 
 

@@ -21,6 +21,7 @@ from typing import Any, Callable, Optional
 from can_ros.cli.common import (absolute_name, add_qos_arguments, build_message, CliError,
                                 CliNode, DEFAULT_SPIN_TIME_S, interface_class, is_hidden,
                                 message_to_ordered, qos_from_arguments, to_yaml, UsageError)
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -354,7 +355,7 @@ def wait_for_subscriptions(cli: CliNode, publisher: Publisher, count: int,
 
 def publish_loop(cli: CliNode, publisher: Publisher, message: Any, rate: float, times: int,
                  on_publish: Optional[Callable[[int], None]] = None,
-                 keep_alive: float = 0.1, settle: float = 0.5) -> int:
+                 keep_alive: float = 0.1, settle: float = 0.5, ack_timeout: float = 10.0) -> int:
     """
     Publish ``message`` ``times`` times (0: until stopped) at ``rate`` Hz (0: at once).
 
@@ -363,6 +364,11 @@ def publish_loop(cli: CliNode, publisher: Publisher, message: Any, rate: float, 
     DDS discovery completes on the subscriber's side a little after the publisher sees the
     match, and a message sent in between can be missed: the first one goes out ``settle`` s
     after the subscriptions matched (ros2cli sends at once and sometimes loses a ``--once``).
+    Before it returns, a reliable publisher waits up to ``ack_timeout`` s for every matched
+    subscription to acknowledge what was sent (a warning line if one did not): a sample the
+    reader dropped is sent again only after the writer's next heartbeat, seconds later, and
+    a process that exited after ``keep_alive`` lost it (seen in CI: of 7 topic_pub and
+    topic_echo pairs started side by side, one echo never had its 3 messages).
     """
     cli.spin_for(settle)
     period = 1.0 / rate if rate > 0 else 0.0
@@ -376,7 +382,10 @@ def publish_loop(cli: CliNode, publisher: Publisher, message: Any, rate: float, 
         next_due += period
         if times == 0 or count < times:
             cli.spin_for(max(0.0, next_due - time.monotonic()))
-    cli.spin_for(keep_alive)  # let reliable delivery finish before the publisher goes away
+    cli.spin_for(keep_alive)
+    if cli.context.ok() and not publisher.wait_for_all_acked(Duration(seconds=ack_timeout)):
+        print(f'warning: not every subscription on {publisher.topic_name} acknowledged the '
+              f'messages within {ack_timeout} s', file=sys.stderr, flush=True)
     return count
 
 
