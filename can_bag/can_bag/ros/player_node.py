@@ -306,6 +306,9 @@ class Player(Node):
         """
         start_ns = self.first_ns + int(round(self.config.start_offset * 1e9))
         stream = self._messages(start_ns)
+        # The first read (index, first chunk) happens before the schedule starts: taken after
+        # it, its time made the first messages late, and they went out in a burst.
+        message = next(stream, None)
         anchor_wall, anchor_bag, anchor_rate = time.monotonic(), start_ns, self.rate
         self.bag_ns = start_ns
         clock_period = 1.0 / self.config.clock if self.config.clock > 0 else None
@@ -313,7 +316,6 @@ class Player(Node):
         progress_period = self.config.progress_interval
         next_progress = time.monotonic() + progress_period
         progress_count = 0
-        message = next(stream, None)
         while message is not None and rclpy.ok():
             now = time.monotonic()
             if self.seek_to is not None:
