@@ -55,6 +55,49 @@ class ScriptedController(Node):
         self.pub.publish(action)
 
 
+SETTLE_S = 0.3
+"""After a client first sees its service, wait this long before a call that must not be sent
+twice: the request path is matched then, the response path a moment later."""
+
+
+def call_once(graph: 'PrivateGraph', client, request, timeout: float):
+    """
+    Call ``client`` with ``request`` once; return the response (None: none in ``timeout`` s).
+
+    For a request that must not arrive twice (a step, a split): the first call of a client
+    waits SETTLE_S after its service is ready, so that the response is not sent before the
+    server's response writer matched this client's reader (the race that
+    :func:`call_until_answered` resends through).
+    """
+    if not getattr(client, 'settled', False):
+        if not graph.spin_until(client.service_is_ready, timeout):
+            return None
+        graph.spin_until(lambda: False, SETTLE_S)
+        client.settled = True
+    future = client.call_async(request)
+    return future.result() if graph.spin_until(future.done, timeout) else None
+
+
+def call_until_answered(graph: 'PrivateGraph', client, request, timeout: float,
+                        resend: float = 2.0):
+    """
+    Call ``client`` with ``request`` until it answers; return the response (None: no answer).
+
+    Only for a request that may arrive twice (a query, a refused or repeated setting): a ready
+    client's first response can be lost while the server's response writer has not matched
+    this client's reader yet (Fast DDS; ros2/ros2#1253; can_ros.service_call.SETTLE_S), so an
+    unanswered request is sent again every ``resend`` s, within ``timeout`` s in all.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        future = client.call_async(request)
+        left = deadline - time.monotonic()
+        if graph.spin_until(future.done, timeout=max(0.0, min(resend, left))):
+            return future.result()
+        if left <= resend:
+            return None
+
+
 class PrivateGraph:
     """A private rclpy context and executor; ``spin_until`` waits with a deadline."""
 
@@ -67,6 +110,11 @@ class PrivateGraph:
         """Add a node to the executor and return it."""
         self.executor.add_node(node)
         return node
+
+    def remove(self, node: Node) -> None:
+        """Take a node out of the executor and destroy it."""
+        self.executor.remove_node(node)
+        node.destroy_node()
 
     def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
         """Spin until ``condition()`` holds or ``timeout`` s pass; return whether it held."""

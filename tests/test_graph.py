@@ -13,7 +13,7 @@ import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 import rosproc
-from scripted import PrivateGraph
+from scripted import call_once, PrivateGraph
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
@@ -156,10 +156,9 @@ def test_sim_time_stamps_scene_diagnostics_and_single_stepping(tmp_path):
                    for n in ('pause', 'step', 'unpause')}
 
         def call(name):
-            assert graph.spin_until(clients[name].service_is_ready, timeout=20)
-            future = clients[name].call_async(Trigger.Request())
-            assert graph.spin_until(future.done, timeout=20)
-            return future.result()
+            response = call_once(graph, clients[name], Trigger.Request(), timeout=20)
+            assert response is not None, f'{name}: no answer in 20 s'
+            return response
 
         assert not call('step').success  # not paused
         assert call('pause').success

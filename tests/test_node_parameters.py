@@ -9,7 +9,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 import rclpy
 import rosproc
-from scripted import PrivateGraph, QOS
+from scripted import call_until_answered, PrivateGraph, QOS
 
 pytestmark = pytest.mark.ros
 
@@ -51,10 +51,12 @@ def _set(graph, client, name, value):
         pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
     else:
         pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
-    future = client.call_async(SetParameters.Request(parameters=[Parameter(name=name,
-                                                                           value=pv)]))
-    assert graph.spin_until(future.done, timeout=30)
-    result = future.result().results[0]
+    # Each setting here is refused, or sets a value twice to no harm: it may be sent again.
+    response = call_until_answered(
+        graph, client, SetParameters.Request(parameters=[Parameter(name=name, value=pv)]),
+        timeout=30)
+    assert response is not None, f'set_parameters {name}: no answer in 30 s'
+    result = response.results[0]
     return result.successful, result.reason
 
 

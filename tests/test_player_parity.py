@@ -10,7 +10,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 import rosproc
-from scripted import PrivateGraph
+from scripted import call_once, call_until_answered, PrivateGraph
 from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.ros
@@ -30,10 +30,9 @@ def _bag(path):
 
 
 def _call(graph, client, request):
-    assert graph.spin_until(client.service_is_ready, 30)
-    future = client.call_async(request)
-    assert graph.spin_until(future.done, 10)
-    return future.result()
+    response = call_once(graph, client, request, timeout=30)
+    assert response is not None, f'{client.srv_name}: no answer in 30 s'
+    return response
 
 
 def _double(name: str, value: float) -> Parameter:
@@ -61,7 +60,9 @@ def test_player_pauses_steps_seeks_clocks_and_stops_at_the_duration(tmp_path):
         trigger = {name: node.create_client(Trigger, f'/player/{name}')
                    for name in ('play_next', 'resume', 'is_paused', 'pause')}
         params = node.create_client(SetParameters, '/player/set_parameters')
-        assert _call(graph, trigger['is_paused'], Trigger.Request()).message == 'paused'
+        assert graph.spin_until(trigger['is_paused'].service_is_ready, 30)
+        paused = call_until_answered(graph, trigger['is_paused'], Trigger.Request(), timeout=30)
+        assert paused is not None and paused.message == 'paused', paused
         graph.spin_until(lambda: False, 0.5)
         assert steps == []  # start_paused: nothing before resume or play_next
         assert _call(graph, trigger['play_next'], Trigger.Request()).success
@@ -77,7 +78,8 @@ def test_player_pauses_steps_seeks_clocks_and_stops_at_the_duration(tmp_path):
         graph.spin_until(lambda: False, 0.3)
     finally:
         graph.close()
-    code, _, log = rosproc.finish(player, timeout=30)
+        # A failure above leaves the player paused: stop it, or it publishes into later tests.
+        code, _, log = rosproc.interrupt(player, timeout=30)
     assert code == 0, log
     # play_next gave step 0; the seek jumped to 0.5 s (step 10); the duration ends at 1.0 s.
     assert steps == [0] + list(range(10, 20)), steps

@@ -12,7 +12,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosgraph_msgs.msg import Clock
 import rosproc
-from scripted import PrivateGraph
+from scripted import call_once, PrivateGraph
 from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.ros
@@ -20,11 +20,9 @@ QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def _call(graph, node, name: str) -> str:
-    client = node.create_client(Trigger, name)
-    assert graph.spin_until(client.service_is_ready, 30), name
-    future = client.call_async(Trigger.Request())
-    assert graph.spin_until(future.done, 10)
-    return future.result().message
+    response = call_once(graph, node.create_client(Trigger, name), Trigger.Request(), timeout=30)
+    assert response is not None, f'{name}: no answer in 30 s'
+    return response.message
 
 
 def test_recorder_selects_pauses_splits_stamps_sim_time_and_reports(tmp_path):

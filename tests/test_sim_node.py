@@ -134,6 +134,16 @@ def test_reset_service_reseeds_and_checks_its_request(graph):
         assert graph.spin_until(future.done, timeout=20)
         return future.result()
 
+    # A ready client's first response can be lost while the server's response writer has not
+    # matched this client's reader yet (Fast DDS; can_ros.service_call.SETTLE_S; a full-suite
+    # run here lost one). A refused request changes nothing: sent again until one answer comes,
+    # it shows the response path is there before the calls that reset.
+    for _ in range(15):
+        future = client.call_async(Reset.Request(seed=-1, random_level=2.0, attributes=[]))
+        if graph.spin_until(future.done, timeout=2.0):
+            break
+        client.remove_pending_request(future)
+    assert future.done() and not future.result().success
     response = call(seed=123, random_level=0.5, attributes=[])
     assert response.success and response.episode == 1, response.message
     assert graph.spin_until(lambda: any(m.episode == 1 for m in ctrl.states), timeout=20)
