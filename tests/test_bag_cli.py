@@ -14,6 +14,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.rosbag2 import Reader as RosbagsReader
 import rosproc
+import zstandard
 
 STEPS = 300
 
@@ -42,6 +43,37 @@ def _flip(mcap: pathlib.Path, at: int) -> None:
     mcap.write_bytes(bytes(data))
 
 
+def _flip_in_chunk(mcap: pathlib.Path, index: int, at: int) -> None:
+    """
+    Flip a bit ``at`` bytes into chunk ``index``, or after it: the first that alters data.
+
+    About 1 % of single-bit flips in zstd data decompress to the very same records (a CI run
+    drew one: the serialized messages' padding bytes differ from run to run, so the compressed
+    bytes do): such a bag is intact, and ``bag check`` rightly calls it OK.
+    """
+    with open(mcap, 'rb') as stream:
+        chunk = SeekingReader(stream).get_summary().chunk_indexes[index]
+    begin = chunk.chunk_start_offset + chunk.chunk_length - chunk.compressed_size
+    data = mcap.read_bytes()
+    original = data[begin:begin + chunk.compressed_size]
+    for offset in range(chunk.chunk_start_offset + at, begin + chunk.compressed_size):
+        flipped = bytearray(original)
+        flipped[offset - begin] ^= 0x10
+        if chunk.compression == 'zstd':
+            try:
+                same = zstandard.ZstdDecompressor().decompress(
+                    bytes(flipped), max_output_size=chunk.uncompressed_size) == \
+                    zstandard.ZstdDecompressor().decompress(
+                        original, max_output_size=chunk.uncompressed_size)
+            except zstandard.ZstdError:
+                same = False
+            if same:
+                continue
+        _flip(mcap, offset)
+        return
+    raise AssertionError(f'no bit of chunk {index} of {mcap} alters its records')
+
+
 @pytest.fixture
 def bags(tmp_path):
     """Bags of each kind, made here: good, cut, bit-flipped (zstd, none), empty, junk."""
@@ -54,7 +86,7 @@ def bags(tmp_path):
     for compression in ('zstd', 'none'):
         flipped = _write(tmp_path / f'flip_{compression}', compression)
         mcap = flipped / f'flip_{compression}_0.mcap'
-        _flip(mcap, _chunk_offsets(mcap)[2] + 200)
+        _flip_in_chunk(mcap, 2, 200)
         out[f'flip_{compression}'] = flipped
     empty = tmp_path / 'empty'
     empty.mkdir()
