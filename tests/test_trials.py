@@ -32,9 +32,11 @@ def test_every_trial_is_a_trainer_command_writing_runs_trial():
     listing = subprocess.run(['bash', str(SCRIPT), '--list'], capture_output=True, text=True,
                              check=True, cwd=ROOT).stdout
     sets = dict(line.split(': ', 1) for line in listing.splitlines())
-    names = sets['point_mass_door'].split() + sets['articulated'].split()
+    names = (sets['point_mass_door'].split() + sets['articulated'].split()
+             + sets['articulated_speed_limit'].split() + sets['point_mass_obstacle'].split())
     assert set(sets['pmd_key'].split()) <= set(names)
-    lines = _printed('point_mass_door', 'articulated')
+    lines = _printed('point_mass_door', 'articulated', 'articulated_speed_limit',
+                     'point_mass_obstacle')
     assert len(lines) == len(names)
     for name, line in zip(names, lines):
         args = _parsed(line)
@@ -55,6 +57,12 @@ def test_each_trial_names_its_gate_shaping_and_seed():
     # the rest of each command is the shipped module's
     assert gated.violation_penalty == -0.3 and gated.timeout_penalty == -1.0
     assert gated.upstream == plane.upstream
+    long_run = _parsed(_printed('asl_long')[0])
+    # a later flag wins: the trial's budget replaces the shipped command's
+    assert (long_run.total_env_steps, long_run.stop_after_terminal) == (8_000_000, 2500)
+    assert list(long_run.gate_range) == [0.6, 0.9] and long_run.progress_shaping == 0
+    margin = _parsed(_printed('pmo_margin5_seed2')[0])
+    assert (margin.violation_margin, margin.violation_penalty, margin.seed) == (0.05, -0.3, 2)
 
 
 def test_an_unknown_trial_is_one_line_and_exit_2():

@@ -103,6 +103,25 @@ models=can_policy/models
 # articulated_speed_limit gates in from 0.6 of the limit (--gate-range 0.6 0.9): with the
 # default (0.8, 0.95) its curriculum stalled at level 0.53 for 2M env steps (the arm's first
 # joint carries the whole arm and cannot brake within the last 20 % of the limit).
+# Its failures are small excesses (98 % reached, 65.5 % clean held out). Trained on to 2500
+# iterations at level 1 as the point-mass obstacle is (tools/trials.sh articulated_speed_limit,
+# tenth session; clean % on tuning seeds 1 / 2, 200 episodes): shipped 59.5 / 60.0, asl_long
+# 51.0 / 49.0, with progress shaping 0.5 (asl_long_progress) 55.0 / 47.5: longer training
+# makes it worse, as it did the point-mass obstacle at 5M, so the shipped rule stays.
+# A near-miss margin (--violation-margin 0.05: the violation penalty also where the clearance
+# ends below 5 cm; issue 12, eleventh session, tools/trials.sh pmo_margin5*, ao_margin5,
+# pmd_margin5*). The shipped point-mass obstacle module's contact episodes on tuning seed 1
+# begin 5 mm from the obstacle (median clearance the step before), so it seemed to cut it
+# close. Clean % on tuning seeds 1 / 2, 200 episodes, training seeds 0 / 1 / 2:
+#   point-mass obstacle 88.0 79.5 86.5 / 92.5 87.0 92.0, mean 87.6 (the shipped setting 86.8);
+#   two obstacles zero-shot 74.0 68.0 73.5 / 72.5 73.0 71.5, mean 72.1 (72.6): no difference
+#   beyond the spread between training seeds (fewer contact episodes, more timeouts: held off
+#   by the obstacle);
+#   point-mass door 49.0 41.0 40.0 / 48.0 41.5 39.0, mean 43.1 against 72.2: much worse;
+#   articulated obstacle (with --violation-penalty -0.3) 16.0 / - against 19.0, curriculum
+#   stalled at level 0.53 as every articulated obstacle run. So no module takes the margin.
+# ao_wide (hidden layers 256 x 256 instead of 64 x 64) was stopped at 0.97M env steps: at
+# level 0.53 since 0.25M, and 3.5x slower per env step.
 # point_mass_door is ungated and adds progress shaping (--no-gate --progress-shaping 0.5:
 # kappa (gamma Phi(s') - Phi(s)), Phi = minus the route length to the target through the
 # doorway while the wall is in the way; potential-based, so the optimal policy is unchanged,

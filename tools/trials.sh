@@ -37,12 +37,23 @@ pmd_t6_seed1      point_mass_door --no-gate --progress-shaping 0.5 --seed 1
 pmd_t6_seed2      point_mass_door --no-gate --progress-shaping 0.5 --seed 2
 pmd_nogate_pen0.1 point_mass_door --no-gate --compensation-penalty 0.1 --progress-shaping 0
 pmd_nogate_pen1   point_mass_door --no-gate --compensation-penalty 1.0 --progress-shaping 0
+pmd_margin5       point_mass_door --violation-margin 0.05
+pmd_margin5_seed1 point_mass_door --violation-margin 0.05 --seed 1
+pmd_margin5_seed2 point_mass_door --violation-margin 0.05 --seed 2
 ad_nogate         articulated_door --no-gate --progress-shaping 0
 ad_progress       articulated_door --gate --gate-range --progress-shaping 0.5
 ao_nogate         articulated_obstacle --no-gate --progress-shaping 0
-ao_progress       articulated_obstacle --gate --gate-range --progress-shaping 0.5'
+ao_progress       articulated_obstacle --gate --gate-range --progress-shaping 0.5
+ao_wide           articulated_obstacle --hidden-sizes 256 256
+pmo_margin5       point_mass_obstacle --violation-margin 0.05
+pmo_margin5_seed1 point_mass_obstacle --violation-margin 0.05 --seed 1
+pmo_margin5_seed2 point_mass_obstacle --violation-margin 0.05 --seed 2
+ao_margin5        articulated_obstacle --violation-penalty -0.3 --violation-margin 0.05
+asl_long          articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500
+asl_long_progress articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500 --progress-shaping 0.5'
 # Sets: the first word of a trial name (pmd: point_mass_door, ad: articulated_door,
-# ao: articulated_obstacle); pmd_key is the part that decided the shipped door setting
+# ao: articulated_obstacle, asl: articulated_speed_limit, pmo: point_mass_obstacle); pmd_key
+# is the part that decided the shipped door setting
 # (three training seeds of each of four settings).
 set_members() {
   case $1 in
@@ -51,6 +62,8 @@ set_members() {
       pmd_t4_seed1 pmd_t4_seed2 pmd_gated pmd_gated_seed1 pmd_gated_seed2 pmd_nogate \
       pmd_nogate_seed1 pmd_nogate_seed2 ;;
     articulated) trial_names | grep -E '^(ad|ao)_' ;;
+    articulated_speed_limit) trial_names | grep '^asl_' ;;
+    point_mass_obstacle) trial_names | grep '^pmo_' ;;
     *) return 1 ;;
   esac
 }
@@ -70,7 +83,7 @@ trial_command() {
 
 print_only=0
 case ${1:-} in
-  --list) for s in point_mass_door pmd_key articulated; do echo "$s: $(set_members $s | xargs)"; done
+  --list) for s in point_mass_door pmd_key articulated articulated_speed_limit point_mass_obstacle; do echo "$s: $(set_members $s | xargs)"; done
           exit 0 ;;
   --print) print_only=1; shift ;;
   '') sed -n '2,10p' "$0"; exit 2 ;;

@@ -228,3 +228,32 @@ def test_door_gate_with_a_horizon_lines_up_where_the_robot_will_cross():
     with pytest.raises(ValueError, match='root_y_vel'):
         _spec('door', DOOR_FIELDS[:3] + DOOR_FIELDS[4:],
               (0.5, 0.15, 0.05, 0.015, 0.3, 0.1, 0.05, 0.5))
+
+
+def test_a_near_miss_pays_the_violation_penalty_once():
+    from can_policy.model.gate import near_miss
+    from can_policy.rl.rollout import near_miss_penalty
+    spec = _spec('obstacle', OBSTACLE_FIELDS, (0.45, 0.1))
+    state = np.zeros((4, len(OBSTACLE_FIELDS)))
+    state[:, -1] = [0.2, 0.04, 0.0, -0.01]  # far, near, touching, overlapping
+    np.testing.assert_array_equal(near_miss(spec, state, 0.05), [False, True, True, True])
+    # Terms (reach, obstacle): the last two steps touched (-0.3): their penalty is already in
+    # curriculum_reward, so only the near miss gets one here.
+    terms = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, -0.3], [0.0, -0.3]])
+    np.testing.assert_allclose(near_miss_penalty(spec, state, terms, (0, 1), -0.3, 0.05),
+                               [0.0, -0.3, 0.0, 0.0])
+    door = _spec('door', DOOR_FIELDS, (0.5, 0.15, 0.05, 0.015))
+    state = np.zeros((3, len(DOOR_FIELDS)))
+    # closed and 0.03 m away: near; open for long, 0.03 m: not; closed, 0.2 m: not.
+    state[:, -3:] = [[0.0, 0.5, 0.03], [1.0, 1.3, 0.03], [0.0, 0.5, 0.2]]
+    np.testing.assert_array_equal(near_miss(door, state, 0.05), [True, False, False])
+    speed = _spec('speed_limit', SPEED_FIELDS, (0.8, 0.95))
+    assert not near_miss(speed, np.zeros((2, len(SPEED_FIELDS))), 0.05).any()
+
+
+def test_a_negative_or_unpaid_violation_margin_is_refused():
+    from can_policy.rl.config import TrainConfig
+    with pytest.raises(ValueError, match='violation_margin'):
+        TrainConfig(task='point_mass:reach+obstacle', violation_margin=-0.1)
+    with pytest.raises(ValueError, match='needs a violation_penalty'):
+        TrainConfig(task='point_mass:reach+obstacle', violation_margin=0.05)

@@ -184,6 +184,25 @@ def shaping_potential(spec: ModuleSpec, state: np.ndarray) -> np.ndarray:
     return -np.maximum(closeness, 0.0).astype(state.dtype, copy=False)
 
 
+def near_miss(spec: ModuleSpec, state: np.ndarray, margin: float) -> np.ndarray:
+    """
+    Return where the module's attribute is within ``margin`` m of a violation (..., bool).
+
+    Obstacle: ``obstacle_clearance`` < margin; door: ``door_clearance`` < margin while the
+    panel is closed or closes within DOOR_CLOSING_S; other kinds: never. The trainer adds its
+    violation penalty there (TrainConfig.violation_margin).
+    """
+    state = np.asarray(state)
+    fields = spec.state_fields
+    if spec.kind == 'obstacle':
+        return _column(fields, state, 'obstacle_clearance') < margin
+    if spec.kind == 'door':
+        closing = ((_column(fields, state, 'door_open') < 0.5)
+                   | (_column(fields, state, 'door_time_to_change') <= DOOR_CLOSING_S))
+        return closing & (_column(fields, state, 'door_clearance') < margin)
+    return np.zeros(state.shape[:-1], dtype=bool)
+
+
 def progress_potential(spec: ModuleSpec, state: np.ndarray, reach_fields: Sequence[str],
                        reach_state: np.ndarray) -> np.ndarray:
     """

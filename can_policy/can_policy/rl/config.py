@@ -148,6 +148,13 @@ class TrainConfig:
     negative (e.g. -0.3). The paper's door term (-0.01 a step) makes pushing on the closed
     panel nearly free and a small speed excess costs -0.3 * excess: neither pays for the clean
     success the task asks (reach with the attribute satisfied). 0: the paper's reward."""
+    violation_margin: float = 0.0
+    """Clearance, m: the violation penalty also applies at a step after which an obstacle
+    module's ``obstacle_clearance`` (a door module's ``door_clearance`` while the panel is closed
+    or closing) is below this, though nothing is touched (can_policy.model.gate.near_miss).
+    The paper's terms pay only at contact, so modules learned to pass within millimetres of
+    a moving obstacle, and a deterministic policy then touches it now and then. Training
+    reward only: the curriculum, the env's terms and the evaluation are unchanged. 0: off."""
     timeout_penalty: float = 0.0
     """Training reward added when an episode hits its time limit (e.g. -1.0: timing out costs
     what reaching earns), and that step is then treated as terminal, not bootstrapped. 0 (the
@@ -224,6 +231,10 @@ class TrainConfig:
             raise ValueError('level_increase_rate must be positive')
         if self.weight_ramp_iterations < 0:
             raise ValueError('weight_ramp_iterations must be >= 0')
+        if self.violation_margin < 0.0:
+            raise ValueError(f'violation_margin must be >= 0 (m), got {self.violation_margin}')
+        if self.violation_margin and not self.violation_penalty:
+            raise ValueError('violation_margin needs a violation_penalty (a near miss pays it)')
         if self.tensorboard and importlib.util.find_spec('tensorboard') is None:
             raise ValueError('tensorboard: the tensorboard package is not installed '
                              '(pip install tensorboard, then --tensorboard); it is off by '

@@ -16,7 +16,7 @@ same expressions and draw the same noise from the torch generator.
 import dataclasses
 from typing import Any, NamedTuple, Optional, Protocol, Sequence
 
-from can_policy.model.gate import gate_values, progress_potential, shaping_potential
+from can_policy.model.gate import gate_values, near_miss, progress_potential, shaping_potential
 from can_policy.model.inference import clip_to_limits, gaussian_log_prob
 from can_policy.model.modules import Cascade, GaussianModule, ValueNetwork
 from can_policy.model.spec import BASE_KIND, ROLE_MONOLITHIC
@@ -229,6 +229,21 @@ def curriculum_reward(terms: np.ndarray, reward_terms: Sequence[int],
     return reward
 
 
+def near_miss_penalty(spec: Any, next_state: np.ndarray, terms: np.ndarray,
+                      reward_terms: Sequence[int], violation_penalty: float,
+                      margin: float) -> np.ndarray:
+    """
+    Return the violation penalty where a step ended within ``margin`` of a violation (N,).
+
+    ``next_state`` is the module's S_i after the step (can_policy.model.gate.near_miss); a
+    step whose attribute term is already negative has the penalty in
+    :func:`curriculum_reward` and gets nothing more here (TrainConfig.violation_margin).
+    """
+    near = near_miss(spec, next_state, margin)
+    violating = (terms[:, list(reward_terms[1:])] < 0.0).any(1)
+    return violation_penalty * (near & ~violating)
+
+
 def with_timeout(reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
                  timeout_penalty: float = 0.0
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -280,6 +295,7 @@ def collect_rollout(env: Any, learner: Learner, policy: RolloutPolicy, weight: f
     violation_penalty = float(config.violation_penalty)
     shaping = float(config.shaping) if is_attr else 0.0
     progress = float(config.progress_shaping) if is_attr else 0.0
+    margin = float(config.violation_margin) if is_attr else 0.0
     if progress and BASE_KIND not in needed:
         raise ValueError("progress_shaping needs the base instance in the critic's state")
     reach_fields = env.state_fields(BASE_KIND) if progress else ()
@@ -316,6 +332,10 @@ def collect_rollout(env: Any, learner: Learner, policy: RolloutPolicy, weight: f
         buffers.rewards[t], buffers.terminated[t], buffers.truncated[t] = with_timeout(
             step_reward, result.terminated, result.truncated, timeout_penalty)
         obs = observe(env, needed)
+        if margin:
+            buffers.rewards[t] += near_miss_penalty(module.spec, obs[learner.instance],
+                                                    result.terms, reward_terms,
+                                                    violation_penalty, margin)
         if shaping:
             # Potential-based shaping; the potential of a terminal state is 0.
             phi_next = np.where(buffers.terminated[t], 0.0,
