@@ -10,7 +10,8 @@ each target topic: ``sim`` floods sim_node's action topic, ``upstream`` the obst
 upstream (both at once when both are asked for). The report holds the steps and fallbacks
 before and during the flood, what the flooder sent and what the flooded node counted as
 rejected, and, with ``far_ahead``, how many single messages for a step 1000 ahead cost the step
-in progress.
+in progress. With ``hold_up`` (node, seconds), that node's process is stopped (SIGSTOP) for
+that long, one second into the flood, as a busy machine can hold a process up.
 """
 
 import dataclasses
@@ -59,6 +60,8 @@ class FloodReport:
     """Single far-ahead messages sent."""
     far_ahead_lost: int = 0
     """Of those, how many made the step in progress fall back."""
+    held_up: float = 0.0
+    """How long the ``hold_up`` node was stopped, s (0: none)."""
     summaries: dict = dataclasses.field(default_factory=dict)
     """Each flooded node's exit summary line, by target."""
 
@@ -107,8 +110,10 @@ def counter(line: str, key: str) -> int:
 
 def run(workdir: pathlib.Path, mode: str, targets: tuple, kind: str = 'wrong_step',
         rate: float = 2500.0, duration: float = 10.0, baseline: float = 3.0,
-        far_ahead: int = 0, action_timeout: float = 1.0) -> FloodReport:
-    """Run one flood; return the report (nodes' logs are left in ``workdir``)."""
+        far_ahead: int = 0, action_timeout: float = 1.0,
+        hold_up: tuple[str, float] | None = None) -> FloodReport:
+    """Run one flood; return the report (nodes' logs are left in ``workdir``, made if need be)."""
+    workdir.mkdir(parents=True, exist_ok=True)
     report = FloodReport(mode, tuple(targets), kind, rate)
     procs: dict[str, subprocess.Popen] = {}
     graph = PrivateGraph()
@@ -151,6 +156,16 @@ def run(workdir: pathlib.Path, mode: str, targets: tuple, kind: str = 'wrong_ste
             ready = flooder.stdout.readline()
             assert ready.strip() == 'ready', ready + flooder.stdout.read()
         start = len(rewards)
+        if hold_up is not None:
+            name, seconds = hold_up
+            graph.spin_until(lambda: False, timeout=1.0)
+            held = time.monotonic()
+            procs[name].send_signal(signal.SIGSTOP)
+            try:
+                graph.spin_until(lambda: False, timeout=seconds)
+            finally:
+                procs[name].send_signal(signal.SIGCONT)
+            report.held_up = time.monotonic() - held
         graph.spin_until(lambda: all(f.poll() is not None for f in flooders.values()),
                          timeout=duration + 60)
         # The flooders' tail: the last second they spin without sending.

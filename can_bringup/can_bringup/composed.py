@@ -35,6 +35,7 @@ from can_bag.ros.recorder_node import Recorder
 from can_bringup.graph import cascade, Graph, NodeSpec
 from can_policy.ros.attribute_node import AttributeNode
 from can_ros import realtime
+from can_ros.dds_profile import use_control_profile
 from can_ros.intra import intra_process_class, IntraProcess
 from can_ros.node_main import freeze_heap
 from can_sim.ros.sim_node import SimNode
@@ -90,6 +91,7 @@ class ComposedGraph:
         if self.owns_context:
             # No rclpy signal handlers: Ctrl-C is the caller's (main() below stops the spin
             # between callbacks; rclpy's handler would raise KeyboardInterrupt inside one).
+            use_control_profile()  # before the process's first participant, as init_ros
             rclpy.init(args=['composed', *ros_args], context=self.context,
                        signal_handler_options=SignalHandlerOptions.NO)
         self.executor = make_executor(graph, self.context)

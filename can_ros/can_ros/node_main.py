@@ -17,6 +17,7 @@ import time
 from typing import Callable, Optional, Sequence
 
 from can_ros import realtime
+from can_ros.dds_profile import use_control_profile
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -157,7 +158,8 @@ def init_ros(name: str, args: Optional[Sequence[str]] = None) -> None:
     Before init, the scheduling asked for by ``CAN_SCHED_FIFO`` and ``CAN_CPUS`` is applied
     (:mod:`can_ros.realtime`), so that the middleware's threads inherit it; a bad value is one
     line and exit 2, a refusal by the kernel one warning. Ctrl-C shuts the context down and
-    raises nothing (the spin loops end on ``rclpy.ok()``).
+    raises nothing (the spin loops end on ``rclpy.ok()``). Fast DDS runs with the stack's
+    profile (:mod:`can_ros.dds_profile`: lost samples repaired within 50 ms).
     """
     for path in missing_params_files(args):
         where = '' if os.path.isabs(path) else f' (relative to {os.getcwd()})'
@@ -176,6 +178,7 @@ def init_ros(name: str, args: Optional[Sequence[str]] = None) -> None:
         # inside a callback too (the events executor printed it as a FATAL with a traceback,
         # at 200 Hz in 2 of 2 runs of 8 Ctrl-C). The spin loops stop on rclpy.ok() instead.
         signal.signal(signal.SIGINT, _ctrl_c)
+    use_control_profile()
     rclpy.init(args=args)
 
 
