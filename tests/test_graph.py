@@ -87,6 +87,19 @@ def test_sim_time_stamps_scene_diagnostics_and_single_stepping(tmp_path):
         assert graph.spin_until(lambda: len(got[f'{NS}/reward']) >= 40, timeout=60), \
             (tmp_path / 'sim.log').read_text()
 
+        # A sample the probe lost (its process held up) comes again at the writer's next
+        # heartbeat, while the next steps' messages on other topics arrive: wait until every
+        # step's state and clock are in (a full-suite run read a step's action and reward
+        # before its state).
+
+        def paired():
+            keys = {(m.episode, m.step) for m in got[f'{NS}/state/robot']}
+            ticks = {stamp_ns(c.clock) for c in got['/clock']}
+            return all((m.episode, m.step) in keys
+                       for m in got[f'{NS}/action'] + got[f'{NS}/reward']) and all(
+                stamp_ns(m.header.stamp) in ticks for m in got[f'{NS}/state/robot'])
+        assert graph.spin_until(paired, timeout=10)
+
         # /clock: the simulated time, one control period per step (and per reset).
         clocks = [stamp_ns(c.clock) for c in got['/clock']]
         assert clocks == sorted(set(clocks))
