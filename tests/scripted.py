@@ -4,6 +4,7 @@ import time
 from typing import Callable
 
 from can_msgs.msg import Action, RobotState, StepReward
+from can_ros import service_call
 import numpy as np
 import rclpy
 from rclpy.context import Context
@@ -55,31 +56,26 @@ class ScriptedController(Node):
         self.pub.publish(action)
 
 
-SETTLE_S = 0.3
-"""After a client first sees its service, wait this long before a call that must not be sent
-twice: the request path is matched then, the response path a moment later."""
-
-
 def call_once(graph: 'PrivateGraph', client, request, timeout: float):
     """
     Call ``client`` with ``request`` once; return the response (None: none in ``timeout`` s).
 
     For a request that must not arrive twice (a step, a split): the first call of a client
-    waits SETTLE_S after its service is ready, so that the response is not sent before the
-    server's response writer matched this client's reader (the race that
+    waits ``can_ros.service_call.SETTLE_S`` after its service is ready, so that the response is
+    not sent before the server's response writer matched this client's reader (the race that
     :func:`call_until_answered` resends through).
     """
     if not getattr(client, 'settled', False):
         if not graph.spin_until(client.service_is_ready, timeout):
             return None
-        graph.spin_until(lambda: False, SETTLE_S)
+        graph.spin_until(lambda: False, service_call.SETTLE_S)
         client.settled = True
     future = client.call_async(request)
     return future.result() if graph.spin_until(future.done, timeout) else None
 
 
 def call_until_answered(graph: 'PrivateGraph', client, request, timeout: float,
-                        resend: float = 2.0):
+                        resend: float = service_call.RESEND_S):
     """
     Call ``client`` with ``request`` until it answers; return the response (None: no answer).
 

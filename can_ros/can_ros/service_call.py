@@ -14,10 +14,12 @@ from rclpy.node import Node
 RESEND_S = 2.0
 """A query (get_state, get_available_transitions) unanswered this long is sent again, s."""
 
-SETTLE_S = 0.2
+SETTLE_S = 0.3
 """Wait after a new client sees its service, s: the request path is matched then, the response
 path (the server's writer to this client's reader) a moment later; a response sent before is
-lost ('failed to send response (timeout)', seen on a loaded machine)."""
+lost ('failed to send response (timeout)', seen on a loaded machine). The tests' one-shot calls
+(tests/scripted.call_once) wait as long. 0.3 s is a margin, not a measured bound: a client cannot
+see the server's side of the match."""
 
 
 def call_service(node: Node, service_type: type, name: str, request, deadline: float,
