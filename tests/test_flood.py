@@ -102,6 +102,11 @@ def test_first_valid_action_wins_and_a_second_publisher_is_warned(tmp_path, mode
         racer = graph.add(rclpy.create_node('racer', namespace='/race', context=graph.context))
         ctrl = graph.add(Racer(graph.context, racer, delay=0.008))
         assert graph.spin_until(lambda: len(ctrl.rewards) >= 150, timeout=60)
+        # sim_node's publisher watch looks once a second and waits until discovery names
+        # both nodes; a lockstep run of 150 steps can end before that (a fresh-clone run
+        # of the suite saw it so): the graph runs on until the warning is in the log.
+        warned = '2 publishers on /race/action: /race/racer, /race/scripted_controller'
+        graph.spin_until(lambda: warned in (tmp_path / 'sim.log').read_text(), timeout=15)
         # Let the racer's last actions land before counting.
         graph.spin_until(lambda: False, timeout=0.3)
     finally:
@@ -117,4 +122,4 @@ def test_first_valid_action_wins_and_a_second_publisher_is_warned(tmp_path, mode
     summary = flood_scenario.summary_line(log, 'sim_node')
     duplicates = int(re.search(r'duplicate: (\d+)', summary).group(1))
     assert duplicates >= 0.8 * len(ours), summary
-    assert '2 publishers on /race/action: /race/racer, /race/scripted_controller' in log, log
+    assert warned in log, log
