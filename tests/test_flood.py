@@ -1,7 +1,10 @@
 """Floods and races on the action topics of real nodes (issue 14, items 1 and 2)."""
 
+import pathlib
 import re
 import signal
+import subprocess
+import sys
 
 from can_msgs.msg import Action
 import flood_scenario
@@ -43,27 +46,23 @@ def test_a_flood_on_both_action_topics_costs_no_steps_and_every_message_is_count
         assert r.lost_fraction <= 0.15, (r, logs)
 
 
-def test_a_module_held_up_under_a_flood_loses_only_the_hold_up(tmp_path):
-    # The obstacle module's process stopped 0.6 s while 2 kHz of bad actions flood its
-    # upstream topic: the samples lost meanwhile (its receive queue full) are repaired at
-    # the writers' next heartbeat, and a reliable reader delivers nothing after a gap until
-    # then. With Fast DDS's default 3 s heartbeat it fell back ~80 steps at 50 Hz, the
-    # hold-up's 30 and ~1 s after (78 to 86 in 4 runs; CI lost 68 % of a flood's steps so);
-    # with the stack's profile (can_ros.dds_profile, 50 ms) 35 to 39. A run is repeated when
-    # it loses more (3 runs at most): the machine can hold a process up a second time.
-    runs = []
-    for attempt in range(3):
-        r = flood_scenario.run(tmp_path / str(attempt), 'realtime', ('upstream',), 'mixed',
-                               rate=2000.0, duration=4.0, baseline=1.0,
-                               hold_up=('obstacle', 0.6))
-        print(r)
-        runs.append(r)
-        assert r.held_up >= 0.6, r
-        if r.fallbacks <= r.held_up * 50 + 20:
-            break
-    assert runs[-1].fallbacks <= runs[-1].held_up * 50 + 20, (
-        [(r.fallbacks, round(r.held_up, 2)) for r in runs],
-        flood_scenario.logs(tmp_path / str(len(runs) - 1)))
+def test_the_hold_up_benchmark_runs_both_heartbeat_arms():
+    # bench_flood.py --hold-up measures what a module's process stopped under a flood costs,
+    # with the stack's Fast DDS profile and with the default 3 s heartbeat (README "A process
+    # held up under a flood"; a timing figure, so a benchmark's, not a test's). Here: that
+    # it runs both arms, holds the module up as asked and prints every figure.
+    bench = pathlib.Path(__file__).resolve().parents[1] / 'can_bringup' / 'benchmarks' / \
+        'bench_flood.py'
+    done = subprocess.run([sys.executable, str(bench), '--hold-up', '0.3', '--runs', '1',
+                           '--rate', '1000', '--duration', '2'],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    rows = re.findall(r'^(.+ heartbeat) \| 1 \| (\d+)/(\d+) \| ([\d.]+) \| (-?\d+) steps',
+                      done.stdout, re.MULTILINE)
+    assert [row[0] for row in rows] == ['stack profile, 50 ms heartbeat',
+                                        'Fast DDS default, 3 s heartbeat'], done.stdout
+    assert all(int(steps) >= 80 and float(held) >= 0.3 for _, _, steps, held, _ in rows), rows
+    assert re.search(r'the default heartbeat loses -?\d+ steps more', done.stdout), done.stdout
 
 
 class Racer(ScriptedController):

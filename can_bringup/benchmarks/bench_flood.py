@@ -10,11 +10,18 @@ far-ahead messages (step + 1000) that cost the step in progress. Target (issue 1
 environment, DDS on loopback:
 
     ./can-env python can_bringup/benchmarks/bench_flood.py --rate 2500 --duration 10
+
+With ``--hold-up S``: instead, realtime floods of the obstacle module's upstream during which
+that module's process is stopped (SIGSTOP) for S s, ``--runs`` times with the stack's Fast DDS
+profile (can_ros.dds_profile: 50 ms writer heartbeat) and as many with a profile of the user's
+that restores Fast DDS's default 3 s heartbeat, alternating; it prints the steps lost beyond
+the hold-up's own in each run and the medians of both.
 """
 
 import argparse
 import os
 import pathlib
+import statistics
 import sys
 import tempfile
 
@@ -22,6 +29,56 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / 'tests'))
 
 import flood_scenario  # noqa: E402
+
+DEFAULT_HEARTBEAT_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="fast_dds_default_heartbeat" is_default_profile="true">
+    <times><heartbeatPeriod><sec>3</sec><nanosec>0</nanosec></heartbeatPeriod></times>
+  </data_writer>
+</profiles>
+"""
+"""A user's profile with Fast DDS's default writer heartbeat (3 s): the baseline arm."""
+
+SIM_RATE_HZ = 50.0
+"""The scenario's realtime rate (tests/flood_scenario.py)."""
+
+
+def hold_up_runs(args: argparse.Namespace) -> None:
+    """Run the hold-up floods of both arms, alternating; print each run and the medians."""
+    arms = {'stack profile, 50 ms heartbeat': None, 'Fast DDS default, 3 s heartbeat': 'file'}
+    extra: dict[str, list[float]] = {arm: [] for arm in arms}
+    print('arm | run | fallbacks/steps during the flood | held up s | beyond the hold-up '
+          '| load')
+    with tempfile.TemporaryDirectory() as tmp:
+        default = pathlib.Path(tmp) / 'default_heartbeat.xml'
+        default.write_text(DEFAULT_HEARTBEAT_PROFILE)
+        saved = os.environ.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+        try:
+            for run in range(args.runs):
+                for arm, profile in arms.items():
+                    if profile:
+                        os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(default)
+                    else:
+                        os.environ.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+                    r = flood_scenario.run(
+                        pathlib.Path(tmp) / f'{len(extra[arm])}_{profile or "stack"}',
+                        'realtime', ('upstream',), 'mixed', args.rate, args.duration,
+                        baseline=1.0, hold_up=('obstacle', args.hold_up))
+                    beyond = r.fallbacks - r.held_up * SIM_RATE_HZ
+                    extra[arm].append(beyond)
+                    print(f'{arm} | {run + 1} | {r.fallbacks}/{r.steps} | {r.held_up:.2f} | '
+                          f'{beyond:.0f} steps | {os.getloadavg()[0]:.2f}', flush=True)
+        finally:
+            os.environ.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+            if saved is not None:
+                os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = saved
+    medians = {arm: statistics.median(values) for arm, values in extra.items()}
+    for arm, median in medians.items():
+        print(f'{arm}: median {median:.0f} steps lost beyond the hold-up ({args.runs} runs)')
+    stack, default_arm = medians.values()
+    print(f'the default heartbeat loses {default_arm - stack:.0f} steps more '
+          f'({default_arm / stack:.1f}x)' if stack > 0 else
+          f'the default heartbeat loses {default_arm - stack:.0f} steps more')
 
 
 def main() -> int:
@@ -34,9 +91,19 @@ def main() -> int:
     parser.add_argument('--duration', type=float, default=10.0, help='flood length, s')
     parser.add_argument('--far-ahead', type=int, default=6,
                         help='single step+1000 messages on the upstream after each flood')
+    parser.add_argument('--hold-up', type=float, default=0.0, metavar='S',
+                        help='stop the obstacle module S s during realtime upstream floods, '
+                             'with and without the stack profile (see above)')
+    parser.add_argument('--runs', type=int, default=5, help='hold-up runs of each arm')
     args = parser.parse_args()
+    if args.hold_up < 0 or args.runs < 1:
+        parser.error('--hold-up must be >= 0 and --runs >= 1')
     print(f'load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} on '
           f'{os.cpu_count()} cores; flood {args.rate:.0f}/s for {args.duration} s')
+    if args.hold_up:
+        hold_up_runs(args)
+        print(f'load average after {os.getloadavg()[0]:.2f}')
+        return 0
     print('mode target kind | before: fallbacks/steps | flood: fallbacks/steps lost% '
           '| rate/s sent counted | far-ahead lost/sent | flooded node counters')
     for mode in args.modes:

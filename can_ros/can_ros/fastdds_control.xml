@@ -5,9 +5,10 @@
 
   Why: a reliable sample lost on its way (a reader's process held up while a flood of
   messages filled its receive queue) is sent again only after the writer's next heartbeat, and
-  a reliable reader delivers nothing after a gap until the gap is repaired. With 3 s, a module
-  held up 0.6 s under a 2 kHz flood of its upstream topic fell back for ~80 steps at 50 Hz, the
-  hold-up's own 30 and ~1 s of repair after it; with 50 ms, 35 (tests/test_flood.py).
+  a reliable reader delivers nothing after a gap until the gap is repaired. A module held up
+  0.6 s (30 steps at 50 Hz) under a 2 kHz flood of its upstream topic fell back for a median of
+  62 steps beyond the hold-up's own with 3 s, 9 with 50 ms
+  (can_bringup/benchmarks/bench_flood.py, its hold-up runs; README).
   A heartbeat goes out only while a writer has samples not yet acknowledged.
 
   Everything else stays at the middleware's defaults; the QoS a node asks for (reliability,
