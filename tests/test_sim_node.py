@@ -13,7 +13,7 @@ import pytest
 import rclpy
 from rclpy.context import Context
 import rosproc
-from scripted import p_controller, PrivateGraph, QOS, ScriptedController
+from scripted import call_until_answered, p_controller, PrivateGraph, QOS, ScriptedController
 
 pytestmark = pytest.mark.ros
 
@@ -138,12 +138,9 @@ def test_reset_service_reseeds_and_checks_its_request(graph):
     # matched this client's reader yet (Fast DDS; can_ros.service_call.SETTLE_S; a full-suite
     # run here lost one). A refused request changes nothing: sent again until one answer comes,
     # it shows the response path is there before the calls that reset.
-    for _ in range(15):
-        future = client.call_async(Reset.Request(seed=-1, random_level=2.0, attributes=[]))
-        if graph.spin_until(future.done, timeout=2.0):
-            break
-        client.remove_pending_request(future)
-    assert future.done() and not future.result().success
+    refused = call_until_answered(
+        graph, client, Reset.Request(seed=-1, random_level=2.0, attributes=[]), timeout=30)
+    assert refused is not None and not refused.success
     response = call(seed=123, random_level=0.5, attributes=[])
     assert response.success and response.episode == 1, response.message
     assert graph.spin_until(lambda: any(m.episode == 1 for m in ctrl.states), timeout=20)
