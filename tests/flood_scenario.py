@@ -30,6 +30,8 @@ from scripted import PrivateGraph, QOS
 
 NS = '/flood'
 TASK = 'point_mass:reach+obstacle'
+RATE_HZ = 50.0
+"""sim_node's rate in realtime mode, Hz."""
 TOPICS = {'sim': f'{NS}/action', 'upstream': f'{NS}/base/action'}
 """Flooded topic of each target."""
 FLOODER = pathlib.Path(__file__).resolve().with_name('flooder.py')
@@ -131,7 +133,7 @@ def run(workdir: pathlib.Path, mode: str, targets: tuple, kind: str = 'wrong_ste
                                           'obstacle_0', TOPICS['upstream'], TOPICS['sim'])
         procs['sim'] = rosproc.start(
             'can_sim', 'sim_node', '-r', f'__ns:={NS}', '-p', f'task:={TASK}',
-            '-p', f'mode:={mode}', '-p', 'rate_hz:=50.0', '-p', 'min_subscribers:=3',
+            '-p', f'mode:={mode}', '-p', f'rate_hz:={RATE_HZ}', '-p', 'min_subscribers:=3',
             '-p', f'action_timeout:={action_timeout}', log=str(workdir / 'sim.log'))
 
         # Healthy first: 20 steps in a row answered.

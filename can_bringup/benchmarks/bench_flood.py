@@ -39,46 +39,42 @@ DEFAULT_HEARTBEAT_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 """
 """A user's profile with Fast DDS's default writer heartbeat (3 s): the baseline arm."""
 
-SIM_RATE_HZ = 50.0
-"""The scenario's realtime rate (tests/flood_scenario.py)."""
-
 
 def hold_up_runs(args: argparse.Namespace) -> None:
     """Run the hold-up floods of both arms, alternating; print each run and the medians."""
-    arms = {'stack profile, 50 ms heartbeat': None, 'Fast DDS default, 3 s heartbeat': 'file'}
-    extra: dict[str, list[float]] = {arm: [] for arm in arms}
     print('arm | run | fallbacks/steps during the flood | held up s | beyond the hold-up '
           '| load')
     with tempfile.TemporaryDirectory() as tmp:
         default = pathlib.Path(tmp) / 'default_heartbeat.xml'
         default.write_text(DEFAULT_HEARTBEAT_PROFILE)
+        arms = {'stack profile, 50 ms heartbeat': None,
+                'Fast DDS default, 3 s heartbeat': str(default)}
+        beyond: dict[str, list[float]] = {arm: [] for arm in arms}
         saved = os.environ.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
         try:
             for run in range(args.runs):
-                for arm, profile in arms.items():
-                    if profile:
-                        os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(default)
-                    else:
+                for i, (arm, profile) in enumerate(arms.items()):
+                    if profile is None:  # each node points Fast DDS at the stack's profile
                         os.environ.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
+                    else:
+                        os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = profile
                     r = flood_scenario.run(
-                        pathlib.Path(tmp) / f'{len(extra[arm])}_{profile or "stack"}',
-                        'realtime', ('upstream',), 'mixed', args.rate, args.duration,
-                        baseline=1.0, hold_up=('obstacle', args.hold_up))
-                    beyond = r.fallbacks - r.held_up * SIM_RATE_HZ
-                    extra[arm].append(beyond)
+                        pathlib.Path(tmp) / f'run{run}_arm{i}', 'realtime', ('upstream',),
+                        'mixed', args.rate, args.duration, baseline=1.0,
+                        hold_up=('obstacle', args.hold_up))
+                    lost = r.fallbacks - r.held_up * flood_scenario.RATE_HZ
+                    beyond[arm].append(lost)
                     print(f'{arm} | {run + 1} | {r.fallbacks}/{r.steps} | {r.held_up:.2f} | '
-                          f'{beyond:.0f} steps | {os.getloadavg()[0]:.2f}', flush=True)
+                          f'{lost:.0f} steps | {os.getloadavg()[0]:.2f}', flush=True)
         finally:
             os.environ.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
             if saved is not None:
                 os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = saved
-    medians = {arm: statistics.median(values) for arm, values in extra.items()}
-    for arm, median in medians.items():
+    medians = [statistics.median(values) for values in beyond.values()]
+    for arm, median in zip(beyond, medians):
         print(f'{arm}: median {median:.0f} steps lost beyond the hold-up ({args.runs} runs)')
-    stack, default_arm = medians.values()
-    print(f'the default heartbeat loses {default_arm - stack:.0f} steps more '
-          f'({default_arm / stack:.1f}x)' if stack > 0 else
-          f'the default heartbeat loses {default_arm - stack:.0f} steps more')
+    ratio = f' ({medians[1] / medians[0]:.1f}x)' if medians[0] > 0 else ''
+    print(f'the default heartbeat loses {medians[1] - medians[0]:.0f} steps more{ratio}')
 
 
 def main() -> int:
