@@ -3,11 +3,11 @@ A recorder that is held up in a lockstep run still records every step (issue 17'
 
 Real processes: sim_node in lockstep, one attribute_node, the recorder. The recorder is stopped
 (SIGSTOP: its middleware threads too, as when the machine does not schedule it) for 0.3 s
-while the graph runs on. A lockstep graph takes hundreds of steps a second; with the publishers'
-former keep-last 10 the recorder missed what was overwritten meanwhile (the demo's
-bag lost 28 steps of every topic this way on a busy machine). The control publishers now keep
-the last 1000 (can_ros.node_main.CONTROL_DEPTH) and the recorder keeps all it is sent, so the
-bag must hold every step sim_node took.
+and until the graph has run on past the old depth. A lockstep graph takes hundreds of steps a
+second; with the publishers' former keep-last 10 the recorder missed what was overwritten
+meanwhile (the demo's bag lost 28 steps of every topic this way on a busy machine). The
+control publishers now keep the last 1000 (can_ros.node_main.CONTROL_DEPTH) and the recorder
+keeps all it is sent, so the bag must hold every step sim_node took.
 """
 
 import re
@@ -27,6 +27,8 @@ from scripted import PrivateGraph, QOS
 STEPS = 100
 EPISODES = 8
 STALL_S = 0.3
+STALL_LIMIT_S = 20.0
+"""The longest the recorder is held stopped while waiting for the graph to run on."""
 OLD_DEPTH = 10
 """The publishers' depth before: a stall longer than this many steps lost messages."""
 
@@ -68,12 +70,22 @@ def test_a_stalled_recorder_misses_no_step_of_a_lockstep_run(tmp_path):
             (tmp_path / 'sim.log').read_text()
         recorder.send_signal(signal.SIGSTOP)
         stalled = True
-        before = len(rewards)
+        stopped_ns = time.time_ns()
         end = time.monotonic() + STALL_S
-        graph.spin_until(lambda: time.monotonic() > end, timeout=STALL_S + 1)
-        during = len(rewards) - before
+        # Held for STALL_S and until this probe has seen more steps published since the stop
+        # than the old depth: on a loaded machine the graph (or this probe) can take the
+        # whole 0.3 s for a few steps, and a stall the graph did not run through tests nothing.
+        assert graph.spin_until(
+            lambda: time.monotonic() > end and sum(
+                msg.stamp_ns > stopped_ns for msg in rewards) > OLD_DEPTH + 10,
+            timeout=STALL_LIMIT_S), \
+            f'sim_node took no {OLD_DEPTH + 10} steps in {STALL_LIMIT_S} s with the recorder ' \
+            'stopped'
+        continued_ns = time.time_ns()
         recorder.send_signal(signal.SIGCONT)
         stalled = False
+        # Steps sim_node published while the recorder was stopped (its wall-clock stamps).
+        during = sum(stopped_ns < msg.stamp_ns < continued_ns for msg in rewards)
         code, _, sim_log = rosproc.finish(sim, timeout=120)
         assert code == 0, sim_log
     finally:
