@@ -50,6 +50,8 @@ pmo_margin5_seed1 point_mass_obstacle --violation-margin 0.05 --seed 1
 pmo_margin5_seed2 point_mass_obstacle --violation-margin 0.05 --seed 2
 ao_margin5        articulated_obstacle --violation-penalty -0.3 --violation-margin 0.05
 ao_thr_m1         articulated_obstacle --reward-threshold -1.0
+ao_ent01          articulated_obstacle --ent-coef 0.01
+ad_ent01          articulated_door --ent-coef 0.01
 asl_long          articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500
 asl_long_progress articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500 --progress-shaping 0.5'
 # Sets: the first word of a trial name (pmd: point_mass_door, ad: articulated_door,
