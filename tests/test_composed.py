@@ -108,7 +108,11 @@ def test_composed_executable_prints_its_counters_at_ctrl_c(tmp_path):
              '--sim-param', 'episode_steps:=1000000', '--sim-param', 'start_delay:=0.3'],
             stdout=stream, stderr=subprocess.STDOUT, text=True)
     try:
-        time.sleep(3.0)  # start-up, then some steps
+        # Start-up (imports, the first participant) takes seconds on a loaded machine: wait
+        # for sim_node's first line, then let it take some steps at 50 Hz.
+        assert rosproc.wait_until(lambda: 'in realtime mode' in log.read_text()
+                                  or proc.poll() is not None, timeout=60), log.read_text()
+        time.sleep(2.0)
         assert proc.poll() is None, log.read_text()
     finally:
         code, _, _ = rosproc.interrupt(proc)
