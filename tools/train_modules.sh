@@ -123,13 +123,13 @@ models=can_policy/models
 # ao_wide (hidden layers 256 x 256 instead of 64 x 64) was stopped at 0.97M env steps: at
 # level 0.53 since 0.25M, and 3.5x slower per env step.
 # Articulated obstacle, fourteenth session (tools/trials.sh ao_thr_m1 ao_ent01 ao_ent001_thr
-# ao_kl_thr ao_viol1_thr; clean % on tuning seeds 1 / 2, 200 episodes; the shipped module
-# 19.0 / 15.5 on this machine). Two findings first: the shipped articulated obstacle and door
-# modules end with log-std near -5 (std 0.007 of the compensation's scale; point-mass obstacle
-# the same, the successful bases -0.3 to -0.8), and in contact episodes the arm stays in
-# contact ~20 steps, on every link (base 200, link_1 309, link_2 933, link_3 722, link_4 1078
-# contact steps on seed 1), from steps 20 to 100: it pushes through to the target (success
-# 0.95 to 1.0) where a timeout would cost less. Trials:
+# ao_kl_thr ao_viol1_thr ao_gamma97_thr; clean % on tuning seeds 1 / 2, 200 episodes; the shipped
+# module 19.0 / 15.5 on this machine). Two findings first: the shipped articulated obstacle and
+# door modules end with log-std near -5 (std 0.007 of the compensation's scale; point-mass obstacle
+# the same, the successful bases -0.3 to -0.8), and in contact episodes the arm stays in contact
+# ~20 steps, on every link (base 200, link_1 309, link_2 933, link_3 722, link_4 1078 contact steps
+# on seed 1), from steps 20 to 100: it pushes through to the target (success 0.95 to 1.0) where a
+# timeout would cost less. Trials:
 #   curriculum threshold -1.0 instead of 0.5 (the level grows while contacts remain): level
 #     0.92 (not 1.0: the episode reward stays at -2 to -5 there for 4M env steps),
 #     23.5 / 15.0; its entropy falls from 7.1 to -12.4 and approx KL per iteration grows to
@@ -140,7 +140,9 @@ models=can_policy/models
 #   --target-kl 0.02 with threshold -1.0: KL held at 0.015, entropy -2.7 at the end, level
 #     0.92, 24.5 / 15.5;
 #   --violation-penalty -1.0 (a contact step costs 1.3) with threshold -2.0: level 0.64,
-#     17.5 / 18.0, fewer reached (91.5 / 93.5 %).
+#     17.5 / 18.0, fewer reached (91.5 / 93.5 %);
+#   --gamma 0.97 with threshold -1.0 (the +1 of reaching counts less against near contact
+#     steps): level 0.92, 24.5 / 16.5, reached 91.5 / 91.0 %.
 # None is beyond the spread between training seeds, so the shipped command stays: the
 # collapse is a symptom, not the cause, and what keeps the arm from learning to give way
 # (the feasibility probe finds a clean way through 77 % of level-1 episodes) is not found.

@@ -55,6 +55,7 @@ ad_ent01          articulated_door --ent-coef 0.01
 ao_ent001_thr     articulated_obstacle --ent-coef 0.001 --reward-threshold -1.0
 ao_kl_thr         articulated_obstacle --target-kl 0.02 --reward-threshold -1.0
 ao_viol1_thr      articulated_obstacle --violation-penalty -1.0 --reward-threshold -2.0
+ao_gamma97_thr    articulated_obstacle --gamma 0.97 --reward-threshold -1.0
 asl_long          articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500
 asl_long_progress articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500 --progress-shaping 0.5'
 # Sets: the first word of a trial name (pmd: point_mass_door, ad: articulated_door,
