@@ -146,6 +146,9 @@ models=can_policy/models
 # None is beyond the spread between training seeds, so the shipped command stays: the
 # collapse is a symptom, not the cause, and what keeps the arm from learning to give way
 # (the feasibility probe finds a clean way through 77 % of level-1 episodes) is not found.
+# Nor is it only the levels it never trained on: on the levels where the shipped module
+# trained (tuning seed 1, 200 episodes) it is clean in 92.0 / 74.5 / 57.0 / 19.0 % at levels
+# 0.3 / 0.5 / 0.64 / 1.0, the base alone 88.5 / 58.0 / 35.0 / 16.5 %.
 # point_mass_door is ungated and adds progress shaping (--no-gate --progress-shaping 0.5:
 # kappa (gamma Phi(s') - Phi(s)), Phi = minus the route length to the target through the
 # doorway while the wall is in the way; potential-based, so the optimal policy is unchanged,
