@@ -31,6 +31,8 @@ STALL_LIMIT_S = 20.0
 """The longest the recorder is held stopped while waiting for the graph to run on."""
 OLD_DEPTH = 10
 """The publishers' depth before: a stall longer than this many steps lost messages."""
+STALL_STEPS = OLD_DEPTH + 10
+"""The recorder stays stopped until sim_node has published more steps than this since."""
 
 
 def test_the_recorder_keeps_all_from_reliable_publishers():
@@ -77,9 +79,9 @@ def test_a_stalled_recorder_misses_no_step_of_a_lockstep_run(tmp_path):
         # whole 0.3 s for a few steps, and a stall the graph did not run through tests nothing.
         assert graph.spin_until(
             lambda: time.monotonic() > end and sum(
-                msg.stamp_ns > stopped_ns for msg in rewards) > OLD_DEPTH + 10,
+                msg.stamp_ns > stopped_ns for msg in rewards) > STALL_STEPS,
             timeout=STALL_LIMIT_S), \
-            f'sim_node took no {OLD_DEPTH + 10} steps in {STALL_LIMIT_S} s with the recorder ' \
+            f'sim_node took no {STALL_STEPS} steps in {STALL_LIMIT_S} s with the recorder ' \
             'stopped'
         continued_ns = time.time_ns()
         recorder.send_signal(signal.SIGCONT)
