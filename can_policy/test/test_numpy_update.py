@@ -202,6 +202,30 @@ def test_target_kl_stops_both_backends_alike():
         torch.testing.assert_close(ours, ref, rtol=1e-8, atol=1e-10)
 
 
+def test_log_std_floor_holds_in_both_backends_alike():
+    config = TrainConfig(num_epochs=3, minibatch_size=128, learning_rate=3e-2,
+                         ent_coef=-1.0)  # a negative bonus drives the log-std down
+    (p_free, _, _, _), _ = _run_both(False, config, torch.float64)
+    free = p_free.log_std.detach()
+    floor = float(free.max()) + 0.01
+    assert (free < floor).all() and (_modules(False)[0].log_std.detach() > floor).any()
+    floored = dataclasses.replace(config, log_std_min=floor)
+    (p_ref, _, _, _), (p_np, _, _, _) = _run_both(False, floored, torch.float64)
+    for policy in (p_ref, p_np):
+        # Every dimension went below the floor without it: with it, each ends on it.
+        torch.testing.assert_close(policy.log_std.detach(),
+                                   torch.full_like(policy.log_std, floor), rtol=0, atol=1e-12)
+    for ref, ours in zip(p_ref.parameters(), p_np.parameters()):
+        torch.testing.assert_close(ours, ref, rtol=1e-8, atol=1e-10)
+
+
+def test_config_refuses_a_log_std_floor_above_the_start():
+    with pytest.raises(ValueError, match='below log_std_min'):
+        TrainConfig(log_std_init=-1.1, log_std_min=-1.0)
+    with pytest.raises(ValueError, match='log_std_min must be a finite'):
+        TrainConfig(log_std_min=float('nan'))
+
+
 def test_flat_adam_state_loads_into_torch_adam_and_back():
     config = TrainConfig(num_epochs=1, minibatch_size=128, learning_rate=1e-3)
     (_, _, opt_ref, _), (policy, critic, opt_np, _) = _run_both(False, config, torch.float64)

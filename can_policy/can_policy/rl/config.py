@@ -10,6 +10,7 @@ follow from the fields (batch size, minibatches, iterations) are computed once, 
 
 import dataclasses
 import importlib.util
+import math
 from typing import Any, Mapping, NamedTuple, Optional
 
 CURRICULUM_MODES = ('random_level', 'reverse', 'none')
@@ -95,6 +96,11 @@ class TrainConfig:
     log_std_init: float = 0.0
     """Initial log standard deviation of the Gaussian, in units of ``action_scale`` (0: std =
     the point mass's actuator limit; the sparse reach reward needs that much exploration)."""
+    log_std_min: Optional[float] = None
+    """A floor on the log-std (units of ``action_scale``): after every Adam step it is raised
+    to this where it fell below. None: off. Without it the articulated and point-mass obstacle
+    modules end with log-std near -5 (std 0.007 of the scale): the policy stops exploring
+    long before its compensation is good (tools/train_modules.sh, the trials that tried it)."""
     log_std_per_limit: bool = False
     """Start each action dimension's log-std at log_std_init + log(limit_j / largest limit),
     so that the exploration noise is the same fraction of every actuator's range (the
@@ -231,6 +237,12 @@ class TrainConfig:
             raise ValueError('level_increase_rate must be positive')
         if self.weight_ramp_iterations < 0:
             raise ValueError('weight_ramp_iterations must be >= 0')
+        if self.log_std_min is not None and not math.isfinite(self.log_std_min):
+            raise ValueError(f'log_std_min must be a finite number or None, got '
+                             f'{self.log_std_min}')
+        if self.log_std_min is not None and self.log_std_init < self.log_std_min:
+            raise ValueError(f'log_std_init {self.log_std_init} is below log_std_min '
+                             f'{self.log_std_min}')
         if self.violation_margin < 0.0:
             raise ValueError(f'violation_margin must be >= 0 (m), got {self.violation_margin}')
         if self.violation_margin and not self.violation_penalty:

@@ -559,6 +559,8 @@ def numpy_ppo_update(kernel: PPOKernel, optimizer: FlatAdam, batch: RolloutBatch
             kernel.gradient(*minibatch, terms=terms, row=steps)  # type: ignore[misc, arg-type]
             kernel.clip_grad_norm(config.max_grad_norm)
             optimizer.step()
+            if config.log_std_min is not None:
+                np.maximum(kernel.log_std, config.log_std_min, out=kernel.log_std)
             steps += 1
         if config.target_kl is not None:
             last = terms.log_ratio[steps - 1].astype(np.float64)

@@ -167,6 +167,8 @@ def ppo_update(policy: GaussianModule, critic: ValueNetwork, optimizer: torch.op
             nn.utils.clip_grad_norm_(params, config.max_grad_norm)
             optimizer.step()
             with torch.no_grad():
+                if config.log_std_min is not None:
+                    policy.log_std.clamp_(min=config.log_std_min)
                 # Schulman's low-variance KL estimator: E[(r - 1) - log r].
                 approx_kl = ((log_ratio.exp() - 1.0) - log_ratio).mean()
                 clip_frac = ((log_ratio.exp() - 1.0).abs() > config.clip_coef).float().mean()
