@@ -72,12 +72,14 @@ def _column(fields: Sequence[str], state: np.ndarray, name: str) -> np.ndarray:
     return state[..., list(fields).index(name)]
 
 
-def predicted_clearance(fields: Sequence[str], state: np.ndarray, horizon: float) -> np.ndarray:
+def closest_approach(fields: Sequence[str], state: np.ndarray, horizon: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """
-    Return the least clearance over the next ``horizon`` s at constant velocities (...,).
+    Return (offset (..., 2), contact distance (...,)) at the closest approach within ``horizon``.
 
-    p = obstacle centre - robot, w = obstacle velocity - robot velocity; the gap is
-    min over s in [0, horizon] of |p + w s| minus the contact distance (|p| - clearance).
+    p = obstacle centre - robot, w = obstacle velocity - robot velocity; the offset is p + w s
+    at the s in [0, horizon] that makes it shortest, at constant velocities, and the contact
+    distance is |p| - clearance (the gap is |offset| minus it).
     """
     p = np.stack([_column(fields, state, 'obstacle_dx'), _column(fields, state, 'obstacle_dy')],
                  axis=-1)
@@ -86,9 +88,14 @@ def predicted_clearance(fields: Sequence[str], state: np.ndarray, horizon: float
                  axis=-1)
     ww = (w * w).sum(-1)
     s = np.clip(-(p * w).sum(-1) / np.where(ww > 0.0, ww, 1.0), 0.0, horizon)
-    closest = np.linalg.norm(p + w * s[..., None], axis=-1)
     contact = np.linalg.norm(p, axis=-1) - _column(fields, state, 'obstacle_clearance')
-    return closest - contact
+    return p + w * s[..., None], contact
+
+
+def predicted_clearance(fields: Sequence[str], state: np.ndarray, horizon: float) -> np.ndarray:
+    """Return the least clearance over the next ``horizon`` s at constant velocities (...,)."""
+    offset, contact = closest_approach(fields, state, horizon)
+    return np.linalg.norm(offset, axis=-1) - contact
 
 
 def crossing_time(fields: Sequence[str], state: np.ndarray, horizon: float) -> np.ndarray:
