@@ -56,6 +56,17 @@ ao_ent001_thr     articulated_obstacle --ent-coef 0.001 --reward-threshold -1.0
 ao_kl_thr         articulated_obstacle --target-kl 0.02 --reward-threshold -1.0
 ao_viol1_thr      articulated_obstacle --violation-penalty -1.0 --reward-threshold -2.0
 ao_gamma97_thr    articulated_obstacle --gamma 0.97 --reward-threshold -1.0
+pmo_stdmin2       point_mass_obstacle --log-std-min -2.0
+pmo_stdmin25      point_mass_obstacle --log-std-min -2.5
+pmo_stdmin2_seed1 point_mass_obstacle --log-std-min -2.0 --seed 1
+pmo_stdmin2_seed2 point_mass_obstacle --log-std-min -2.0 --seed 2
+pmo_stdmin25_seed1 point_mass_obstacle --log-std-min -2.5 --seed 1
+pmo_stdmin25_seed2 point_mass_obstacle --log-std-min -2.5 --seed 2
+ao_stdmin2        articulated_obstacle --log-std-min -2.0
+asl_stdmin2       articulated_speed_limit --log-std-min -2.0
+pmd_stdmin15      point_mass_door --log-std-min -1.5
+pmd_stdmin15_seed1 point_mass_door --log-std-min -1.5 --seed 1
+pmd_stdmin15_seed2 point_mass_door --log-std-min -1.5 --seed 2
 asl_long          articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500
 asl_long_progress articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500 --progress-shaping 0.5'
 # Sets: the first word of a trial name (pmd: point_mass_door, ad: articulated_door,
