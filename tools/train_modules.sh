@@ -149,6 +149,31 @@ models=can_policy/models
 # Nor is it only the levels it never trained on: on the levels where the shipped module
 # trained (tuning seed 1, 200 episodes) it is clean in 92.0 / 74.5 / 57.0 / 19.0 % at levels
 # 0.3 / 0.5 / 0.64 / 1.0, the base alone 88.5 / 58.0 / 35.0 / 16.5 %.
+# A floor on the log-std (--log-std-min, TrainConfig.log_std_min; issue 12, fifteenth session).
+# The obstacle modules' Gaussians collapse (above), and on the point mass that is what holds
+# PPO back: tools/reactive_reference.py (a hand-written push away from the obstacle on the
+# module's own S_i) is clean in 93.5 % of tuning seed 1's 400 episodes where the shipped module
+# was in 84.2 %, and earns more of the training reward (0.32 against -0.01), so a better policy
+# that the reward prefers was within reach. With the floor the policy keeps exploring. Clean %
+# on tuning seeds 1 / 2, 200 episodes, training seeds 0 / 1 / 2 (tools/trials.sh pmo_stdmin*):
+#   point-mass obstacle, floor -2.0   92.0 93.0 92.5 / 95.5 95.5 94.0   mean 93.8
+#                        floor -2.5   93.5 89.5 90.5 / 95.0 89.0 92.0   mean 91.6
+#                        no floor     86.5 83.0 83.0 / 90.5 91.5 86.5   mean 86.8 (shipped before)
+#   two obstacles zero-shot, -2.0     78.5 81.5 79.5 / 80.0 88.0 81.5   mean 81.5
+#                            -2.5     78.0 78.0 75.5 / 79.5 73.0 72.5   mean 76.1
+#                            no floor 75.0 70.5 71.0 / 75.5 69.0 74.5   mean 72.6
+# Every floor run beats every run without it alone, so point_mass_obstacle ships -2.0 (std
+# 0.41 in action units, a fifth of the actuator range; it reaches level 1.0 at 0.63M env
+# steps as before). One seed-0 trial each elsewhere: articulated obstacle (ao_stdmin2) 20.5 /
+# 15.0 against 19.0 / 15.5, stalled at level 0.64 as every articulated obstacle run;
+# articulated speed limit (asl_stdmin2) 64.0 / 64.5 against 59.5 / 60.0, but its curriculum
+# stopped at level 0.92 (the shipped run reached 1.0), so neither changes. The point-mass door
+# (its log-std ends near -2.2) with a floor of -1.5, training seeds 0 / 1 / 2 (pmd_stdmin15*):
+# 81.0 81.0 75.0 / 78.0 79.5 65.0, mean 76.6 against the shipped setting's 72.2 (72.5 73.0
+# 79.0 / 65.0 66.0 77.5): its seed 2 is below the shipped setting's seed 2 on both tuning
+# seeds, so the gain is within the spread between training seeds and the door stays as it is. A closest-approach
+# input for the point-mass obstacle (the reference's push direction, clearance and time fed to
+# the network, no floor; a prototype outside the trainer): 88.0 / 90.0, no better.
 # point_mass_door is ungated and adds progress shaping (--no-gate --progress-shaping 0.5:
 # kappa (gamma Phi(s') - Phi(s)), Phi = minus the route length to the target through the
 # doorway while the wall is in the way; potential-based, so the optimal policy is unchanged,
@@ -178,7 +203,7 @@ attribute_args() {
   case $1 in
     point_mass_obstacle) echo "--total-env-steps 8000000 --stop-after-terminal 2500" \
       "--reward-threshold 0.5 --action-scale 3 --log-std-init -1.1 --timeout-penalty -3.0" \
-      "--violation-penalty -0.3" ;;
+      "--violation-penalty -0.3 --log-std-min -2.0" ;;
     articulated_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
       "--violation-penalty -0.3 --gate-range 0.6 0.9" ;;
     point_mass_door) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
