@@ -7,6 +7,7 @@ parameter as one line with exit code 2, and in ``finally`` print the node's coun
 and ``rclpy.try_shutdown()``.
 """
 
+import contextlib
 import functools
 import gc
 import os
@@ -189,29 +190,64 @@ def run_node(make_node: Callable[[], Node], name: str, spin: Callable[[Node], No
 
     0 on a normal end, Ctrl-C or an external shutdown; 2 when the node refuses its parameters
     (a ValueError, printed as ``name: reason``). The node's ``summary()`` line is printed on
-    stderr when it stops.
+    stderr when it stops; a teardown that hangs ends the process after ``TEARDOWN_S``
+    (:func:`teardown_watchdog`).
     """
     init_ros(name, args)
     node = None
+    code = 1  # an error that propagates
     try:
         node = make_node()
         freeze_heap()
         spin(node)
-        return 0
+        code = 0
     except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
+        code = 0
     except ValueError as exc:
         print(f'{name}: {exc}', file=sys.stderr)
-        return 2
+        code = 2
     except Exception:
         # A take or callback that ran while SIGINT/SIGTERM shut the context down fails with
         # whatever rclpy raises then; rclpy.ok() turns False a moment later (seen in CI: a
         # pybind11 RuntimeError from take_message). An error while running keeps it True.
-        if shutting_down(timeout=1.0):
-            return 0
-        raise
+        if not shutting_down(timeout=1.0):
+            raise
+        code = 0
     finally:
         if node is not None:
             print(f'{name}: {node.summary()}', file=sys.stderr, flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with teardown_watchdog(name, code):
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+    return code
+
+
+TEARDOWN_S = 5.0
+"""Longest a node's teardown (destroy_node, then rclpy's shutdown) may take, s."""
+
+
+@contextlib.contextmanager
+def teardown_watchdog(name: str, code: int, limit: Optional[float] = None):
+    """
+    Run the block; past ``limit`` s (``TEARDOWN_S``) say so and end the process with ``code``.
+
+    Seen once in a loaded test run: an attribute node that had printed its summary on Ctrl-C
+    did not exit, not even on SIGTERM (held inside the middleware's teardown, where Python's
+    signal handlers do not run), and was killed. What the node owned is done by then (it has
+    no file open; the recorder does not come here), so ending the process loses nothing.
+    """
+    limit = TEARDOWN_S if limit is None else limit
+
+    def expire() -> None:
+        print(f'{name}: shutting down took over {limit:g} s (held in the middleware); '
+              f'exiting with {code}', file=sys.stderr, flush=True)
+        os._exit(code)
+
+    timer = threading.Timer(limit, expire)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
