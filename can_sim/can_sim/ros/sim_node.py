@@ -440,6 +440,7 @@ class SimNode(Node):
         tf.transform.rotation.z, tf.transform.rotation.w = qz, qw
         tf_pub.publish(tf)
 
+    @quiet_after_shutdown
     def on_action(self, msg: Action) -> None:
         """Judge an incoming action; in lockstep, step at once when it wins the awaited step."""
         if self.finished:
