@@ -139,3 +139,34 @@ def test_malformed_upstream_is_dropped_and_action_in_can_move(tmp_path):
     assert code == 0, err
     assert 'malformed upstream' in err and 'not finite' in err and '3 values' in err
     assert 'rejected=2 (not finite: 1, wrong size: 1)' in err
+
+
+def test_a_module_subscribes_to_the_state_only_once_it_hears_upstream(tmp_path):
+    # sim_node starts a lockstep run when min_subscribers nodes subscribe to state/robot: a
+    # module counted there before it matched its upstream lost that upstream's step-0 action.
+    path = random_module(tmp_path, 'point_mass', 'obstacle', 6)
+    # use_sim_time as in compose: no /clock runs before sim_node starts, and the wait must not
+    # depend on it.
+    proc = _start('-r', '__node:=late', '-p', f'module:={path}', '-p', 'instance:=obstacle_0',
+                  '-r', 'action_in:=/an/late_up', '-r', 'action_out:=/an/late_out',
+                  '-p', 'use_sim_time:=true')
+    graph = PrivateGraph()
+    try:
+        node = graph.add(rclpy.create_node('probe', context=graph.context))
+        robot_pub = node.create_publisher(RobotState, '/an/state/robot', QOS)
+        obs_pub = node.create_publisher(ObstacleState, '/an/state/obstacle_0', QOS)
+        # The node is up (its action publisher is in the graph) and waits well past its poll.
+        assert graph.spin_until(lambda: node.count_publishers('/an/late_out') == 1, timeout=60)
+        graph.spin_until(lambda: False, timeout=3.0)
+        assert robot_pub.get_subscription_count() == 0
+        assert obs_pub.get_subscription_count() == 0
+        up = node.create_publisher(Action, '/an/late_up', QOS)
+        assert graph.spin_until(lambda: robot_pub.get_subscription_count() == 1
+                                and obs_pub.get_subscription_count() == 1
+                                and up.get_subscription_count() == 1, timeout=30)
+    finally:
+        graph.close()
+        proc.send_signal(signal.SIGINT)
+        code, _, err = rosproc.finish(proc, timeout=40)
+    assert code == 0, err
+    assert 'no publisher on /an/late_up yet' in err and '/an/late_up heard' in err, err

@@ -119,6 +119,16 @@ class SwitchableSubscription:
         self.switched_at = time.monotonic()
         self.current = self._subscribe(topic)
 
+    def heard(self) -> bool:
+        """Return whether the current subscription has a publisher (matched, or in the process)."""
+        intra = getattr(self.node, 'intra', None)
+        if intra is not None and intra.is_linked(self.current):
+            return True
+        try:
+            return self.current.get_publisher_count() > 0
+        except InvalidHandle:
+            return False
+
     def destroy(self) -> None:
         """Destroy the subscription (and the one being replaced, if any)."""
         self._drop_previous()

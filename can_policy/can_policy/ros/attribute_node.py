@@ -28,10 +28,12 @@ step far ahead) is refused and counted without evicting the step in progress.
 A managed (lifecycle) node, as ros2/demos ``lifecycle_py`` shows: ``configure`` reads the
 parameters, loads the checkpoint and checks it against the instance and robot (a bad one fails
 the transition; the reason is logged and reported on /diagnostics), and creates the
-subscriptions and the publisher; ``activate`` starts publishing; ``deactivate`` stops
-publishing while the subscriptions stay matched and keep pairing, so a later ``activate``
-answers at once; ``cleanup`` and ``shutdown`` release the module, the publisher and the
-subscriptions. With ``autostart`` (the default) the node configures and activates itself at
+subscriptions and the publisher (a module subscribes to the state topics only once its upstream
+subscription has a publisher, so that sim_node's ``min_subscribers`` count means a connected
+cascade); ``activate`` starts publishing; ``deactivate`` stops publishing while the
+subscriptions stay matched and keep pairing, so a later ``activate`` answers at once;
+``cleanup`` and ``shutdown`` release the module, the publisher and the subscriptions. With
+``autostart`` (the default) the node configures and activates itself at
 start, one command as before: then wrong parameters (an unknown module, a checkpoint that
 does not fit the robot or the attribute) stop it with a message and exit code 2.
 ``lifecycle_set`` (can_ros) drives the transitions of a node started with
@@ -53,6 +55,7 @@ from can_ros.node_main import (ACTION_DRAIN_S, action_qos, control_qos, quiet_af
                                run_node, spin_events)
 from can_ros.params import check_changes, declare_config, param, ParameterError, read_config
 from can_ros.publisher_watch import PublisherWatch
+from can_ros.stamps import steady_clock
 from can_ros.step_gate import Rejections, StepPairer
 from can_ros.switchable import SwitchableSubscription
 from can_sim.interfaces import ATTRIBUTE_STATES, observation_from_messages
@@ -70,6 +73,10 @@ BUFFER_STEPS = 64
 """Unpaired messages older than this many steps behind the newest robot state are dropped."""
 AHEAD_STEPS = 4
 """Partners this many steps ahead of the newest robot state are kept (they may overtake it)."""
+UPSTREAM_POLL_S = 0.05
+"""A module checks this often whether its upstream subscription has a publisher yet, s."""
+UPSTREAM_LOG_S = 2.0
+"""A module says once that it waits for its upstream after this long without one, s."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,18 +154,17 @@ class AttributeNode(LifecycleNode):
                                  self.rejections, BUFFER_STEPS, AHEAD_STEPS)
         self.standby = None
         self._pairer_dropped = 0
-        qos = control_qos()
-        self.action_pub = self.create_lifecycle_publisher(Action, 'action_out', qos)
-        self.subscriptions_held = [self.create_subscription(
-            RobotState, self.config.state_topic, self.on_robot_state, qos)]
-        if not self.is_base:
-            msg_type = get_interface_class(ATTRIBUTE_STATES[self.kind].message)
-            topic = self.config.attribute_topic or f'state/{self.config.instance}'
-            self.subscriptions_held.append(
-                self.create_subscription(msg_type, topic, self.on_attribute_state, qos))
+        self.action_pub = self.create_lifecycle_publisher(Action, 'action_out', control_qos())
         self._subscribe_upstream(self.config.action_in)
-        if not self.is_base:
+        if self.is_base:
+            self._subscribe_state()
+        else:
             self.publisher_watch = PublisherWatch(self, lambda: self.action_in_sub.topic_name)
+            self.upstream_since = time.monotonic()
+            # Steady: with use_sim_time, /clock only moves once sim_node started (waiting for
+            # this very subscription).
+            self.upstream_wait = self.create_timer(UPSTREAM_POLL_S, self._await_upstream,
+                                                   clock=steady_clock())
         upstream = '' if self.is_base else f', upstream {self.action_in_sub.topic_name}'
         self.get_logger().info(
             f'module {module.spec.name!r} serving {self.config.instance!r} '
@@ -197,6 +203,10 @@ class AttributeNode(LifecycleNode):
 
     def _release(self) -> None:
         self.active = False
+        if getattr(self, 'upstream_wait', None) is not None:
+            self.destroy_timer(self.upstream_wait)
+        self.upstream_wait = None
+        self.upstream_logged = False
         if getattr(self, 'publisher_watch', None) is not None:
             self.destroy_timer(self.publisher_watch.timer)
         self.publisher_watch = None
@@ -250,6 +260,7 @@ class AttributeNode(LifecycleNode):
                        for k, v in sorted(self.rejections.by_reason.items())})
         if self.publisher_watch is not None:
             values.update(self.publisher_watch.values)
+            values['state subscribed'] = 'yes' if self.state_subscribed else 'no (no upstream)'
         checks = [(OK, 'ok')]
         if self.configure_error:
             checks.append((WARN, f'configure failed: {self.configure_error}'))
@@ -268,6 +279,51 @@ class AttributeNode(LifecycleNode):
         return Report(level, message, values)
 
     # -- subscriptions ---------------------------------------------------------------------
+    def _subscribe_state(self) -> None:
+        """Subscribe to the robot state and (a module) its attribute's state."""
+        qos = control_qos()
+        self.subscriptions_held = [self.create_subscription(
+            RobotState, self.config.state_topic, self.on_robot_state, qos)]
+        if not self.is_base:
+            msg_type = get_interface_class(ATTRIBUTE_STATES[self.kind].message)
+            topic = self.config.attribute_topic or f'state/{self.config.instance}'
+            self.subscriptions_held.append(
+                self.create_subscription(msg_type, topic, self.on_attribute_state, qos))
+
+    @property
+    def state_subscribed(self) -> bool:
+        """Whether the node subscribes to its state topics (a module: once it hears upstream)."""
+        return bool(self.subscriptions_held)
+
+    def _await_upstream(self) -> None:
+        """
+        Subscribe to the state topics once the upstream subscription has a publisher (a module).
+
+        sim_node starts a lockstep run when ``min_subscribers`` nodes subscribe to the robot
+        state and the final stage publishes; a stage that already subscribed to the state but
+        had not yet matched its upstream's publisher lost that upstream's step-0 action, and
+        the run began with a fallback (seen in CI-like runs on a loaded machine). Subscribing
+        to the state only after hearing upstream makes the count mean "every stage hears the
+        stage before it" (the publisher's side of the match follows within sim_node's
+        ``start_delay``).
+        """
+        if self.subscriptions_held or self.action_in_sub is None:
+            if self.upstream_wait is not None:
+                self.upstream_wait.cancel()
+            return
+        if self.action_in_sub.heard():
+            self._subscribe_state()
+            self.upstream_wait.cancel()
+            if self.upstream_logged:
+                self.get_logger().info(f'upstream {self.action_in_sub.topic_name} heard: '
+                                       'subscribed to the state')
+            return
+        if not self.upstream_logged and time.monotonic() - self.upstream_since >= UPSTREAM_LOG_S:
+            self.upstream_logged = True
+            self.get_logger().info(
+                f'no publisher on {self.action_in_sub.topic_name} yet: the state topics are '
+                'subscribed once one is heard (so that sim_node starts with the whole cascade)')
+
     def _subscribe_upstream(self, topic: str) -> None:
         if self.is_base or self.module is None:
             return  # unconfigured: configure subscribes to the parameter's value
