@@ -67,6 +67,9 @@ asl_stdmin2       articulated_speed_limit --log-std-min -2.0
 pmd_stdmin15      point_mass_door --log-std-min -1.5
 pmd_stdmin15_seed1 point_mass_door --log-std-min -1.5 --seed 1
 pmd_stdmin15_seed2 point_mass_door --log-std-min -1.5 --seed 2
+pmd_stdmin11      point_mass_door --log-std-min -1.1
+pmd_stdmin11_seed1 point_mass_door --log-std-min -1.1 --seed 1
+pmd_stdmin11_seed2 point_mass_door --log-std-min -1.1 --seed 2
 asl_long          articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500
 asl_long_progress articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500 --progress-shaping 0.5'
 # Sets: the first word of a trial name (pmd: point_mass_door, ad: articulated_door,
