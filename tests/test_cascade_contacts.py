@@ -1,0 +1,68 @@
+"""tools/cascade_contacts.py: where a zero-shot obstacle cascade touches an obstacle."""
+
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+TOOL = ROOT / 'tools' / 'cascade_contacts.py'
+sys.path.insert(0, str(ROOT / 'tools'))
+
+import cascade_contacts as cc  # noqa: E402, I100
+
+
+def _evaluated(obstacles, episodes, seed):
+    import can_sim
+    from can_policy.cli.evaluate import evaluate
+    from can_policy.model.modules import load_cascade
+    from can_policy.rl.trainer import parse_upstream
+    task = 'point_mass:reach' + '+obstacle' * obstacles
+    probe = can_sim.make_env(task, 1)
+    pairs = parse_upstream([f'reach={cc.BASE}'] + [f'obstacle_{k}={cc.MODULE}'
+                                                   for k in range(obstacles)],
+                           tuple(probe.instances))
+    return evaluate(load_cascade(pairs, probe), can_sim.make_env, task, episodes, seed=seed)
+
+
+def test_the_episodes_and_counts_are_those_of_can_evaluate():
+    clean, reached, contact, other, crowded = cc.first_contacts(cc.MODULE, 2, 60, seed=1)
+    result = _evaluated(2, 60, seed=1)
+    assert clean.mean() == result.clean_success_rate
+    assert reached.mean() == result.success_rate
+    assert contact.sum(axis=0).tolist() == [result.violation_episodes['obstacle_0'],
+                                            result.violation_episodes['obstacle_1']]
+    touched = contact.any(axis=1)
+    assert touched.any(), 'no contact in 60 two-obstacle episodes: nothing is measured'
+    # The other obstacle's clearance is known exactly where an episode touched one.
+    assert np.isfinite(other[touched]).all() and np.isnan(other[~touched]).all()
+    assert (other[touched] > -0.5).all() and (other[touched] < 5.0).all()
+    assert crowded.dtype == bool and crowded.shape == clean.shape
+
+
+def test_one_obstacle_has_no_other_and_no_crowd():
+    clean, reached, contact, other, crowded = cc.first_contacts(cc.MODULE, 1, 30, seed=2)
+    assert contact.shape == (30, 1)
+    assert np.isinf(other[contact[:, 0]]).all()
+    assert not crowded.any()
+    assert not (clean & contact[:, 0]).any()
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, str(TOOL), *args], capture_output=True, text=True,
+                          timeout=300, cwd=ROOT)
+
+
+def test_the_summary_and_bad_arguments():
+    done = _run('--obstacles', '2', '--episodes', '20', '--seed', '1')
+    assert done.returncode == 0, done.stderr
+    assert '20 episodes, seed 1' in done.stdout, done.stdout
+    assert ('first contacts with another' in done.stdout
+            or 'episodes with a contact 0' in done.stdout), done.stdout
+    for args, needle in ((['--obstacles', '4'], '--obstacles must be 1 to 3'),
+                         (['--episodes', '0'], '--episodes must be >= 1'),
+                         (['--module', 'no_such_module'], "no module 'no_such_module'")):
+        done = _run(*args)
+        assert done.returncode == 2 and needle in done.stderr, (args, done.stderr)
+        assert len(done.stderr.strip().splitlines()) == 1 and 'Traceback' not in done.stderr

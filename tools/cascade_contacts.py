@@ -1,0 +1,143 @@
+#!/usr/bin/env python3
+r"""
+Where a zero-shot obstacle cascade touches an obstacle: near the other one, or alone (#12).
+
+One obstacle module serves every obstacle of ``point_mass:reach+obstacle+...`` (one stage per
+instance, as the README's zero-shot cascades). Clean success falls short of the product of the
+single-obstacle rate (0.97^2 = 0.94 for two obstacles, 84.5 % measured on the held-out seed);
+this tool tells whether the failures come where the obstacles crowd the robot, each module
+pushing away from its own obstacle only, or where one obstacle is alone and the module's
+upstream action (already compensated by the other module) misleads it. For each episode's
+first contact it records the clearance of the nearest *other* obstacle at that step (from that
+obstacle's S_i, ``obstacle_clearance``), and prints the share of first contacts with another
+obstacle within 0.1 / 0.3 m. The episodes are those of ``can_evaluate`` with the same
+``--seed`` (deterministic policies)::
+
+    ./can-env python tools/cascade_contacts.py --obstacles 2 --seed 1
+"""
+
+import argparse
+import sys
+
+import numpy as np
+
+BASE = 'can_policy/models/point_mass_base'
+MODULE = 'can_policy/models/point_mass_obstacle'
+NEAR = (0.1, 0.3)
+"""Clearances (m) of the other obstacle that the summary counts first contacts within."""
+CROWD = 0.1
+"""An episode is crowded when two obstacles were within this clearance (m) at one step."""
+
+
+def first_contacts(module: str, obstacles: int, episodes: int, seed: int, batch: int = 256):
+    """
+    Run the cascade; return (clean, reached, contacted, other, crowded).
+
+    ``contacted`` (n, k): which obstacles an episode touched; ``other`` (n,): the clearance of
+    the nearest other obstacle at the episode's first contact (NaN without contact);
+    ``crowded`` (n,): whether two obstacles were within ``CROWD`` m of the robot at one step
+    before the first contact (or the episode's end).
+    """
+    import can_sim
+    from can_policy.model.modules import load_cascade
+    from can_policy.rl.trainer import parse_upstream
+    import torch
+    task = 'point_mass:reach' + '+obstacle' * obstacles
+    instances = [f'obstacle_{k}' for k in range(obstacles)]
+    probe = can_sim.make_env(task, 1)
+    pairs = parse_upstream([f'reach={BASE}'] + [f'{i}={module}' for i in instances],
+                           tuple(probe.instances))
+    cascade = load_cascade(pairs, probe)
+    fields = list(cascade.stages[1][0].spec.state_fields)
+    column = fields.index('obstacle_clearance')
+    generator = torch.Generator().manual_seed(seed)
+    cleans, reaches, touched, others, crowds = [], [], [], [], []
+    done_so_far = chunk = 0
+    while done_so_far < episodes:
+        n = min(batch, episodes - done_so_far)
+        env = can_sim.make_env(task, n)
+        terms = [list(env.term_names).index(i) for i in instances]
+        # The seeding of can_policy.cli.evaluate: the same episodes for the same --seed.
+        env.reset(seed=int(np.random.SeedSequence([seed, chunk]).generate_state(1)[0]),
+                  random_level=1.0)
+        active = np.ones(n, bool)
+        contact = np.zeros((n, obstacles), bool)
+        other = np.full(n, np.nan)
+        crowded = np.zeros(n, bool)
+        success = np.zeros(n, bool)
+        while active.any():
+            obs = {i: env.observe(i) for i in cascade.observed_instances}
+            out = cascade.act(obs, deterministic=True, generator=generator)
+            result = env.step(out.action)
+            hits = (result.terms[:, terms] < 0.0) & active[:, None]
+            clearance = np.stack([obs[i][:, column] for i in instances], axis=1)
+            crowded |= (active & ~contact.any(axis=1)
+                        & ((clearance < CROWD).sum(axis=1) > 1))
+            for e in np.flatnonzero(hits.any(axis=1) & ~contact.any(axis=1)):
+                k = int(np.flatnonzero(hits[e])[0])
+                other[e] = np.delete(clearance[e], k).min() if obstacles > 1 else np.inf
+            contact |= hits
+            done = (result.terminated | result.truncated) & active
+            success[done] = result.success[done]
+            active &= ~done
+            if done.any():
+                env.reset_envs(done, 1.0)  # finished envs run on; their results are ignored
+        cleans.extend(success & ~contact.any(axis=1))
+        reaches.extend(success)
+        touched.append(contact)
+        others.extend(other)
+        crowds.extend(crowded)
+        done_so_far += n
+        chunk += 1
+    return (np.array(cleans), np.array(reaches), np.concatenate(touched), np.array(others),
+            np.array(crowds))
+
+
+def _share(flags: np.ndarray) -> str:
+    return f'{flags.mean() * 100:.1f} %' if flags.size else '-'
+
+
+def main(argv=None) -> int:
+    """Run the cascade and print the contact summary; return the exit code."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip(),
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--obstacles', type=int, default=2, help='obstacles (stages) 1 to 3')
+    parser.add_argument('--module', default=MODULE, help='the obstacle module (every stage)')
+    parser.add_argument('--episodes', type=int, default=200)
+    parser.add_argument('--seed', type=int, default=1, help='use a tuning seed (1, 2)')
+    args = parser.parse_args(argv)
+    if not 1 <= args.obstacles <= 3:
+        print(f'cascade_contacts: --obstacles must be 1 to 3, got {args.obstacles}',
+              file=sys.stderr)
+        return 2
+    if args.episodes < 1:
+        print(f'cascade_contacts: --episodes must be >= 1, got {args.episodes}', file=sys.stderr)
+        return 2
+    from can_policy.model.checkpoint import CheckpointError
+    try:
+        clean, reached, contact, other, crowded = first_contacts(
+            args.module, args.obstacles, args.episodes, args.seed)
+    except (CheckpointError, ValueError) as error:
+        print(f'cascade_contacts: {error}', file=sys.stderr)
+        return 2
+    n = len(clean)
+    touched = contact.any(axis=1)
+    print(f'point_mass, {args.obstacles} obstacle(s), one module per obstacle ({args.module}), '
+          f'{n} episodes, seed {args.seed}:')
+    print(f'  clean {clean.mean():.3f}, reached {reached.mean():.3f}, episodes with a contact '
+          f'{int(touched.sum())} (per obstacle: '
+          + ', '.join(f'obstacle_{k} {int(c)}' for k, c in enumerate(contact.sum(axis=0)))
+          + f'; more than one: {int((contact.sum(axis=1) > 1).sum())})')
+    if args.obstacles > 1 and touched.any():
+        firsts = other[touched]
+        print('  first contacts with another obstacle within '
+              + ', '.join(f'{d:g} m: {np.mean(firsts < d):.2f}' for d in NEAR)
+              + f' (median clearance of the other: {np.median(firsts):.2f} m)')
+        print(f'  episodes with two obstacles within {CROWD:g} m at once before any contact: '
+              f'{int(crowded.sum())}, touched {_share(touched[crowded])}; the others: '
+              f'{int((~crowded).sum())}, touched {_share(touched[~crowded])}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
