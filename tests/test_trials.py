@@ -63,6 +63,12 @@ def test_each_trial_names_its_gate_shaping_and_seed():
     assert list(long_run.gate_range) == [0.6, 0.9] and long_run.progress_shaping == 0
     margin = _parsed(_printed('pmo_margin5_seed2')[0])
     assert (margin.violation_margin, margin.violation_penalty, margin.seed) == (0.05, -0.3, 2)
+    # The shipped door and obstacle modules train with a log-std floor; the trials from before
+    # it say none, the floor trials their own.
+    assert (margin.log_std_min, gated.log_std_min, plane.log_std_min) == (None, None, None)
+    floors = [_parsed(line).log_std_min for line in _printed('pmd_stdmin15', 'pmd_stdmin11_seed2',
+                                                             'pmo_stdmin25_seed1')]
+    assert floors == [-1.5, -1.1, -2.5]
 
 
 def test_an_unknown_trial_is_one_line_and_exit_2():

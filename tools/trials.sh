@@ -6,8 +6,9 @@
 #                                       a second trials.sh beside it skips what the first trains)
 # A trial is the module's shipped command (tools/train_modules.sh --print MODULE) written to
 # runs/trial/<trial> with its flags appended (a later flag wins: --gate undoes --no-gate, and
-# --gate-range with no values restores the kind's default gate), so that each trial names the
-# gate and the shaping it trains with and means the same whatever the shipped command holds.
+# --gate-range with no values restores the kind's default gate, --log-std-min none removes a
+# floor), so that each trial names the gate, the shaping and the log-std floor it trains with
+# and means the same whatever the shipped command holds.
 # tools/make_results.py evaluates every runs/trial/*/ on the tuning seed (200 episodes) and
 # lists it in docs/results.md, section 5; the comments in tools/train_modules.sh quote them.
 # Run it inside the environment: ./can-env tools/trials.sh point_mass_door
@@ -17,37 +18,37 @@ cd "$root"
 
 # trial | module | flags appended to the module's shipped command
 TRIALS='
-pmd_gated         point_mass_door --gate --gate-range --progress-shaping 0
-pmd_gated_seed1   point_mass_door --gate --gate-range --seed 1 --progress-shaping 0
-pmd_gated_seed2   point_mass_door --gate --gate-range --seed 2 --progress-shaping 0
-pmd_t1_margin     point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.3 0.1 0.1 --progress-shaping 0
-pmd_t2_progress   point_mass_door --gate --gate-range --progress-shaping 0.5
-pmd_t3_lookahead  point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.3 0.1 0.05 0.5 --progress-shaping 0
-pmd_t4_plane      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --progress-shaping 0
-pmd_t4_seed1      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --seed 1 --progress-shaping 0
-pmd_t4_seed2      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --seed 2 --progress-shaping 0
-pmd_t7_plane1s    point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.6 0.2 0.05 1.0 --progress-shaping 0
-pmd_t8_plane_progress point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --progress-shaping 0.5
-pmd_t9_plane_wall point_mass_door --gate --gate-range 0.5 0.15 0.08 0.03 0.5 0.15 0.05 0.5 --progress-shaping 0
-pmd_nogate        point_mass_door --no-gate --progress-shaping 0
-pmd_nogate_seed1  point_mass_door --no-gate --seed 1 --progress-shaping 0
-pmd_nogate_seed2  point_mass_door --no-gate --seed 2 --progress-shaping 0
-pmd_t6_nogate_progress point_mass_door --no-gate --progress-shaping 0.5
-pmd_t6_seed1      point_mass_door --no-gate --progress-shaping 0.5 --seed 1
-pmd_t6_seed2      point_mass_door --no-gate --progress-shaping 0.5 --seed 2
-pmd_nogate_pen0.1 point_mass_door --no-gate --compensation-penalty 0.1 --progress-shaping 0
-pmd_nogate_pen1   point_mass_door --no-gate --compensation-penalty 1.0 --progress-shaping 0
-pmd_margin5       point_mass_door --violation-margin 0.05
-pmd_margin5_seed1 point_mass_door --violation-margin 0.05 --seed 1
-pmd_margin5_seed2 point_mass_door --violation-margin 0.05 --seed 2
+pmd_gated         point_mass_door --gate --gate-range --progress-shaping 0 --log-std-min none
+pmd_gated_seed1   point_mass_door --gate --gate-range --seed 1 --progress-shaping 0 --log-std-min none
+pmd_gated_seed2   point_mass_door --gate --gate-range --seed 2 --progress-shaping 0 --log-std-min none
+pmd_t1_margin     point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.3 0.1 0.1 --progress-shaping 0 --log-std-min none
+pmd_t2_progress   point_mass_door --gate --gate-range --progress-shaping 0.5 --log-std-min none
+pmd_t3_lookahead  point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.3 0.1 0.05 0.5 --progress-shaping 0 --log-std-min none
+pmd_t4_plane      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --progress-shaping 0 --log-std-min none
+pmd_t4_seed1      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --seed 1 --progress-shaping 0 --log-std-min none
+pmd_t4_seed2      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --seed 2 --progress-shaping 0 --log-std-min none
+pmd_t7_plane1s    point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.6 0.2 0.05 1.0 --progress-shaping 0 --log-std-min none
+pmd_t8_plane_progress point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --progress-shaping 0.5 --log-std-min none
+pmd_t9_plane_wall point_mass_door --gate --gate-range 0.5 0.15 0.08 0.03 0.5 0.15 0.05 0.5 --progress-shaping 0 --log-std-min none
+pmd_nogate        point_mass_door --no-gate --progress-shaping 0 --log-std-min none
+pmd_nogate_seed1  point_mass_door --no-gate --seed 1 --progress-shaping 0 --log-std-min none
+pmd_nogate_seed2  point_mass_door --no-gate --seed 2 --progress-shaping 0 --log-std-min none
+pmd_t6_nogate_progress point_mass_door --no-gate --progress-shaping 0.5 --log-std-min none
+pmd_t6_seed1      point_mass_door --no-gate --progress-shaping 0.5 --seed 1 --log-std-min none
+pmd_t6_seed2      point_mass_door --no-gate --progress-shaping 0.5 --seed 2 --log-std-min none
+pmd_nogate_pen0.1 point_mass_door --no-gate --compensation-penalty 0.1 --progress-shaping 0 --log-std-min none
+pmd_nogate_pen1   point_mass_door --no-gate --compensation-penalty 1.0 --progress-shaping 0 --log-std-min none
+pmd_margin5       point_mass_door --violation-margin 0.05 --log-std-min none
+pmd_margin5_seed1 point_mass_door --violation-margin 0.05 --seed 1 --log-std-min none
+pmd_margin5_seed2 point_mass_door --violation-margin 0.05 --seed 2 --log-std-min none
 ad_nogate         articulated_door --no-gate --progress-shaping 0
 ad_progress       articulated_door --gate --gate-range --progress-shaping 0.5
 ao_nogate         articulated_obstacle --no-gate --progress-shaping 0
 ao_progress       articulated_obstacle --gate --gate-range --progress-shaping 0.5
 ao_wide           articulated_obstacle --hidden-sizes 256 256
-pmo_margin5       point_mass_obstacle --violation-margin 0.05
-pmo_margin5_seed1 point_mass_obstacle --violation-margin 0.05 --seed 1
-pmo_margin5_seed2 point_mass_obstacle --violation-margin 0.05 --seed 2
+pmo_margin5       point_mass_obstacle --violation-margin 0.05 --log-std-min none
+pmo_margin5_seed1 point_mass_obstacle --violation-margin 0.05 --seed 1 --log-std-min none
+pmo_margin5_seed2 point_mass_obstacle --violation-margin 0.05 --seed 2 --log-std-min none
 ao_margin5        articulated_obstacle --violation-penalty -0.3 --violation-margin 0.05
 ao_thr_m1         articulated_obstacle --reward-threshold -1.0
 ao_ent01          articulated_obstacle --ent-coef 0.01

@@ -30,6 +30,14 @@ def _field_type(field):
     return hint, 'scalar'
 
 
+def _optional(kind):
+    """Return an argparse type: ``kind`` of the text, or None for 'none' (any case)."""
+    def parse(text: str):
+        return None if text.lower() == 'none' else kind(text)
+    parse.__name__ = kind.__name__  # argparse names it in "invalid float value: 'x'"
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser with one flag per TrainConfig field, plus --resume."""
     parser = argparse.ArgumentParser(
@@ -47,7 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
             parser.add_argument(flag, type=kind, nargs='*', default=field.default,
                                 help=help_text)
         elif shape == 'optional':
-            parser.add_argument(flag, type=kind, default=field.default, help=help_text)
+            # 'none' turns it off: a later flag undoes an earlier one (tools/trials.sh).
+            parser.add_argument(flag, type=_optional(kind), default=field.default,
+                                help=help_text + "; 'none': off")
         else:
             parser.add_argument(flag, type=kind, default=field.default, help=help_text)
     parser.add_argument('--resume', action='store_true',
