@@ -166,7 +166,6 @@ def test_a_module_subscribes_to_the_state_only_once_it_hears_upstream(tmp_path):
                                 and up.get_subscription_count() == 1, timeout=30)
     finally:
         graph.close()
-        proc.send_signal(signal.SIGINT)
-        code, _, err = rosproc.finish(proc, timeout=40)
+        code, _, err = rosproc.interrupt(proc, timeout=40)
     assert code == 0, err
     assert 'no publisher on /an/late_up yet' in err and '/an/late_up heard' in err, err

@@ -1,10 +1,10 @@
 """tools/cascade_contacts.py: where a zero-shot obstacle cascade touches an obstacle."""
 
 import pathlib
-import subprocess
 import sys
 
 import numpy as np
+from tool_run import run_tool
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TOOL = ROOT / 'tools' / 'cascade_contacts.py'
@@ -50,8 +50,7 @@ def test_one_obstacle_has_no_other_and_no_crowd():
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, str(TOOL), *args], capture_output=True, text=True,
-                          timeout=300, cwd=ROOT)
+    return run_tool(TOOL, *args)
 
 
 def test_the_summary_and_bad_arguments():

@@ -2,8 +2,8 @@
 
 import json
 import pathlib
-import subprocess
-import sys
+
+from tool_run import run_tool
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TOOL = ROOT / 'tools' / 'feasibility_probe.py'
@@ -11,8 +11,7 @@ BASE = 'reach=can_policy/models/point_mass_base'
 
 
 def run(*args):
-    return subprocess.run([sys.executable, str(TOOL), *args], capture_output=True, text=True,
-                          timeout=300, cwd=ROOT)
+    return run_tool(TOOL, *args)
 
 
 def test_the_search_finds_clean_solutions_the_base_alone_misses(tmp_path):

@@ -1,16 +1,16 @@
 """tools/reactive_reference.py: a hand-written obstacle compensation on a module's S_i."""
 
 import pathlib
-import subprocess
 import sys
 
 import numpy as np
+from tool_run import run_tool
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TOOL = ROOT / 'tools' / 'reactive_reference.py'
 sys.path.insert(0, str(ROOT / 'tools'))
 
-import reactive_reference as ref  # noqa: E402
+import reactive_reference as ref  # noqa: E402, I100
 
 
 def _state(fields, **values):
@@ -61,8 +61,7 @@ def test_articulated_push_moves_the_arm_away_in_joint_space():
 
 
 def run(*args):
-    return subprocess.run([sys.executable, str(TOOL), *args], capture_output=True, text=True,
-                          timeout=300, cwd=ROOT)
+    return run_tool(TOOL, *args)
 
 
 def test_the_cli_compares_three_policies_on_the_same_episodes():
