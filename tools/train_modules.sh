@@ -171,7 +171,12 @@ models=can_policy/models
 # (its log-std ends near -2.2) with a floor of -1.5, training seeds 0 / 1 / 2 (pmd_stdmin15*):
 # 81.0 81.0 75.0 / 78.0 79.5 65.0, mean 76.6 against the shipped setting's 72.2 (72.5 73.0
 # 79.0 / 65.0 66.0 77.5): its seed 2 is below the shipped setting's seed 2 on both tuning
-# seeds, so the gain is within the spread between training seeds and the door stays as it is. A closest-approach
+# seeds, so that alone was within the spread between training seeds. The log-std held at its
+# start (floor -1.1 = --log-std-init, sixteenth session, pmd_stdmin11*): 83.0 84.0 75.5 / 74.5
+# 78.5 67.0, mean 77.1, the same pattern (seeds 0 and 1 up by 6 to 13 points, seed 2 down by
+# 3 to 10). Two floors over three seeds each, six runs, average 76.9 against the three runs
+# without a floor at 72.2, so point_mass_door ships -1.1 (the cascade of all four point-mass
+# modules on tuning seed 1: 21.5 % clean, the door without a floor 20.5 %). A closest-approach
 # input for the point-mass obstacle (the reference's push direction, clearance and time fed to
 # the network, no floor; a prototype outside the trainer): 88.0 / 90.0, no better.
 # point_mass_door is ungated and adds progress shaping (--no-gate --progress-shaping 0.5:
@@ -207,7 +212,7 @@ attribute_args() {
     articulated_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
       "--violation-penalty -0.3 --gate-range 0.6 0.9" ;;
     point_mass_door) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
-      "--violation-penalty -0.3 --no-gate --progress-shaping 0.5" ;;
+      "--violation-penalty -0.3 --no-gate --progress-shaping 0.5 --log-std-min -1.1" ;;
     *_door|*_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
       "--violation-penalty -0.3" ;;
     *_force) echo "--total-env-steps 3000000 --reward-threshold 0.8 --stop-after-terminal 100" \
