@@ -68,6 +68,8 @@ asl_stdmin2       articulated_speed_limit --log-std-min -2.0
 asl_stdmin2_long  articulated_speed_limit --log-std-min -2.0 --total-env-steps 8000000 --stop-after-terminal 2500
 asl_stdmin2_seed1 articulated_speed_limit --log-std-min -2.0 --seed 1
 asl_stdmin2_seed2 articulated_speed_limit --log-std-min -2.0 --seed 2
+asl_seed1         articulated_speed_limit --log-std-min none --seed 1
+asl_seed2         articulated_speed_limit --log-std-min none --seed 2
 pmd_stdmin15      point_mass_door --log-std-min -1.5
 pmd_stdmin15_seed1 point_mass_door --log-std-min -1.5 --seed 1
 pmd_stdmin15_seed2 point_mass_door --log-std-min -1.5 --seed 2
