@@ -176,7 +176,11 @@ models=can_policy/models
 # 78.5 67.0, mean 77.1, the same pattern (seeds 0 and 1 up by 6 to 13 points, seed 2 down by
 # 3 to 10). Two floors over three seeds each, six runs, average 76.9 against the three runs
 # without a floor at 72.2, so point_mass_door ships -1.1 (the cascade of all four point-mass
-# modules on tuning seed 1: 21.5 % clean, the door without a floor 20.5 %). A closest-approach
+# modules on tuning seed 1: 21.5 % clean, the door without a floor 20.5 %). On top of it, three
+# seeds each: --violation-penalty -1.0 (pmd_f11_viol1*) 44.0 58.5 48.0 / 44.0 63.5 47.0, mean
+# 50.8 (the target reached in only 46 to 69 % of the episodes); --gamma 0.995 (pmd_f11_g995*)
+# 75.0 73.5 72.0 / 79.0 71.5 71.5, mean 73.8, a smaller spread but below the shipped 77.1. A
+# closest-approach
 # input for the point-mass obstacle (the reference's push direction, clearance and time fed to
 # the network, no floor; a prototype outside the trainer): 88.0 / 90.0, no better.
 # point_mass_door is ungated and adds progress shaping (--no-gate --progress-shaping 0.5:
