@@ -167,7 +167,15 @@ models=can_policy/models
 # steps as before). One seed-0 trial each elsewhere: articulated obstacle (ao_stdmin2) 20.5 /
 # 15.0 against 19.0 / 15.5, stalled at level 0.64 as every articulated obstacle run;
 # articulated speed limit (asl_stdmin2) 64.0 / 64.5 against 59.5 / 60.0, but its curriculum
-# stopped at level 0.92 (the shipped run reached 1.0), so neither changes. The point-mass door
+# stopped at level 0.92 (the shipped run reached 1.0), so neither changed then. Sixteenth
+# session, three training seeds each (asl_stdmin2*, asl_seed*):
+#   articulated speed limit, floor -2.0   64.0 62.0 66.0 / 64.5 63.0 66.5   mean 64.3
+#                            no floor     59.5 61.5 63.0 / 60.0 54.5 59.0   mean 59.6 (shipped)
+# (seeds 1 and 2 reach level 1.0 in 5M env steps with and without the floor); with the floor
+# and 8M env steps (asl_stdmin2_long) level 1.0 is reached and it is 64.0 / 64.0. Every floor
+# run beats the same seed without it on both tuning seeds, so the floor is the next setting
+# to ship for articulated_speed_limit (not yet: its held-out figures need make_results' probe
+# of the articulated speed limit again, longer than the session had left). The point-mass door
 # (its log-std ends near -2.2) with a floor of -1.5, training seeds 0 / 1 / 2 (pmd_stdmin15*):
 # 81.0 81.0 75.0 / 78.0 79.5 65.0, mean 76.6 against the shipped setting's 72.2 (72.5 73.0
 # 79.0 / 65.0 66.0 77.5): its seed 2 is below the shipped setting's seed 2 on both tuning
