@@ -173,9 +173,13 @@ models=can_policy/models
 #                            no floor     59.5 61.5 63.0 / 60.0 54.5 59.0   mean 59.6 (shipped)
 # (seeds 1 and 2 reach level 1.0 in 5M env steps with and without the floor); with the floor
 # and 8M env steps (asl_stdmin2_long) level 1.0 is reached and it is 64.0 / 64.0. Every floor
-# run beats the same seed without it on both tuning seeds, so the floor is the next setting
-# to ship for articulated_speed_limit (not yet: its held-out figures need make_results' probe
-# of the articulated speed limit again, longer than the session had left). The point-mass door
+# run beats the same seed without it on both tuning seeds. Shipped from this command with
+# the floor (on tuning seed 1 clean in 64.0 %, as trial asl_stdmin2), it failed the guard of
+# tests/test_shipped_modules.py (7 of its 16 episodes clean, at least 9 required; the module
+# without the floor passes), and
+# on the evaluation seed it was clean in 63.0 % against 65.5 %: the gain on the tuning seeds
+# does not carry over (a 200-episode share has a standard error of about 3.4 points), so the
+# articulated speed limit keeps its module without the floor. The point-mass door
 # (its log-std ends near -2.2) with a floor of -1.5, training seeds 0 / 1 / 2 (pmd_stdmin15*):
 # 81.0 81.0 75.0 / 78.0 79.5 65.0, mean 76.6 against the shipped setting's 72.2 (72.5 73.0
 # 79.0 / 65.0 66.0 77.5): its seed 2 is below the shipped setting's seed 2 on both tuning
