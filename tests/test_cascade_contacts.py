@@ -16,14 +16,8 @@ import cascade_contacts as cc  # noqa: E402, I100
 def _evaluated(obstacles, episodes, seed):
     import can_sim
     from can_policy.cli.evaluate import evaluate
-    from can_policy.model.modules import load_cascade
-    from can_policy.rl.trainer import parse_upstream
-    task = 'point_mass:reach' + '+obstacle' * obstacles
-    probe = can_sim.make_env(task, 1)
-    pairs = parse_upstream([f'reach={cc.BASE}'] + [f'obstacle_{k}={cc.MODULE}'
-                                                   for k in range(obstacles)],
-                           tuple(probe.instances))
-    return evaluate(load_cascade(pairs, probe), can_sim.make_env, task, episodes, seed=seed)
+    task, cascade = cc.obstacle_cascade(cc.MODULE, obstacles)
+    return evaluate(cascade, can_sim.make_env, task, episodes, seed=seed)
 
 
 def test_the_episodes_and_counts_are_those_of_can_evaluate():

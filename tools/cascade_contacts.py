@@ -29,6 +29,19 @@ CROWD = 0.1
 """An episode is crowded when two obstacles were within this clearance (m) at one step."""
 
 
+def obstacle_cascade(module: str, obstacles: int):
+    """Return (task, cascade): the shipped base and ``module`` on each of ``obstacles``."""
+    import can_sim
+    from can_policy.model.modules import load_cascade
+    from can_policy.rl.trainer import parse_upstream
+    task = 'point_mass:reach' + '+obstacle' * obstacles
+    probe = can_sim.make_env(task, 1)
+    pairs = parse_upstream([f'reach={BASE}'] + [f'obstacle_{k}={module}'
+                                                for k in range(obstacles)],
+                           tuple(probe.instances))
+    return task, load_cascade(pairs, probe)
+
+
 def first_contacts(module: str, obstacles: int, episodes: int, seed: int, batch: int = 256):
     """
     Run the cascade; return (clean, reached, contacted, other, crowded).
@@ -39,15 +52,10 @@ def first_contacts(module: str, obstacles: int, episodes: int, seed: int, batch:
     before the first contact (or the episode's end).
     """
     import can_sim
-    from can_policy.model.modules import load_cascade
-    from can_policy.rl.trainer import parse_upstream
+    from can_policy.cli.evaluate import chunk_seed
     import torch
-    task = 'point_mass:reach' + '+obstacle' * obstacles
+    task, cascade = obstacle_cascade(module, obstacles)
     instances = [f'obstacle_{k}' for k in range(obstacles)]
-    probe = can_sim.make_env(task, 1)
-    pairs = parse_upstream([f'reach={BASE}'] + [f'{i}={module}' for i in instances],
-                           tuple(probe.instances))
-    cascade = load_cascade(pairs, probe)
     fields = list(cascade.stages[1][0].spec.state_fields)
     column = fields.index('obstacle_clearance')
     generator = torch.Generator().manual_seed(seed)
@@ -57,9 +65,7 @@ def first_contacts(module: str, obstacles: int, episodes: int, seed: int, batch:
         n = min(batch, episodes - done_so_far)
         env = can_sim.make_env(task, n)
         terms = [list(env.term_names).index(i) for i in instances]
-        # The seeding of can_policy.cli.evaluate: the same episodes for the same --seed.
-        env.reset(seed=int(np.random.SeedSequence([seed, chunk]).generate_state(1)[0]),
-                  random_level=1.0)
+        env.reset(seed=chunk_seed(seed, chunk), random_level=1.0)  # can_evaluate's episodes
         active = np.ones(n, bool)
         contact = np.zeros((n, obstacles), bool)
         other = np.full(n, np.nan)

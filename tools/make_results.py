@@ -279,8 +279,8 @@ def speed_limit_infeasible(episodes: int) -> tuple[int, int]:
     if PLAN is not None:
         return 0, episodes
     env = can_sim.make_env('point_mass:reach+speed_limit', episodes)
-    env.reset(seed=int(np.random.SeedSequence([EVAL_SEED, 0]).generate_state(1)[0]),
-              random_level=1.0)
+    from can_policy.cli.evaluate import chunk_seed
+    env.reset(seed=chunk_seed(EVAL_SEED, 0), random_level=1.0)
     robot = env.robot_record()
     gap = np.abs(robot.target - robot.end_effector).max(axis=1) - robot.target_radius
     travel = np.zeros(episodes)

@@ -104,8 +104,8 @@ def run(env_factory: Callable, task: str, policy: Callable, episodes: int, seed:
         gamma: float, violation_penalty: float, timeout_penalty: float) -> Outcome:
     """Run ``policy(obs) -> action`` on ``episodes`` episodes at random level 1.0."""
     env = env_factory(task, episodes)
-    env.reset(seed=int(np.random.SeedSequence([seed, 0]).generate_state(1)[0]),
-              random_level=1.0)
+    from can_policy.cli.evaluate import chunk_seed
+    env.reset(seed=chunk_seed(seed, 0), random_level=1.0)
     active = np.ones(episodes, bool)
     success = np.zeros(episodes, bool)
     violated = np.zeros(episodes, bool)

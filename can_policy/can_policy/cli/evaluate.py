@@ -60,6 +60,11 @@ class EvalResult(NamedTuple):
     """Per such stage: how many steps the medians above are taken over (inactive)."""
 
 
+def chunk_seed(seed: int, chunk: int) -> int:
+    """Return the reset seed of batch ``chunk`` of an evaluation with ``seed``: its episodes."""
+    return int(np.random.SeedSequence([seed, chunk]).generate_state(1)[0])
+
+
 def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
              random_level: float = 1.0, seed: int = 0, deterministic: bool = True,
              batch: int = 256) -> EvalResult:
@@ -88,8 +93,7 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
             term_sums = np.zeros(len(names))
             viol_steps = np.zeros(len(names), np.int64)
             viol_eps = np.zeros(len(names), np.int64)
-        env.reset(seed=int(np.random.SeedSequence([seed, chunk]).generate_state(1)[0]),
-                  random_level=random_level)
+        env.reset(seed=chunk_seed(seed, chunk), random_level=random_level)
         active = np.ones(n, bool)
         ep_return = np.zeros(n)
         ep_terms = np.zeros((n, len(names)))
