@@ -93,6 +93,31 @@ def test_report_gives_kaplan_meier_medians_and_ratios(tmp_path, monkeypatch):
     assert (tmp_path / 'figures' / 'fig8_point_mass.png').stat().st_size > 0
 
 
+def test_a_task_without_runs_here_keeps_its_subsection(tmp_path, monkeypatch):
+    # Runs measured on another machine are not in runs/: rebuilding one task's subsection must
+    # keep the other's as it stood, not drop it.
+    monkeypatch.chdir(tmp_path)
+    for arm, cell, run, _ in fc.tune_runs('articulated'):
+        write_log(tmp_path / run, None, 1_000_000)
+    old_point_mass = ['### point_mass:reach+obstacle', '', 'measured elsewhere: 28x', '',
+                      'Evaluation commands of its final policies:', '', '```', 'cmd pm', '```']
+    previous = ['## 6. Comparison (paper Fig. 8), measured fairly (issue 19)', '', 'old design',
+                '', *old_point_mass, '', '### articulated:reach+obstacle', '', 'old articulated',
+                '']
+    lines = fair_report.section_lines(evaluate=lambda argv, out: None,
+                                      figures=tmp_path / 'figures', previous=previous)
+    start = lines.index('### point_mass:reach+obstacle')
+    assert lines[start:start + len(old_point_mass)] == old_point_mass
+    assert 'old articulated' not in lines and 'old design' not in lines
+    assert lines.index('### articulated:reach+obstacle') > start
+    assert any(line.startswith('| can | 1 | 0 | not reached | 0.40 |') for line in lines)
+    # Neither task has a run here nor a subsection before: nothing to show.
+    (tmp_path / 'empty').mkdir()
+    monkeypatch.chdir(tmp_path / 'empty')
+    empty = fair_report.section_lines(evaluate=lambda argv, out: None, previous=['## 6. x'])
+    assert empty[-2] == 'No comparison run yet.'
+
+
 def test_splice_replaces_only_section_6():
     doc = '# T\n\n## 5. Five\n\nfive\n\n## 6. Comparison (paper Fig. 8), old\n\nold\n\n## 7. X\n'
     new = fair_report.splice(doc, ['## 6. Comparison (paper Fig. 8), new', '', 'new', ''])

@@ -71,7 +71,8 @@ def _load(name):
     return tool
 
 
-def test_sections_built_from_untracked_runs_are_kept_where_the_runs_are_absent(monkeypatch):
+def test_sections_built_from_untracked_runs_are_kept_where_the_runs_are_absent(
+        monkeypatch, tmp_path):
     # runs/ is not tracked: regenerating on a fresh clone must not erase the trial table or the
     # comparison measured elsewhere; it keeps them, and says so.
     tool = _load('make_results')
@@ -96,6 +97,9 @@ def test_sections_built_from_untracked_runs_are_kept_where_the_runs_are_absent(m
     lines, kept = report.section_or_kept(document)
     assert kept and lines[0].startswith(report.SECTION) and 'measured text' in lines
     assert 'other' not in lines
-    # A document without section 6 gets the freshly built one (here: no run yet).
+    # A document without section 6 gets the freshly built one (here: no run yet, whatever
+    # this checkout's runs/ holds).
+    monkeypatch.undo()
+    monkeypatch.chdir(tmp_path)
     lines, kept = report.section_or_kept('# Results\n')
     assert not kept and lines[-2] == 'No comparison run yet.'

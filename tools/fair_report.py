@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 import shlex
 import sys
-from typing import Callable, Optional
+from typing import Callable, Optional, Sequence
 
 import fair_comparison as fc
 import numpy as np
@@ -322,43 +322,69 @@ def final_lines(task_key: str, episodes: int, evaluate: Evaluate, eval_dir: Path
     return lines, commands
 
 
+def task_heading(task_key: str) -> str:
+    """Heading of a task's subsection of section 6."""
+    return f'### {fc.TASKS[task_key].task}'
+
+
+def subsection_of(section: Sequence[str], task_key: str) -> list[str]:
+    """Return a task's subsection of ``section`` (heading to the next '### ' or the end) or []."""
+    heading = task_heading(task_key)
+    start = next((k for k, line in enumerate(section) if line == heading), None)
+    if start is None:
+        return []
+    end = next((k for k in range(start + 1, len(section)) if section[k].startswith('### ')),
+               len(section))
+    out = list(section[start:end])
+    while out and not out[-1]:
+        out.pop()
+    return out + ['']
+
+
 def section_lines(episodes: int = fc.EPISODES, evaluate: Evaluate = cached_evaluate,
                   eval_dir: Path = Path('runs/comparison/eval'),
                   figures: Path = Path('runs/results/figures'),
-                  figure_ref: str = 'figures') -> list[str]:
-    """Return the lines of section 6 (the heading included)."""
+                  figure_ref: str = 'figures', previous: Sequence[str] = ()) -> list[str]:
+    """
+    Return the lines of section 6 (the heading included).
+
+    A task of which this machine holds no run keeps its subsection of ``previous`` (the
+    section as it stood) unchanged: its runs were measured on another machine.
+    """
     lines = [f'{SECTION}, measured fairly (issue 19)', '',
              f'Regenerate this section and its figures: `{REPORT_COMMAND}` (reads '
-             'runs/comparison/, trains nothing). The runs: `./can-env python '
+             'runs/comparison/, trains nothing; a task of which runs/comparison/ holds no run '
+             'keeps its subsection as it stood). The runs: `./can-env python '
              'tools/fair_comparison.py run tune --task TASK`, then `... run final --task TASK`'
              ' (`print` instead of `run` lists the trainer commands; `--ray` runs them through '
              'can_bringup.fanout).', '']
     lines += design_lines()
     any_run = False
-    all_commands = []
     for task_key in fc.TASKS:
         tuning = tuning_lines(task_key)
         if not tuning:
+            kept = subsection_of(previous, task_key)
+            any_run = any_run or bool(kept)
+            lines += kept
             continue
         any_run = True
-        lines += [f'### {fc.TASKS[task_key].task}', '']
+        lines += [task_heading(task_key), '']
         if fc.TASKS[task_key].note:
             lines += [fc.TASKS[task_key].note, '']
         lines += tuning
         final, commands = final_lines(task_key, episodes, evaluate, eval_dir, figures,
                                       figure_ref)
         lines += final or ['No final runs yet (the tuning trials must finish first).', '']
-        all_commands += commands
         if final:
             lines += ['Trainer commands of the final runs (`./can-env python '
                       f'tools/fair_comparison.py print final --task {task_key}`):', '', '```',
                       *(shlex.join(argv) for _, _, _, argv in fc.final_runs(task_key)),
                       '```', '']
+        if commands:
+            lines += ['Evaluation commands of its final policies:', '', '```', *commands,
+                      '```', '']
     if not any_run:
         return lines + ['No comparison run yet.', '']
-    if all_commands:
-        lines += ['Evaluation commands of the final policies:', '', '```', *all_commands,
-                  '```', '']
     return lines
 
 
@@ -390,12 +416,13 @@ def section_or_kept(previous: str, **kwargs) -> tuple[list[str], bool]:
 
     Where this machine has none of the runs, the section of the ``previous`` document is
     returned unchanged (runs/ is not tracked: a fresh clone regenerating the other sections
-    must not erase the measured comparison).
+    must not erase the measured comparison); where it has some tasks' runs, the others keep
+    their subsections of it.
     """
     kept = section_of(previous)
     if not has_runs() and kept:
         return kept + [''], True
-    return section_lines(**kwargs), False
+    return section_lines(previous=kept, **kwargs), False
 
 
 def splice(document: str, section: list[str]) -> str:
