@@ -167,6 +167,10 @@ def main(argv=None) -> int:
     if args.episodes < 1:
         print(f'mixed_cascade: --episodes must be >= 1, got {args.episodes}', file=sys.stderr)
         return 2
+    import torch
+    # Rows of a few hundred through small MLPs: a second intra-op thread gains nothing, and on
+    # a loaded 2-core machine its spin-waits made a 10 s run take minutes.
+    torch.set_num_threads(1)
     from can_policy.model.checkpoint import CheckpointError
     try:
         lines = report(args.robot, args.episodes, args.seed, args.models)
