@@ -88,10 +88,10 @@ TASKS = {
                        'reaching it, so only runs that have not reached it use the whole budget.'),
     'articulated': Task('articulated:reach+obstacle',
                         'reach=can_policy/models/articulated_base',
-                        tune_steps=500_000, final_steps=1_000_000, lower_level=0.5,
-                        note='Cut for compute (one core, the time left after the point mass): '
-                        'budgets of 0.5M env steps per trial and 1M per final run, a twelfth '
-                        "and a sixth of the point mass's. The shipped CAN module's curriculum "
+                        tune_steps=1_000_000, final_steps=3_000_000, lower_level=0.5,
+                        note='Cut for compute (two cores for one session, beside the checks): '
+                        'budgets of 1M env steps per trial and 3M per final run, half and '
+                        "15 % of the point mass's. The shipped CAN module's curriculum "
                         'stalls near level 0.64 in 5M steps, so the terminal level is censored '
                         'for every arm here: the measure is the time to level 0.5.'),
 }
