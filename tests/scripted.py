@@ -1,5 +1,6 @@
 """An in-test ROS node that answers sim_node with scripted actions, on a private context."""
 
+import gc
 import time
 from typing import Callable
 
@@ -127,4 +128,9 @@ class PrivateGraph:
             self.executor.remove_node(node)
             node.destroy_node()
         self.executor.shutdown()
+        # Free the garbage cycles of this graph (rclpy EventHandlers among them) while the
+        # context is alive: one freed after the shutdown finalizes the last rcl node of the
+        # context, and Fast DDS then spins forever in DomainParticipant::set_listener while
+        # destroying the participant, holding the GIL (gdb: the test_parameters hang).
+        gc.collect()
         rclpy.try_shutdown(context=self.context)

@@ -1,5 +1,6 @@
 """In-process delivery (can_ros.intra): handed over, still published outside, keep-last depth."""
 
+import gc
 import threading
 import time
 
@@ -100,4 +101,5 @@ def test_a_linked_subscription_keeps_its_depth_and_counts_for_the_publisher():
         executor.shutdown()
         talker.destroy_node()
         listener.destroy_node()
+        gc.collect()  # before the shutdown: see tests/scripted.py, Graph.close
         rclpy.try_shutdown(context=context)

@@ -5,6 +5,7 @@ The sets go through each node's ``set_parameters`` service, as ``ros2 param set`
 with the nodes and the client on one executor in a private context.
 """
 
+import gc
 import time
 
 from can_policy.ros.attribute_node import AttributeNode
@@ -25,6 +26,7 @@ def context():
     ctx = Context()
     rclpy.init(context=ctx)
     yield ctx
+    gc.collect()  # before the shutdown: see tests/scripted.py, Graph.close
     rclpy.try_shutdown(context=ctx)
 
 

@@ -1,5 +1,6 @@
 """The Reset service works over DDS (in one process, on a private context and executor)."""
 
+import gc
 import time
 
 from can_msgs.srv import Reset
@@ -43,4 +44,5 @@ def test_reset_service_request_and_response_cross_dds():
         assert response.task == 'point_mass:reach+obstacle+obstacle'
     finally:
         executor.shutdown()
+        gc.collect()  # before the shutdown: see tests/scripted.py, Graph.close
         rclpy.try_shutdown(context=context)

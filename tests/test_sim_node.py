@@ -1,6 +1,7 @@
 """sim_node in a real process, answering a scripted controller, in lockstep and realtime."""
 
 import dataclasses
+import gc
 import math
 import time
 
@@ -200,6 +201,7 @@ def test_the_realtime_scene_comes_30_times_a_wall_second(rate_hz, period_s):
         finally:
             node.destroy_node()
     finally:
+        gc.collect()  # before the shutdown: see tests/scripted.py, Graph.close
         rclpy.try_shutdown(context=context)
 
 
@@ -227,4 +229,5 @@ def test_no_scene_is_built_while_no_one_subscribes_to_it():
             viewer.destroy_node()
             node.destroy_node()
     finally:
+        gc.collect()  # before the shutdown: see tests/scripted.py, Graph.close
         rclpy.try_shutdown(context=context)
