@@ -31,15 +31,10 @@ CROWD = 0.1
 
 def obstacle_cascade(module: str, obstacles: int):
     """Return (task, cascade): the shipped base and ``module`` on each of ``obstacles``."""
-    import can_sim
-    from can_policy.model.modules import load_cascade
-    from can_policy.rl.trainer import parse_upstream
+    from mixed_cascade import build_cascade
     task = 'point_mass:reach' + '+obstacle' * obstacles
-    probe = can_sim.make_env(task, 1)
-    pairs = parse_upstream([f'reach={BASE}'] + [f'obstacle_{k}={module}'
-                                                for k in range(obstacles)],
-                           tuple(probe.instances))
-    return task, load_cascade(pairs, probe)
+    return task, build_cascade(task, [f'reach={BASE}'] + [f'obstacle_{k}={module}'
+                                                          for k in range(obstacles)])
 
 
 def first_contacts(module: str, obstacles: int, episodes: int, seed: int, batch: int = 256):

@@ -35,17 +35,20 @@ def subsets() -> list[tuple[str, ...]]:
             for combo in itertools.combinations(ADDONS, size)]
 
 
-def cascade_of(robot: str, addons: tuple[str, ...], models: str = MODELS):
-    """Return (task, cascade): the shipped base and one shipped module per add-on."""
+def build_cascade(task: str, modules: list[str]):
+    """Return the cascade of ``modules`` (``INSTANCE=CHECKPOINT``, can_evaluate's --modules)."""
     import can_sim
     from can_policy.model.modules import load_cascade
     from can_policy.rl.trainer import parse_upstream
-    task = f'{robot}:reach' + ''.join(f'+{a}' for a in addons)
     probe = can_sim.make_env(task, 1)
-    pairs = parse_upstream([f'reach={models}/{robot}_base']
-                           + [f'{a}_0={models}/{robot}_{a}' for a in addons],
-                           tuple(probe.instances))
-    return task, load_cascade(pairs, probe)
+    return load_cascade(parse_upstream(modules, tuple(probe.instances)), probe)
+
+
+def cascade_of(robot: str, addons: tuple[str, ...], models: str = MODELS):
+    """Return (task, cascade): the shipped base and one shipped module per add-on."""
+    task = f'{robot}:reach' + ''.join(f'+{a}' for a in addons)
+    return task, build_cascade(task, [f'reach={models}/{robot}_base']
+                               + [f'{a}_0={models}/{robot}_{a}' for a in addons])
 
 
 def rollout(robot: str, addons: tuple[str, ...], episodes: int, seed: int,
