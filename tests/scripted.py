@@ -16,6 +16,19 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
+def shutdown_context(context: Context) -> None:
+    """
+    Shut a test's context down after freeing the garbage cycles of its graph.
+
+    rclpy objects in cycles (EventHandlers among them) are freed only by a GC pass; one freed
+    after the shutdown finalizes the last rcl node of the context, and Fast DDS then spins
+    forever in DomainParticipant::set_listener while destroying the participant, holding the
+    GIL (gdb: the test_parameters hang). Collected first, they go while the context is alive.
+    """
+    gc.collect()
+    rclpy.try_shutdown(context=context)
+
+
 def p_controller(msg: RobotState) -> list[float]:
     """Drive the point mass toward its target: a proportional-derivative force."""
     pos = np.asarray(msg.joint_positions)
@@ -128,9 +141,4 @@ class PrivateGraph:
             self.executor.remove_node(node)
             node.destroy_node()
         self.executor.shutdown()
-        # Free the garbage cycles of this graph (rclpy EventHandlers among them) while the
-        # context is alive: one freed after the shutdown finalizes the last rcl node of the
-        # context, and Fast DDS then spins forever in DomainParticipant::set_listener while
-        # destroying the participant, holding the GIL (gdb: the test_parameters hang).
-        gc.collect()
-        rclpy.try_shutdown(context=self.context)
+        shutdown_context(self.context)

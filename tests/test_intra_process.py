@@ -1,6 +1,5 @@
 """In-process delivery (can_ros.intra): handed over, still published outside, keep-last depth."""
 
-import gc
 import threading
 import time
 
@@ -14,7 +13,7 @@ from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from scripted import PrivateGraph, QOS
+from scripted import PrivateGraph, QOS, shutdown_context
 from std_msgs.msg import String
 
 pytestmark = pytest.mark.ros
@@ -101,5 +100,4 @@ def test_a_linked_subscription_keeps_its_depth_and_counts_for_the_publisher():
         executor.shutdown()
         talker.destroy_node()
         listener.destroy_node()
-        gc.collect()  # before the shutdown: see tests/scripted.py, Graph.close
-        rclpy.try_shutdown(context=context)
+        shutdown_context(context)

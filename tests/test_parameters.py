@@ -5,7 +5,6 @@ The sets go through each node's ``set_parameters`` service, as ``ros2 param set`
 with the nodes and the client on one executor in a private context.
 """
 
-import gc
 import time
 
 from can_policy.ros.attribute_node import AttributeNode
@@ -17,6 +16,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from scripted import shutdown_context
 
 pytestmark = pytest.mark.ros
 
@@ -26,8 +26,7 @@ def context():
     ctx = Context()
     rclpy.init(context=ctx)
     yield ctx
-    gc.collect()  # before the shutdown: see tests/scripted.py, Graph.close
-    rclpy.try_shutdown(context=ctx)
+    shutdown_context(ctx)
 
 
 def _call(context, node, service_type, name: str, request, timeout: float = 10.0):

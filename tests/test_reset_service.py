@@ -1,6 +1,5 @@
 """The Reset service works over DDS (in one process, on a private context and executor)."""
 
-import gc
 import time
 
 from can_msgs.srv import Reset
@@ -8,6 +7,7 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from scripted import shutdown_context
 
 
 @pytest.mark.ros
@@ -44,5 +44,4 @@ def test_reset_service_request_and_response_cross_dds():
         assert response.task == 'point_mass:reach+obstacle+obstacle'
     finally:
         executor.shutdown()
-        gc.collect()  # before the shutdown: see tests/scripted.py, Graph.close
-        rclpy.try_shutdown(context=context)
+        shutdown_context(context)

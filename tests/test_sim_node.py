@@ -1,7 +1,6 @@
 """sim_node in a real process, answering a scripted controller, in lockstep and realtime."""
 
 import dataclasses
-import gc
 import math
 import time
 
@@ -14,7 +13,8 @@ import pytest
 import rclpy
 from rclpy.context import Context
 import rosproc
-from scripted import call_until_answered, p_controller, PrivateGraph, QOS, ScriptedController
+from scripted import (call_until_answered, p_controller, PrivateGraph, QOS, ScriptedController,
+                      shutdown_context)
 
 pytestmark = pytest.mark.ros
 
@@ -201,8 +201,7 @@ def test_the_realtime_scene_comes_30_times_a_wall_second(rate_hz, period_s):
         finally:
             node.destroy_node()
     finally:
-        gc.collect()  # before the shutdown: see tests/scripted.py, Graph.close
-        rclpy.try_shutdown(context=context)
+        shutdown_context(context)
 
 
 def test_no_scene_is_built_while_no_one_subscribes_to_it():
@@ -229,5 +228,4 @@ def test_no_scene_is_built_while_no_one_subscribes_to_it():
             viewer.destroy_node()
             node.destroy_node()
     finally:
-        gc.collect()  # before the shutdown: see tests/scripted.py, Graph.close
-        rclpy.try_shutdown(context=context)
+        shutdown_context(context)
