@@ -8,6 +8,7 @@ and ``rclpy.try_shutdown()``.
 """
 
 import contextlib
+import ctypes
 import functools
 import gc
 import os
@@ -227,6 +228,10 @@ TEARDOWN_S = 5.0
 """Longest a node's teardown (destroy_node, then rclpy's shutdown) may take, s."""
 
 
+NATIVE_MARGIN_S = 1.0
+"""How much later than the Python timer the native one ends the process, s."""
+
+
 @contextlib.contextmanager
 def teardown_watchdog(name: str, code: int, limit: Optional[float] = None):
     """
@@ -236,6 +241,11 @@ def teardown_watchdog(name: str, code: int, limit: Optional[float] = None):
     did not exit, not even on SIGTERM (held inside the middleware's teardown, where Python's
     signal handlers do not run), and was killed. What the node owned is done by then (it has
     no file open; the recorder does not come here), so ending the process loses nothing.
+
+    Two timers: a Python one that prints the reason and exits, and NATIVE_MARGIN_S later a
+    native one (:func:`native_exit_timer`) for a teardown that holds the interpreter lock,
+    where no Python thread runs: in CI a node held so outlived the 5 s Python timer by 35 s and
+    was killed. That one exits without a word; the summary line is printed before either.
     """
     limit = TEARDOWN_S if limit is None else limit
 
@@ -247,7 +257,59 @@ def teardown_watchdog(name: str, code: int, limit: Optional[float] = None):
     timer = threading.Timer(limit, expire)
     timer.daemon = True
     timer.start()
+    native = native_exit_timer(limit + NATIVE_MARGIN_S, code)
     try:
         yield
     finally:
         timer.cancel()
+        if native is not None:
+            native()
+
+
+class _SigEvent(ctypes.Structure):
+    """Linux's ``struct sigevent`` (64 bytes) with the SIGEV_THREAD members."""
+
+    _fields_ = [('value', ctypes.c_void_p), ('signo', ctypes.c_int), ('notify', ctypes.c_int),
+                ('function', ctypes.c_void_p), ('attribute', ctypes.c_void_p),
+                ('pad', ctypes.c_int * 8)]
+
+
+class _ITimerSpec(ctypes.Structure):
+    """``struct itimerspec``: interval, then first expiry, each (seconds, nanoseconds)."""
+
+    _fields_ = [('interval_s', ctypes.c_long), ('interval_ns', ctypes.c_long),
+                ('value_s', ctypes.c_long), ('value_ns', ctypes.c_long)]
+
+
+def native_exit_timer(seconds: float, code: int) -> Optional[Callable[[], None]]:
+    """
+    Arm a POSIX timer that calls ``_exit(code)`` after ``seconds``; return its disarm function.
+
+    ``timer_create`` with SIGEV_THREAD: at expiry the C library starts a thread that calls the
+    given function with the given value, with no Python in between, so it runs while another
+    thread holds the interpreter lock. None where that is not available (not Linux).
+    """
+    if not sys.platform.startswith('linux'):
+        return None
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        create, settime, delete = libc.timer_create, libc.timer_settime, libc.timer_delete
+    except (OSError, AttributeError):  # glibc before 2.34 keeps timers in librt
+        try:
+            librt = ctypes.CDLL('librt.so.1', use_errno=True)
+            libc = ctypes.CDLL(None)
+            create, settime, delete = librt.timer_create, librt.timer_settime, librt.timer_delete
+        except (OSError, AttributeError):
+            return None
+    sigev_thread, clock_monotonic = 2, 1
+    event = _SigEvent(value=code, notify=sigev_thread,
+                      function=ctypes.cast(libc._exit, ctypes.c_void_p).value)
+    timer = ctypes.c_void_p()
+    if create(clock_monotonic, ctypes.byref(event), ctypes.byref(timer)) != 0:
+        return None
+    whole = int(seconds)
+    spec = _ITimerSpec(0, 0, whole, int((seconds - whole) * 1e9))
+    if settime(timer, 0, ctypes.byref(spec), None) != 0:
+        delete(timer)
+        return None
+    return lambda: delete(timer)

@@ -5,7 +5,7 @@ import sys
 import time
 
 SCRIPT = r"""
-import sys, time
+import ctypes, sys, time
 from rclpy.node import Node
 from can_ros import node_main
 
@@ -17,6 +17,9 @@ class Node_(Node):
     def destroy_node(self):
         if sys.argv[1] == 'hang':
             time.sleep(60)  # as the middleware's teardown held one node in a test run
+        elif sys.argv[1] == 'hang_holding_the_lock':
+            # As one held another in CI: in C, with the interpreter lock held (PyDLL keeps it).
+            ctypes.PyDLL(None).sleep(60)
         super().destroy_node()
 
 def spin(node):
@@ -42,6 +45,24 @@ def test_a_hanging_teardown_ends_the_process_with_its_code():
     assert 'probe_node: steps=0' in lines, proc.stderr
     assert lines[-1] == ('probe_node: shutting down took over 1 s (held in the middleware); '
                          'exiting with 0'), proc.stderr
+
+
+def test_a_teardown_that_holds_the_interpreter_lock_ends_too():
+    proc, elapsed = _run('hang_holding_the_lock')
+    assert proc.returncode == 0, proc.stderr
+    assert elapsed < 30.0, elapsed
+    assert 'probe_node: steps=0' in proc.stderr.splitlines(), proc.stderr
+
+
+def test_a_native_exit_timer_ends_the_process_with_its_code_or_is_disarmed():
+    script = ('import ctypes, sys, time; from can_ros import node_main; '
+              'disarm = node_main.native_exit_timer(0.3, 7); '
+              'sys.argv[1] == "disarm" and disarm(); '
+              'ctypes.PyDLL(None).sleep(2); sys.exit(3)')
+    for mode, code in (('fire', 7), ('disarm', 3)):
+        proc = subprocess.run([sys.executable, '-c', script, mode], capture_output=True,
+                              text=True, timeout=60)
+        assert proc.returncode == code, (mode, proc.stderr)
 
 
 def test_a_normal_teardown_says_nothing_more():
