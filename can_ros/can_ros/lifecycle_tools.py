@@ -34,6 +34,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 LABELS = ('configure', 'activate', 'deactivate', 'cleanup', 'shutdown')
 """The labels of the primary transitions (design.ros2.org, "Managed nodes")."""
 
+NOT_MANAGED = ' (is the node a lifecycle node?)'
+"""Added to the error when a node has no lifecycle services."""
+
 
 def lifecycle_get(node: Node, target: str, timeout: float = 10.0,
                   executor: Executor | None = None) -> tuple[bool, str]:
@@ -44,7 +47,7 @@ def lifecycle_get(node: Node, target: str, timeout: float = 10.0,
     """
     try:
         response = call_service(node, GetState, f'{target}/get_state', GetState.Request(),
-                                time.monotonic() + timeout, executor)
+                                time.monotonic() + timeout, executor, missing=NOT_MANAGED)
     except TimeoutError as exc:
         return False, f'{target}: {exc}'
     return True, response.current_state.label
@@ -82,7 +85,7 @@ def lifecycle_set(node: Node, target: str, transition: str, timeout: float = 10.
         available = call_service(node, GetAvailableTransitions,
                                  f'{target}/get_available_transitions',
                                  GetAvailableTransitions.Request(), deadline,
-                                 executor).available_transitions
+                                 executor, missing=NOT_MANAGED).available_transitions
         matches = [t.transition for t in available if t.transition.label == transition]
         if not matches:
             _, state = lifecycle_get(node, target, max(0.1, deadline - time.monotonic()), executor)
@@ -92,7 +95,7 @@ def lifecycle_set(node: Node, target: str, transition: str, timeout: float = 10.
         called_ns = time.time_ns()
         response = call_service(node, ChangeState, f'{target}/change_state', ChangeState.Request(
             transition=Transition(id=matches[0].id, label=transition)), deadline, executor,
-            query=False)
+            idempotent=False)
         _, state = lifecycle_get(node, target, max(0.1, deadline - time.monotonic()), executor)
         if response.success:
             return True, state

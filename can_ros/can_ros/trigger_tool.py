@@ -26,7 +26,7 @@ def call_trigger(node: Node, service: str, timeout: float = 10.0,
     """Call the Trigger ``service``; return (success, message or why there is none)."""
     try:
         response = call_service(node, Trigger, service, Trigger.Request(),
-                                time.monotonic() + timeout, executor, query=False)
+                                time.monotonic() + timeout, executor, idempotent=False)
     except TimeoutError as exc:
         return False, str(exc)
     return response.success, response.message

@@ -15,6 +15,7 @@ from typing import Any, Callable, Optional
 
 from can_ros.convert import dict_to_message, get_interface_class, MessageTypeError
 from can_ros.publisher_watch import UNKNOWN_NODE_NAME
+from can_ros.service_call import call_service
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -279,18 +280,17 @@ class CliNode:
         return name, namespace or '/'
 
     def call(self, srv_type: type, service: str, request: Any, timeout: Optional[float],
-             wait_message: Optional[str] = None) -> Any:
-        """Call ``service`` once and return the response; CliError on a timeout."""
-        client = self.node.create_client(srv_type, service)
+             idempotent: bool = True) -> Any:
+        """
+        Call ``service`` and return the response; CliError past ``timeout`` s (None: never).
+
+        :func:`can_ros.service_call.call_service` makes the call: an ``idempotent`` request
+        (a query, a parameter set) is sent again while unanswered.
+        """
+        deadline = None if timeout is None else time.monotonic() + timeout
         try:
-            if not client.service_is_ready() and wait_message:
-                print(wait_message, flush=True)
-            if not self.spin_until(client.service_is_ready, timeout):
-                raise CliError(f'service {service} is not available'
-                               + ('' if timeout is None else f' within {timeout} s'))
-            future = client.call_async(request)
-            if not self.spin_until(future.done, timeout):
-                raise CliError(f'service {service} did not answer within {timeout} s')
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
+            return call_service(self.node, srv_type, service, request, deadline, self.executor,
+                                idempotent=idempotent)
+        except TimeoutError as exc:
+            raise CliError(str(exc) + ('' if timeout is None else f' within {timeout} s')) \
+                from None

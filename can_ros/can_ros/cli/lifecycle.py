@@ -109,7 +109,7 @@ def set_main(args: argparse.Namespace) -> int:
             return 1
         response = cli.call(ChangeState, f'{name}/change_state',
                             ChangeState.Request(transition=Transition(id=chosen.id)),
-                            SERVICE_TIMEOUT_S)
+                            SERVICE_TIMEOUT_S, idempotent=False)
     if response.success:
         print('Transitioning successful')
         return 0

@@ -4,6 +4,7 @@ import argparse
 
 from can_ros.cli.common import (absolute_name, build_message, CliError, CliNode,
                                 DEFAULT_SPIN_TIME_S, interface_class, is_hidden, UsageError)
+from can_ros.service_call import SETTLE_S
 
 
 def add_arguments(sub: argparse._SubParsersAction) -> None:
@@ -72,6 +73,7 @@ def call_main(args: argparse.Namespace) -> int:
         if not client.service_is_ready():
             print('waiting for service to become available...', flush=True)
             cli.spin_until(client.service_is_ready, None)
+        cli.spin_for(SETTLE_S)  # the response path matches a moment after the request path
         while cli.context.ok():
             print(f'requester: making request: {request!r}\n', flush=True)
             future = client.call_async(request)
