@@ -47,29 +47,22 @@ def first_contacts(module: str, obstacles: int, episodes: int, seed: int, batch:
     before the first contact (or the episode's end).
     """
     import can_sim
-    from can_policy.cli.evaluate import chunk_seed
-    import torch
+    from can_policy.cli.evaluate import episode_batches
     task, cascade = obstacle_cascade(module, obstacles)
     instances = [f'obstacle_{k}' for k in range(obstacles)]
     fields = list(cascade.stages[1][0].spec.state_fields)
     column = fields.index('obstacle_clearance')
-    generator = torch.Generator().manual_seed(seed)
     cleans, reaches, touched, others, crowds = [], [], [], [], []
-    done_so_far = chunk = 0
-    while done_so_far < episodes:
-        n = min(batch, episodes - done_so_far)
-        env = can_sim.make_env(task, n)
+    # can_evaluate's episodes of --seed
+    for episode_batch in episode_batches(cascade, can_sim.make_env, task, episodes, 1.0, seed,
+                                         batch=batch):
+        env, n = episode_batch.env, episode_batch.n
         terms = [list(env.term_names).index(i) for i in instances]
-        env.reset(seed=chunk_seed(seed, chunk), random_level=1.0)  # can_evaluate's episodes
-        active = np.ones(n, bool)
         contact = np.zeros((n, obstacles), bool)
         other = np.full(n, np.nan)
         crowded = np.zeros(n, bool)
         success = np.zeros(n, bool)
-        while active.any():
-            obs = {i: env.observe(i) for i in cascade.observed_instances}
-            out = cascade.act(obs, deterministic=True, generator=generator)
-            result = env.step(out.action)
+        for obs, _, result, active, done in episode_batch.steps():
             hits = (result.terms[:, terms] < 0.0) & active[:, None]
             clearance = np.stack([obs[i][:, column] for i in instances], axis=1)
             crowded |= (active & ~contact.any(axis=1)
@@ -78,18 +71,12 @@ def first_contacts(module: str, obstacles: int, episodes: int, seed: int, batch:
                 k = int(np.flatnonzero(hits[e])[0])
                 other[e] = np.delete(clearance[e], k).min() if obstacles > 1 else np.inf
             contact |= hits
-            done = (result.terminated | result.truncated) & active
             success[done] = result.success[done]
-            active &= ~done
-            if done.any():
-                env.reset_envs(done, 1.0)  # finished envs run on; their results are ignored
         cleans.extend(success & ~contact.any(axis=1))
         reaches.extend(success)
         touched.append(contact)
         others.extend(other)
         crowds.extend(crowded)
-        done_so_far += n
-        chunk += 1
     return (np.array(cleans), np.array(reaches), np.concatenate(touched), np.array(others),
             np.array(crowds))
 

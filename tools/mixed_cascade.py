@@ -63,23 +63,19 @@ def rollout(robot: str, addons: tuple[str, ...], episodes: int, seed: int,
     wall, not the target's) and ``off_doorway`` (m along y outside the doorway, 0 in front).
     """
     import can_sim
-    from can_policy.cli.evaluate import chunk_seed
-    import torch
+    from can_policy.cli.evaluate import episode_batches
     task, cascade = cascade_of(robot, addons, models)
-    generator = torch.Generator().manual_seed(seed)
     keys = ('clean', 'reached', 'obstacle_contact', 'obstacle_near', 'start_side',
             'off_doorway')
     out: dict[str, list] = {key: [] for key in keys}
-    done_so_far = chunk = 0
-    while done_so_far < episodes:
-        n = min(batch, episodes - done_so_far)
-        env = can_sim.make_env(task, n)
+    # can_evaluate's episodes of --seed
+    for episode_batch in episode_batches(cascade, can_sim.make_env, task, episodes, 1.0, seed,
+                                         batch=batch):
+        env, n = episode_batch.env, episode_batch.n
         names = list(env.term_names)
         obstacle = names.index('obstacle_0') if 'obstacle' in addons else None
         if obstacle is not None:
             column = list(env.state_fields('obstacle_0')).index('obstacle_clearance')
-        env.reset(seed=chunk_seed(seed, chunk), random_level=1.0)  # can_evaluate's episodes
-        active = np.ones(n, bool)
         violated = np.zeros(n, bool)
         contact = np.zeros(n, bool)
         near = np.zeros(n)
@@ -87,15 +83,12 @@ def rollout(robot: str, addons: tuple[str, ...], episodes: int, seed: int,
         success = np.zeros(n, bool)
         start_side = np.zeros(n, bool)
         off = np.zeros(n)
-        while active.any():
-            obs = {i: env.observe(i) for i in cascade.observed_instances}
-            result = env.step(cascade.act(obs, deterministic=True, generator=generator).action)
+        for obs, _, result, active, done in episode_batch.steps():
             violated |= (result.terms[:, 1:] < 0.0).any(axis=1) & active
             steps += active
             if obstacle is not None:
                 contact |= (result.terms[:, obstacle] < 0.0) & active
                 near += (obs['obstacle_0'][:, column] < NEAR) & active
-            done = (result.terminated | result.truncated) & active
             if 'door' in addons and done.any():
                 robot_rec, door = env.robot_record(), env.attribute_record('door_0')
                 ee, target = robot_rec.end_effector, robot_rec.target
@@ -105,17 +98,12 @@ def rollout(robot: str, addons: tuple[str, ...], episodes: int, seed: int,
                 gap = np.maximum(np.maximum(door.opening_low - y, y - door.opening_high), 0.0)
                 off[done] = gap[done]
             success[done] = result.success[done]
-            active &= ~done
-            if done.any():
-                env.reset_envs(done, 1.0)  # finished envs run on; their results are ignored
         out['clean'].append(success & ~violated)
         out['reached'].append(success)
         out['obstacle_contact'].append(contact)
         out['obstacle_near'].append(near / np.maximum(steps, 1))
         out['start_side'].append(start_side)
         out['off_doorway'].append(off)
-        done_so_far += n
-        chunk += 1
     return {key: np.concatenate(value) for key, value in out.items()}
 
 

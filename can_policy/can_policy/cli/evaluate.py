@@ -22,7 +22,7 @@ import json
 from pathlib import Path
 import shlex
 import sys
-from typing import Any, Callable, NamedTuple, Optional
+from typing import Any, Callable, Iterator, NamedTuple, Optional
 
 from can_policy.model.checkpoint import CheckpointError
 from can_policy.model.spec import MONOLITHIC_KIND
@@ -65,12 +65,76 @@ def chunk_seed(seed: int, chunk: int) -> int:
     return int(np.random.SeedSequence([seed, chunk]).generate_state(1)[0])
 
 
+class Step(NamedTuple):
+    """One control step of a batch of evaluation episodes (:meth:`EpisodeBatch.steps`)."""
+
+    obs: dict[str, np.ndarray]
+    """S_i of every instance the cascade observes, before the step (copies)."""
+    out: Any
+    """The cascade's output for ``obs`` (``.action``, ``.stages``)."""
+    result: Any
+    """What ``env.step(out.action)`` returned."""
+    active: np.ndarray
+    """(n,) bool: the envs whose episode this step belongs to (a finished env runs on from a
+    fresh start until the batch ends; its later steps count for nothing)."""
+    done: np.ndarray
+    """(n,) bool: the episodes this step ended (a subset of ``active``); the env's records
+    still show their last state while the step is looked at."""
+
+
+class EpisodeBatch:
+    """``n`` evaluation episodes run side by side in one batched env (:func:`episode_batches`)."""
+
+    def __init__(self, env, n: int, cascade, generator, deterministic: bool,
+                 random_level: float) -> None:
+        """Hold the batch's env, already reset to its episodes."""
+        self.env, self.n = env, n
+        self._cascade, self._generator = cascade, generator
+        self._deterministic, self._random_level = deterministic, random_level
+
+    def steps(self) -> Iterator[Step]:
+        """Yield every step until each of the batch's ``n`` episodes has ended."""
+        env, cascade = self.env, self._cascade
+        active = np.ones(self.n, bool)
+        while active.any():
+            obs = {inst: env.observe(inst) for inst in cascade.observed_instances}
+            out = cascade.act(obs, deterministic=self._deterministic, generator=self._generator)
+            result = env.step(out.action)
+            done = (result.terminated | result.truncated) & active
+            yield Step(obs, out, result, active.copy(), done)
+            active &= ~done
+            if done.any():
+                env.reset_envs(done, self._random_level)
+
+
+def episode_batches(cascade, env_factory: Callable, task: str, episodes: int,
+                    random_level: float = 1.0, seed: int = 0, deterministic: bool = True,
+                    batch: int = 256) -> Iterator[EpisodeBatch]:
+    """
+    Yield the batches of ``episodes`` episodes of ``cascade``: those of can_evaluate's ``--seed``.
+
+    Batch ``k`` holds at most ``batch`` episodes, in ``env_factory(task, n)`` reset with
+    :func:`chunk_seed` (seed, k); one torch generator (seeded ``seed``) samples every batch's
+    actions when not ``deterministic``. The one home of the episode loop: :func:`evaluate` and
+    the tools that dissect its episodes (tools/mixed_cascade.py, tools/cascade_contacts.py)
+    step through the same episodes.
+    """
+    import torch
+    generator = torch.Generator().manual_seed(seed)
+    first = k = 0
+    while first < episodes:
+        n = min(batch, episodes - first)
+        env = env_factory(task, n)
+        env.reset(seed=chunk_seed(seed, k), random_level=random_level)
+        yield EpisodeBatch(env, n, cascade, generator, deterministic, random_level)
+        first += n
+        k += 1
+
+
 def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
              random_level: float = 1.0, seed: int = 0, deterministic: bool = True,
              batch: int = 256) -> EvalResult:
     """Run ``episodes`` episodes of ``cascade`` (a modules.Cascade) and gather statistics."""
-    import torch
-    generator = torch.Generator().manual_seed(seed)
     from can_policy.model.gate import inactive_mask
     from can_policy.model.inference import clip_to_limits
     returns: list[float] = []
@@ -83,18 +147,14 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
     viol_steps: Any = None
     viol_eps: Any = None
     names: Any = None
-    done_so_far = 0
-    chunk = 0
-    while done_so_far < episodes:
-        n = min(batch, episodes - done_so_far)
-        env = env_factory(task, n)
+    for episode_batch in episode_batches(cascade, env_factory, task, episodes, random_level,
+                                         seed, deterministic, batch):
+        env, n = episode_batch.env, episode_batch.n
         names = tuple(env.term_names)
         if term_sums is None:
             term_sums = np.zeros(len(names))
             viol_steps = np.zeros(len(names), np.int64)
             viol_eps = np.zeros(len(names), np.int64)
-        env.reset(seed=chunk_seed(seed, chunk), random_level=random_level)
-        active = np.ones(n, bool)
         ep_return = np.zeros(n)
         ep_terms = np.zeros((n, len(names)))
         ep_viol = np.zeros((n, len(names)), bool)
@@ -102,9 +162,8 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
         success = np.zeros(n, bool)
         violated = np.zeros(n, bool)
         span = np.linalg.norm(env.action_high - env.action_low)
-        while active.any():
-            obs = {inst: env.observe(inst) for inst in cascade.observed_instances}
-            out = cascade.act(obs, deterministic=deterministic, generator=generator)
+        for step in episode_batch.steps():
+            obs, out, result, active, done = step
             for (module, instance), prev, stage in zip(cascade.stages[1:], out.stages,
                                                        out.stages[1:]):
                 spec = module.spec
@@ -115,7 +174,6 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
                 idle = inactive_mask(spec.kind, spec.state_fields, obs[instance])
                 changes.setdefault(instance, []).append(change[active & idle])
                 active_changes.setdefault(instance, []).append(change[active & ~idle])
-            result = env.step(out.action)
             neg = result.terms < 0.0
             ep_return[active] += result.reward[active]
             ep_terms[active] += result.terms[active]
@@ -123,20 +181,13 @@ def evaluate(cascade, env_factory: Callable, task: str, episodes: int = 100,
             violated[active] |= neg[active][:, 1:].any(axis=1)
             viol_steps += neg[active].sum(0)
             length[active] += 1
-            done = (result.terminated | result.truncated) & active
             success[done] = result.success[done]
-            active &= ~done
-            if done.any():
-                # Finished envs keep running from a fresh start; their results are ignored.
-                env.reset_envs(done, random_level)
         returns.extend(ep_return)
         lengths.extend(length)
         successes.extend(success)
         cleans.extend(success & ~violated)
         term_sums += ep_terms.sum(0)
         viol_eps += ep_viol.sum(0)
-        done_so_far += n
-        chunk += 1
     return EvalResult(
         task=task, episodes=episodes, random_level=float(random_level),
         clean_success_rate=float(np.mean(cleans)),
