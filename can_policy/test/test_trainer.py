@@ -13,7 +13,7 @@ from can_policy.cli.train import main as train_main
 from can_policy.model.checkpoint import CheckpointFormatError
 from can_policy.model.modules import load_cascade, load_critic, load_module
 from can_policy.rl.config import TrainConfig
-from can_policy.rl.trainer import train
+from can_policy.rl.trainer import build_learner, train
 import numpy as np
 import pytest
 import torch
@@ -148,6 +148,34 @@ def test_scratch_policy_reads_the_whole_task_and_earns_every_term(tmp_path, fake
     with pytest.raises(ValueError, match='from scratch'):
         TrainConfig(task='point_mass:reach+obstacle', scratch=True,
                     upstream=(str(result.module_path),))
+
+
+def test_extra_reward_adds_the_upstream_instances_terms(tmp_path, fake_env_factory):
+    base = train(TrainConfig(out_dir=str(tmp_path), run_name='base', **TINY),
+                 env_factory=fake_env_factory).module_path
+    obstacle = train(TrainConfig(task='point_mass:reach+obstacle', upstream=(str(base),),
+                                 out_dir=str(tmp_path), run_name='o0', **TINY),
+                     env_factory=fake_env_factory).module_path
+    task = 'point_mass:reach+obstacle+obstacle'
+    upstream = (f'reach={base}', f'obstacle_0={obstacle}')
+    env = fake_env_factory(task, 1)
+    assert build_learner(TrainConfig(task=task, upstream=upstream), env).reward_terms == (0, 2)
+    assert build_learner(TrainConfig(task=task, upstream=upstream,
+                                     extra_reward=('obstacle_0',)), env).reward_terms == (0, 2, 1)
+    # Trained on every term of the task: the training reward is the env's total reward.
+    result = train(TrainConfig(task=task, upstream=upstream, extra_reward=('obstacle_0',),
+                               out_dir=str(tmp_path), run_name='o1', **TINY),
+                   env_factory=fake_env_factory)
+    rows = [h for h in result.history if h.episodes]
+    assert rows and all(h.episode_reward == pytest.approx(h.episode_return) for h in rows)
+    for extra, match in ((('reach',), 'not attribute instances served'),
+                         (('obstacle_1',), 'not attribute instances served')):
+        with pytest.raises(ValueError, match=match):
+            build_learner(TrainConfig(task=task, upstream=upstream, extra_reward=extra), env)
+    with pytest.raises(ValueError, match='twice'):
+        TrainConfig(task=task, extra_reward=('obstacle_0', 'obstacle_0'))
+    with pytest.raises(ValueError, match='from scratch'):
+        TrainConfig(task=task, scratch=True, extra_reward=('obstacle_0',))
 
 
 def test_console_rejects_bad_config(capsys):

@@ -33,6 +33,12 @@ class TrainConfig:
     upstream: tuple[str, ...] = ()
     """Frozen upstream modules, each ``INSTANCE=CHECKPOINT`` or a bare ``CHECKPOINT`` (then it
     serves the next instance of the task, in task order). Checkpoint paths without suffix."""
+    extra_reward: tuple[str, ...] = ()
+    """Upstream instances whose reward terms join the training reward (R_0 + R_i + theirs, and
+    their violations in ``violation_penalty``): a module trained behind the modules that serve
+    them keeps their attributes in view (the door module behind the obstacle module; the mixed
+    cascade's obstacle and door modules, each trained alone, time out behind the wall
+    together). Empty: R_0 + R_i, the paper's."""
     module_name: str = ''
     """Name of the trained module (Action.msg ``module``). Empty: ``<robot>_<kind>``."""
     scratch: bool = False
@@ -251,9 +257,13 @@ class TrainConfig:
             raise ValueError('tensorboard: the tensorboard package is not installed '
                              '(pip install tensorboard, then --tensorboard); it is off by '
                              'default')
-        if self.scratch and (self.upstream or self.instance not in ('', 'task')):
+        if len(set(self.extra_reward)) != len(self.extra_reward):
+            raise ValueError(f'extra_reward names an instance twice: {list(self.extra_reward)}')
+        if self.scratch and (self.upstream or self.extra_reward
+                             or self.instance not in ('', 'task')):
             raise ValueError('a policy trained from scratch (scratch) takes no upstream '
-                             'modules and serves the whole task (no instance)')
+                             'modules and serves the whole task (no instance, every reward '
+                             'term)')
 
 
 class Sizes(NamedTuple):

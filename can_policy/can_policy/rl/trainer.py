@@ -232,6 +232,10 @@ def build_learner(config: TrainConfig, env) -> Learner:
     if missing:
         raise ValueError(f'instances {missing} of task {env.spec} are served by no module; '
                          'add upstream checkpoints for them')
+    unserved = [i for i in config.extra_reward if i not in served or i == BASE_KIND]
+    if unserved:
+        raise ValueError(f'extra_reward {unserved}: not attribute instances served by an '
+                         f'upstream module (upstream serves {served})')
     if (instance == BASE_KIND) != (not pairs):
         raise ValueError('the base module (reach) is trained without upstream modules; an '
                          'attribute module needs the base upstream')
@@ -272,7 +276,8 @@ def build_learner(config: TrainConfig, env) -> Learner:
     critic = ValueNetwork(ckpt.whole_state_fields(env), config.hidden_sizes, config.obs_clip)
     terms = list(env.term_names)
     reward_terms = (terms.index(BASE_KIND),) + (
-        (terms.index(instance),) if instance != BASE_KIND else ())
+        (terms.index(instance),) if instance != BASE_KIND else ()) + tuple(
+        terms.index(i) for i in config.extra_reward)
     return Learner(upstream, instance, module, critic, instances, reward_terms)
 
 
