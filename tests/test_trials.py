@@ -69,6 +69,15 @@ def test_each_trial_names_its_gate_shaping_and_seed():
     floors = [_parsed(line).log_std_min for line in _printed('pmd_stdmin15', 'pmd_stdmin11_seed2',
                                                              'pmo_stdmin25_seed1')]
     assert floors == [-1.5, -1.1, -2.5]
+    # Behind the obstacle module: its task, its upstream, and its reward term or not.
+    behind, door_only = (_parsed(line) for line in _printed('pmd_behind_obstacle_seed1',
+                                                            'pmd_behind_obstacle_door_only'))
+    assert behind.task == door_only.task == 'point_mass:reach+obstacle+door'
+    assert list(behind.upstream) == ['reach=can_policy/models/point_mass_base',
+                                     'obstacle_0=can_policy/models/point_mass_obstacle']
+    assert behind.instance == 'door_0' and behind.seed == 1
+    assert list(behind.extra_reward) == ['obstacle_0']
+    assert list(door_only.extra_reward) == [] and door_only.log_std_min == -1.1
 
 
 def test_an_unknown_trial_is_one_line_and_exit_2():

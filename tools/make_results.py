@@ -256,10 +256,16 @@ def run_eval_trial(run: Path, kind: str, episodes: int, skip: bool) -> Optional[
     if not meta.is_file():
         return None
     data = json.loads(meta.read_text())
-    robot, task = data['robot'], data['training']['task']
+    robot, training = data['robot'], data['training']
     out = EVAL_DIR / f'trial__{run.name}.json'
-    argv = ['--task', task, '--modules', f'reach={MODELS}/{robot}_base',
-            f'{kind}_0={run}/module', '--episodes', str(episodes), '--random-level', '1.0',
+    # A trial trained behind more than the base (tools/trials.sh pmd_behind_obstacle) is
+    # judged behind the same modules, on its own task.
+    upstream = list(training.get('upstream') or ())
+    if len(upstream) < 2:
+        upstream = [f'reach={MODELS}/{robot}_base']
+    instance = training.get('instance') or f'{kind}_0'
+    argv = ['--task', training['task'], '--modules', *upstream, f'{instance}={run}/module',
+            '--episodes', str(episodes), '--random-level', '1.0',
             '--seed', str(TUNING_SEED), '--json', str(out)]
     try:
         return evaluate_cached(argv, out, skip)

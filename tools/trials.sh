@@ -83,7 +83,11 @@ pmd_f11_g995      point_mass_door --log-std-min -1.1 --gamma 0.995
 pmd_f11_g995_seed1 point_mass_door --log-std-min -1.1 --gamma 0.995 --seed 1
 pmd_f11_g995_seed2 point_mass_door --log-std-min -1.1 --gamma 0.995 --seed 2
 asl_long          articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min none
-asl_long_progress articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500 --progress-shaping 0.5 --log-std-min none'
+asl_long_progress articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500 --progress-shaping 0.5 --log-std-min none
+pmd_behind_obstacle point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0
+pmd_behind_obstacle_seed1 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --seed 1
+pmd_behind_obstacle_seed2 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --seed 2
+pmd_behind_obstacle_door_only point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0'
 # Sets: the first word of a trial name (pmd: point_mass_door, ad: articulated_door,
 # ao: articulated_obstacle, asl: articulated_speed_limit, pmo: point_mass_obstacle); pmd_key
 # is the part that decided the shipped door setting
