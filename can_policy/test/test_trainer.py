@@ -178,6 +178,36 @@ def test_extra_reward_adds_the_upstream_instances_terms(tmp_path, fake_env_facto
         TrainConfig(task=task, scratch=True, extra_reward=('obstacle_0',))
 
 
+def test_init_module_starts_from_the_checkpoint_behind_new_upstream(tmp_path, fake_env_factory):
+    base = train(TrainConfig(out_dir=str(tmp_path), run_name='base', **TINY),
+                 env_factory=fake_env_factory).module_path
+    first = train(TrainConfig(task='point_mass:reach+obstacle', upstream=(str(base),),
+                              out_dir=str(tmp_path), run_name='o0', **TINY),
+                  env_factory=fake_env_factory).module_path
+    task = 'point_mass:reach+obstacle+obstacle'
+    upstream = (f'reach={base}', f'obstacle_0={first}')
+    env = fake_env_factory(task, 1)
+    start = _tensors(load_module(first))
+    learner = build_learner(TrainConfig(task=task, upstream=upstream, init_module=str(first)),
+                            env)
+    got = _tensors(learner.module)
+    assert got.keys() == start.keys()
+    for name in start:
+        torch.testing.assert_close(got[name], start[name], rtol=0, atol=0)
+    fresh = _tensors(build_learner(TrainConfig(task=task, upstream=upstream), env).module)
+    assert any(not torch.equal(fresh[n], start[n]) for n in start if n in fresh)
+    # Trained on from there (the first iteration's update moves it).
+    tuned = train(TrainConfig(task=task, upstream=upstream, init_module=str(first),
+                              weight_initial=1.0, out_dir=str(tmp_path), run_name='o1',
+                              **TINY), env_factory=fake_env_factory)
+    assert float(load_module(tuned.module_path).weight) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match='not a obstacle attribute module|base trains fresh'):
+        build_learner(TrainConfig(task='point_mass:reach', init_module=str(first)),
+                      fake_env_factory('point_mass:reach', 1))
+    with pytest.raises(ValueError, match='from scratch'):
+        TrainConfig(task=task, scratch=True, init_module=str(first))
+
+
 def test_console_rejects_bad_config(capsys):
     assert train_main(['--num-envs', '0']) == 2
     assert 'num_envs must be positive' in capsys.readouterr().err

@@ -39,6 +39,12 @@ class TrainConfig:
     them keeps their attributes in view (the door module behind the obstacle module; the mixed
     cascade's obstacle and door modules, each trained alone, time out behind the wall
     together). Empty: R_0 + R_i, the paper's."""
+    init_module: str = ''
+    """Start the trained attribute module from this checkpoint (weights, log-std, normalizer
+    and spec: gate, action scale) instead of a fresh network: a trained module fine-tuned in a
+    new context, e.g. behind more upstream modules. It must fit the instance's slot; the
+    critic starts fresh (it reads the new task's whole state). With a module already at its
+    final weight, ``--weight-initial 1.0`` keeps w_i there. Empty: a fresh module."""
     module_name: str = ''
     """Name of the trained module (Action.msg ``module``). Empty: ``<robot>_<kind>``."""
     scratch: bool = False
@@ -257,6 +263,9 @@ class TrainConfig:
             raise ValueError('tensorboard: the tensorboard package is not installed '
                              '(pip install tensorboard, then --tensorboard); it is off by '
                              'default')
+        if self.init_module and self.scratch:
+            raise ValueError('init_module starts an attribute module from a checkpoint; a '
+                             'policy trained from scratch (scratch) starts fresh')
         if len(set(self.extra_reward)) != len(self.extra_reward):
             raise ValueError(f'extra_reward names an instance twice: {list(self.extra_reward)}')
         if self.scratch and (self.upstream or self.extra_reward

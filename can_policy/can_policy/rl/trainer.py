@@ -263,6 +263,8 @@ def build_learner(config: TrainConfig, env) -> Learner:
         'obs_clip': config.obs_clip, 'name': config.module_name}
     module: GaussianModule
     if instance == BASE_KIND:
+        if config.init_module:
+            raise ValueError('init_module starts an attribute module; the base trains fresh')
         module = BaseModule(**common)
     else:
         limits: dict[str, Any] = {}
@@ -272,6 +274,11 @@ def build_learner(config: TrainConfig, env) -> Learner:
         gate = (default_gate(kind, common['state_fields'], config.gate_range) if config.gate
                 else ())
         module = AttributeModule(kind=kind, **common, **limits, gate=gate)
+        if config.init_module:
+            module = load_module(config.init_module, ckpt.slot_from_env(env, instance))
+            if not module.spec.is_attribute or module.spec.kind != kind:
+                raise ValueError(f'init_module {config.init_module}: a {module.spec.kind} '
+                                 f'module, not a {kind} attribute module')
     # The critic sees the whole state (every instance's S_i): it only serves training.
     critic = ValueNetwork(ckpt.whole_state_fields(env), config.hidden_sizes, config.obs_clip)
     terms = list(env.term_names)
