@@ -78,6 +78,10 @@ def test_each_trial_names_its_gate_shaping_and_seed():
     assert behind.instance == 'door_0' and behind.seed == 1
     assert list(behind.extra_reward) == ['obstacle_0']
     assert list(door_only.extra_reward) == [] and door_only.log_std_min == -1.1
+    tuned = _parsed(_printed('pmd_tuned_behind_obstacle')[0])
+    assert tuned.init_module == 'can_policy/models/point_mass_door'
+    assert (tuned.weight_initial, tuned.initial_random_level) == (1.0, 1.0)
+    assert list(tuned.extra_reward) == ['obstacle_0'] and tuned.upstream == behind.upstream
 
 
 def test_an_unknown_trial_is_one_line_and_exit_2():
