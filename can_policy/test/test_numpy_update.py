@@ -144,7 +144,7 @@ def test_grad_clipping_matches_torch(attribute, max_grad_norm):
         np.testing.assert_allclose(grad, param.grad.numpy(), rtol=1e-6, atol=1e-12)
 
 
-def _run_both(attribute, config, dtype, batch_size=512, seed=0):
+def _run_both(attribute, config, dtype, batch_size=512, seed=0, actor=True):
     """Run one whole update with each backend from the same state; return both results."""
     sizes = derive_sizes(dataclasses.replace(config, num_envs=1, num_steps=batch_size))
     results = []
@@ -155,10 +155,11 @@ def _run_both(attribute, config, dtype, batch_size=512, seed=0):
         if backend == 'torch':
             optimizer = torch.optim.Adam(_params(policy, critic), lr=config.learning_rate,
                                          eps=config.adam_eps)
-            stats = ppo_update(policy, critic, optimizer, batch, config, sizes, generator)
+            stats = ppo_update(policy, critic, optimizer, batch, config, sizes, generator,
+                               actor)
         else:
             kernel, optimizer = make_fast_update(policy, critic, config)
-            stats = numpy_ppo_update(kernel, optimizer, batch, config, sizes, generator)
+            stats = numpy_ppo_update(kernel, optimizer, batch, config, sizes, generator, actor)
         results.append((policy, critic, optimizer, stats))
     return results
 
@@ -217,6 +218,22 @@ def test_log_std_floor_holds_in_both_backends_alike():
                                    torch.full_like(policy.log_std, floor), rtol=0, atol=1e-12)
     for ref, ours in zip(p_ref.parameters(), p_np.parameters()):
         torch.testing.assert_close(ours, ref, rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize('attribute', [False, True])
+def test_a_critic_only_update_leaves_the_policy_in_both_backends(attribute):
+    config = TrainConfig(num_epochs=3, minibatch_size=128, learning_rate=3e-3)
+    start_policy, start_critic = _modules(attribute, torch.float64)
+    (p_ref, c_ref, _, _), (p_np, c_np, _, _) = _run_both(attribute, config, torch.float64,
+                                                         actor=False)
+    for policy in (p_ref, p_np):
+        for before, after in zip(start_policy.parameters(), policy.parameters()):
+            torch.testing.assert_close(after, before, rtol=0, atol=0)
+    for critic in (c_ref, c_np):  # the critic learnt, alike in both
+        assert any(not torch.equal(a, b)
+                   for a, b in zip(start_critic.parameters(), critic.parameters()))
+    for ref, ours in zip(c_ref.parameters(), c_np.parameters()):
+        torch.testing.assert_close(ours, ref, rtol=1e-9, atol=1e-11)
 
 
 def test_config_refuses_a_log_std_floor_above_the_start():

@@ -201,6 +201,17 @@ def test_init_module_starts_from_the_checkpoint_behind_new_upstream(tmp_path, fa
                               weight_initial=1.0, out_dir=str(tmp_path), run_name='o1',
                               **TINY), env_factory=fake_env_factory)
     assert float(load_module(tuned.module_path).weight) == pytest.approx(1.0)
+    # With a critic warm-up as long as the run, the module (weights, normalizer) stays put.
+    warm = train(TrainConfig(task=task, upstream=upstream, init_module=str(first),
+                             critic_warmup_iterations=2, out_dir=str(tmp_path), run_name='w',
+                             **TINY), env_factory=fake_env_factory)
+    assert [h.iteration for h in warm.history] == [0, 1]
+    kept = _tensors(load_module(warm.module_path))
+    for name in start:
+        if name != 'weight':  # w_i follows its schedule
+            torch.testing.assert_close(kept[name], start[name], rtol=0, atol=0)
+    moved = _tensors(load_module(tuned.module_path))
+    assert any(not torch.equal(moved[n], start[n]) for n in start if n != 'weight')
     with pytest.raises(ValueError, match='not a obstacle attribute module|base trains fresh'):
         build_learner(TrainConfig(task='point_mass:reach', init_module=str(first)),
                       fake_env_factory('point_mass:reach', 1))

@@ -45,6 +45,10 @@ class TrainConfig:
     new context, e.g. behind more upstream modules. It must fit the instance's slot; the
     critic starts fresh (it reads the new task's whole state). With a module already at its
     final weight, ``--weight-initial 1.0`` keeps w_i there. Empty: a fresh module."""
+    critic_warmup_iterations: int = 0
+    """Iterations at the start of a run in which only the critic learns (the module's
+    gradient is zeroed, so Adam leaves it where it is): a module started from a checkpoint
+    (``init_module``) is not moved by the advantages of a fresh critic. 0: none."""
     module_name: str = ''
     """Name of the trained module (Action.msg ``module``). Empty: ``<robot>_<kind>``."""
     scratch: bool = False
@@ -247,6 +251,8 @@ class TrainConfig:
             raise ValueError('need 0 < initial_random_level <= terminal_random_level <= 1')
         if self.level_increase_rate <= 0.0:
             raise ValueError('level_increase_rate must be positive')
+        if self.critic_warmup_iterations < 0:
+            raise ValueError('critic_warmup_iterations must be >= 0')
         if self.weight_ramp_iterations < 0:
             raise ValueError('weight_ramp_iterations must be >= 0')
         if self.log_std_min is not None and not math.isfinite(self.log_std_min):

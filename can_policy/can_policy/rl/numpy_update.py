@@ -409,6 +409,8 @@ class PPOKernel:
         self.critic = critic
         self.config = config
         self.flat = FlatParameters(list(policy.parameters()) + list(critic.parameters()), dtype)
+        self.actor_size = int(self.flat.offsets[len(list(policy.parameters()))])
+        """Length of the policy's part (the first) of the flat layout."""
         self.dtype = self.flat.data.dtype
 
         def views(net, arrays):
@@ -518,13 +520,14 @@ class PPOKernel:
 
 def numpy_ppo_update(kernel: PPOKernel, optimizer: FlatAdam, batch: RolloutBatch,
                      config: TrainConfig, sizes: Sizes,
-                     generator: torch.Generator) -> UpdateStats:
+                     generator: torch.Generator, actor: bool = True) -> UpdateStats:
     """
     Run ``config.num_epochs`` epochs of minibatch PPO on ``batch`` with the numpy kernel.
 
     The same algorithm as :func:`~can_policy.rl.ppo.ppo_update`, step for step: the same
     permutations (drawn from ``generator``), minibatches, losses, clipping and Adam; the
-    module and critic weights are read at the start and written back at the end.
+    module and critic weights are read at the start and written back at the end. Without
+    ``actor`` only the critic learns (the policy's part of the gradient is zeroed).
     """
     kernel.flat.pull()
     fields = [t.detach().numpy() for t in batch]
@@ -557,6 +560,8 @@ def numpy_ppo_update(kernel: PPOKernel, optimizer: FlatAdam, batch: RolloutBatch
             rows = slice(k * m, (k + 1) * m)
             minibatch = [arg[rows] for arg in args]
             kernel.gradient(*minibatch, terms=terms, row=steps)  # type: ignore[misc, arg-type]
+            if not actor:
+                kernel.flat.grad[:kernel.actor_size] = 0.0
             kernel.clip_grad_norm(config.max_grad_norm)
             optimizer.step()
             if config.log_std_min is not None:

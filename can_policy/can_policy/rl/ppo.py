@@ -125,9 +125,12 @@ class UpdateStats(NamedTuple):
 
 def ppo_update(policy: GaussianModule, critic: ValueNetwork, optimizer: torch.optim.Optimizer,
                batch: RolloutBatch, config: TrainConfig, sizes: Sizes,
-               generator: torch.Generator) -> UpdateStats:
+               generator: torch.Generator, actor: bool = True) -> UpdateStats:
     """
     Run ``config.num_epochs`` epochs of minibatch PPO on ``batch``.
+
+    Without ``actor`` only the critic learns: the policy's gradient is zeroed before each
+    step (Adam's moments stay zero, so the policy does not move).
 
     ``policy`` is a :class:`~can_policy.model.modules.GaussianModule`; its output is penalized with
     ``config.compensation_penalty`` when it is an attribute module.
@@ -164,6 +167,10 @@ def ppo_update(policy: GaussianModule, critic: ValueNetwork, optimizer: torch.op
                 penalty = torch.zeros(())
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
+            if not actor:
+                for param in policy.parameters():
+                    if param.grad is not None:
+                        param.grad.zero_()
             nn.utils.clip_grad_norm_(params, config.max_grad_norm)
             optimizer.step()
             with torch.no_grad():

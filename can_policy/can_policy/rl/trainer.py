@@ -464,14 +464,14 @@ class PPOUpdate:
         for group in self.optimizer.param_groups:
             group['lr'] = lr
 
-    def __call__(self, batch: RolloutBatch, sizes: Sizes,
-                 generator: torch.Generator) -> UpdateStats:
-        """Update the module and critic on ``batch``; return the losses."""
+    def __call__(self, batch: RolloutBatch, sizes: Sizes, generator: torch.Generator,
+                 actor: bool = True) -> UpdateStats:
+        """Update the module (unless not ``actor``) and the critic on ``batch``; the losses."""
         if self.numpy:
             return numpy_ppo_update(self.kernel, self.optimizer, batch, self.config, sizes,
-                                    generator)
+                                    generator, actor)
         return ppo_update(self.module, self.critic, self.optimizer, batch, self.config, sizes,
-                          generator)
+                          generator, actor)
 
 
 class _RunLog:
@@ -541,11 +541,13 @@ def _learning_rate(update: PPOUpdate, iteration: int, config: TrainConfig,
     return lr
 
 
-def _update_normalizers(learner: Learner, buffers: RolloutBuffers, config: TrainConfig) -> None:
-    """Fold the rollout into the running normalizers, after the update that used them."""
+def _update_normalizers(learner: Learner, buffers: RolloutBuffers, config: TrainConfig,
+                        actor: bool = True) -> None:
+    """Fold the rollout into the running normalizers (the module's if ``actor``)."""
     module, critic = learner.module, learner.critic
-    module.normalizer.update(buffers.actor_raw.reshape(-1, module.spec.input_dim),
-                             config.norm_max_count, config.norm_min_var)
+    if actor:
+        module.normalizer.update(buffers.actor_raw.reshape(-1, module.spec.input_dim),
+                                 config.norm_max_count, config.norm_min_var)
     critic.normalizer.update(buffers.critic_raw.reshape(-1, len(critic.fields)),
                              config.norm_max_count, config.norm_min_var)
 
@@ -613,10 +615,11 @@ def train(config: TrainConfig, resume: bool = False,
                                    curriculum, rng, config)
         # 2. Values, old log-probs, GAE.
         batch = rollout_batch(policy, buffers, config)
-        # 3. PPO update.
-        stats = update(batch, sizes, generator)
+        # 3. PPO update (of the critic alone in the first critic_warmup_iterations).
+        actor = iteration >= config.critic_warmup_iterations
+        stats = update(batch, sizes, generator, actor)
         # 4. Normalizers, curriculum, logs, checkpoints.
-        _update_normalizers(learner, buffers, config)
+        _update_normalizers(learner, buffers, config, actor)
         cur = curriculum.step()
         env_steps += sizes.batch_size
         steps_this_call += sizes.batch_size
