@@ -82,6 +82,8 @@ def test_each_trial_names_its_gate_shaping_and_seed():
     assert tuned.init_module == 'can_policy/models/point_mass_door'
     assert (tuned.weight_initial, tuned.initial_random_level) == (1.0, 1.0)
     assert list(tuned.extra_reward) == ['obstacle_0'] and tuned.upstream == behind.upstream
+    warm = _parsed(_printed('pmd_tuned_warm_to3')[0])
+    assert (warm.critic_warmup_iterations, warm.timeout_penalty) == (50, -3.0)
 
 
 def test_an_unknown_trial_is_one_line_and_exit_2():
