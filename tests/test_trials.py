@@ -70,12 +70,12 @@ def test_each_trial_names_its_gate_shaping_and_seed():
                                                              'pmo_stdmin25_seed1')]
     assert floors == [-1.5, -1.1, -2.5]
     # Behind the obstacle module: its task, its upstream, and its reward term or not.
-    behind, door_only = (_parsed(line) for line in _printed('pmd_behind_obstacle_seed1',
+    behind, door_only = (_parsed(line) for line in _printed('pmd_behind_obstacle',
                                                             'pmd_behind_obstacle_door_only'))
     assert behind.task == door_only.task == 'point_mass:reach+obstacle+door'
     assert list(behind.upstream) == ['reach=can_policy/models/point_mass_base',
                                      'obstacle_0=can_policy/models/point_mass_obstacle']
-    assert behind.instance == 'door_0' and behind.seed == 1
+    assert behind.instance == 'door_0' and behind.seed == 0
     assert list(behind.extra_reward) == ['obstacle_0']
     assert list(door_only.extra_reward) == [] and door_only.log_std_min == -1.1
     tuned = _parsed(_printed('pmd_tuned_behind_obstacle')[0])
