@@ -103,3 +103,23 @@ def test_sections_built_from_untracked_runs_are_kept_where_the_runs_are_absent(
     monkeypatch.chdir(tmp_path)
     lines, kept = report.section_or_kept('# Results\n')
     assert not kept and lines[-2] == 'No comparison run yet.'
+
+
+def test_a_trial_is_judged_behind_the_modules_it_trained_behind(tmp_path):
+    tool = _load('make_results')
+    run, out = tmp_path / 'pmd_x', tmp_path / 'x.json'
+
+    def argv(upstream, instance=''):
+        data = {'robot': 'point_mass', 'training': {
+            'task': 'point_mass:reach+obstacle+door', 'upstream': upstream,
+            'instance': instance}}
+        args = tool.trial_argv(run, data, 'door', 200, out)
+        return args[args.index('--modules') + 1:args.index('--episodes')]
+
+    base = f'reach={tool.MODELS}/point_mass_base'
+    # Behind the base alone (every trial before these): the shipped base, whatever was recorded.
+    assert argv([['reach', 'runs/elsewhere']]) == [base, f'door_0={run}/module']
+    # Behind the base and the obstacle module: both, as recorded (pairs, or bare strings).
+    behind = [['reach', 'b'], ['obstacle_0', 'o']]
+    assert argv(behind, 'door_0') == ['reach=b', 'obstacle_0=o', f'door_0={run}/module']
+    assert argv(['reach=b', 'obstacle_0=o']) == ['reach=b', 'obstacle_0=o', f'door_0={run}/module']

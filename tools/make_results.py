@@ -250,23 +250,32 @@ def run_eval_old(robot: str, kinds: Sequence[str], episodes: int,
     return evaluate_cached(argv, out, skip)
 
 
+def trial_argv(run: Path, data: dict, kind: str, episodes: int, out: Path) -> list[str]:
+    """
+    Return can_evaluate's arguments for the trial in ``run`` (``data``: its module.json).
+
+    A trial trained behind more than the base (tools/trials.sh pmd_behind_obstacle) is judged
+    behind the same modules, on its own task; module.json records its upstream as
+    (instance, checkpoint) pairs (a bare checkpoint string in older files).
+    """
+    training = data['training']
+    upstream = [entry if isinstance(entry, str) else '='.join(entry)
+                for entry in training.get('upstream') or ()]
+    if len(upstream) < 2:
+        upstream = [f'reach={MODELS}/{data["robot"]}_base']
+    instance = training.get('instance') or f'{kind}_0'
+    return ['--task', training['task'], '--modules', *upstream, f'{instance}={run}/module',
+            '--episodes', str(episodes), '--random-level', '1.0',
+            '--seed', str(TUNING_SEED), '--json', str(out)]
+
+
 def run_eval_trial(run: Path, kind: str, episodes: int, skip: bool) -> Optional[dict]:
     """Evaluate an attempt in runs/trial/ on the tuning seed (how it was judged)."""
     meta = run / 'module.json'
     if not meta.is_file():
         return None
-    data = json.loads(meta.read_text())
-    robot, training = data['robot'], data['training']
     out = EVAL_DIR / f'trial__{run.name}.json'
-    # A trial trained behind more than the base (tools/trials.sh pmd_behind_obstacle) is
-    # judged behind the same modules, on its own task.
-    upstream = list(training.get('upstream') or ())
-    if len(upstream) < 2:
-        upstream = [f'reach={MODELS}/{robot}_base']
-    instance = training.get('instance') or f'{kind}_0'
-    argv = ['--task', training['task'], '--modules', *upstream, f'{instance}={run}/module',
-            '--episodes', str(episodes), '--random-level', '1.0',
-            '--seed', str(TUNING_SEED), '--json', str(out)]
+    argv = trial_argv(run, json.loads(meta.read_text()), kind, episodes, out)
     try:
         return evaluate_cached(argv, out, skip)
     except RuntimeError as error:  # a module the current code cannot load: listed as n/a
