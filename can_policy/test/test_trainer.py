@@ -150,7 +150,8 @@ def test_scratch_policy_reads_the_whole_task_and_earns_every_term(tmp_path, fake
                     upstream=(str(result.module_path),))
 
 
-def test_extra_reward_adds_the_upstream_instances_terms(tmp_path, fake_env_factory):
+def _behind_a_trained_obstacle_module(tmp_path, fake_env_factory):
+    """Train a base and an obstacle module; return the two-obstacle task set up behind them."""
     base = train(TrainConfig(out_dir=str(tmp_path), run_name='base', **TINY),
                  env_factory=fake_env_factory).module_path
     obstacle = train(TrainConfig(task='point_mass:reach+obstacle', upstream=(str(base),),
@@ -158,7 +159,11 @@ def test_extra_reward_adds_the_upstream_instances_terms(tmp_path, fake_env_facto
                      env_factory=fake_env_factory).module_path
     task = 'point_mass:reach+obstacle+obstacle'
     upstream = (f'reach={base}', f'obstacle_0={obstacle}')
-    env = fake_env_factory(task, 1)
+    return task, upstream, fake_env_factory(task, 1), obstacle
+
+
+def test_extra_reward_adds_the_upstream_instances_terms(tmp_path, fake_env_factory):
+    task, upstream, env, _ = _behind_a_trained_obstacle_module(tmp_path, fake_env_factory)
     assert build_learner(TrainConfig(task=task, upstream=upstream), env).reward_terms == (0, 2)
     assert build_learner(TrainConfig(task=task, upstream=upstream,
                                      extra_reward=('obstacle_0',)), env).reward_terms == (0, 2, 1)
@@ -179,14 +184,7 @@ def test_extra_reward_adds_the_upstream_instances_terms(tmp_path, fake_env_facto
 
 
 def test_init_module_starts_from_the_checkpoint_behind_new_upstream(tmp_path, fake_env_factory):
-    base = train(TrainConfig(out_dir=str(tmp_path), run_name='base', **TINY),
-                 env_factory=fake_env_factory).module_path
-    first = train(TrainConfig(task='point_mass:reach+obstacle', upstream=(str(base),),
-                              out_dir=str(tmp_path), run_name='o0', **TINY),
-                  env_factory=fake_env_factory).module_path
-    task = 'point_mass:reach+obstacle+obstacle'
-    upstream = (f'reach={base}', f'obstacle_0={first}')
-    env = fake_env_factory(task, 1)
+    task, upstream, env, first = _behind_a_trained_obstacle_module(tmp_path, fake_env_factory)
     start = _tensors(load_module(first))
     learner = build_learner(TrainConfig(task=task, upstream=upstream, init_module=str(first)),
                             env)
