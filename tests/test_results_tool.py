@@ -119,7 +119,6 @@ def test_a_trial_is_judged_behind_the_modules_it_trained_behind(tmp_path):
     base = f'reach={tool.MODELS}/point_mass_base'
     # Behind the base alone (every trial before these): the shipped base, whatever was recorded.
     assert argv([['reach', 'runs/elsewhere']]) == [base, f'door_0={run}/module']
-    # Behind the base and the obstacle module: both, as recorded (pairs, or bare strings).
+    # Behind the base and the obstacle module: both, as recorded.
     behind = [['reach', 'b'], ['obstacle_0', 'o']]
     assert argv(behind, 'door_0') == ['reach=b', 'obstacle_0=o', f'door_0={run}/module']
-    assert argv(['reach=b', 'obstacle_0=o']) == ['reach=b', 'obstacle_0=o', f'door_0={run}/module']

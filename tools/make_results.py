@@ -256,11 +256,10 @@ def trial_argv(run: Path, data: dict, kind: str, episodes: int, out: Path) -> li
 
     A trial trained behind more than the base (tools/trials.sh pmd_behind_obstacle) is judged
     behind the same modules, on its own task; module.json records its upstream as
-    (instance, checkpoint) pairs (a bare checkpoint string in older files).
+    (instance, checkpoint) pairs (the trainer has since it first recorded it, 7166bb8).
     """
     training = data['training']
-    upstream = [entry if isinstance(entry, str) else '='.join(entry)
-                for entry in training.get('upstream') or ()]
+    upstream = ['='.join(pair) for pair in training.get('upstream') or ()]
     if len(upstream) < 2:
         upstream = [f'reach={MODELS}/{data["robot"]}_base']
     instance = training.get('instance') or f'{kind}_0'
