@@ -70,6 +70,12 @@ asl_stdmin2_seed1 articulated_speed_limit --log-std-min -2.0 --seed 1
 asl_stdmin2_seed2 articulated_speed_limit --log-std-min -2.0 --seed 2
 asl_seed1         articulated_speed_limit --log-std-min none --seed 1
 asl_seed2         articulated_speed_limit --log-std-min none --seed 2
+asl_margin5       articulated_speed_limit --violation-margin 0.05
+asl_margin5_seed1 articulated_speed_limit --violation-margin 0.05 --seed 1
+asl_margin5_seed2 articulated_speed_limit --violation-margin 0.05 --seed 2
+asl_margin10      articulated_speed_limit --violation-margin 0.1
+asl_margin10_seed1 articulated_speed_limit --violation-margin 0.1 --seed 1
+asl_margin10_seed2 articulated_speed_limit --violation-margin 0.1 --seed 2
 pmd_stdmin15      point_mass_door --log-std-min -1.5
 pmd_stdmin15_seed1 point_mass_door --log-std-min -1.5 --seed 1
 pmd_stdmin15_seed2 point_mass_door --log-std-min -1.5 --seed 2

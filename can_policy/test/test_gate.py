@@ -248,7 +248,14 @@ def test_a_near_miss_pays_the_violation_penalty_once():
     state[:, -3:] = [[0.0, 0.5, 0.03], [1.0, 1.3, 0.03], [0.0, 0.5, 0.2]]
     np.testing.assert_array_equal(near_miss(door, state, 0.05), [True, False, False])
     speed = _spec('speed_limit', SPEED_FIELDS, (0.8, 0.95))
-    assert not near_miss(speed, np.zeros((2, len(SPEED_FIELDS))), 0.05).any()
+    state = np.zeros((4, len(SPEED_FIELDS)))
+    state[:, SPEED_FIELDS.index('limit')] = 2.0
+    # 0.94 and 0.96 of L(t): the margin 0.05 starts at 1.9; 1.0 and above: a violation.
+    state[:, SPEED_FIELDS.index('v_max')] = [1.88, 1.92, 2.0, 2.2]
+    np.testing.assert_array_equal(near_miss(speed, state, 0.05), [False, True, True, True])
+    terms = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, -0.06]])
+    np.testing.assert_allclose(near_miss_penalty(speed, state, terms, (0, 1), -0.3, 0.05),
+                               [0.0, -0.3, -0.3, 0.0])
 
 
 def test_a_negative_or_unpaid_violation_margin_is_refused():

@@ -195,9 +195,10 @@ def near_miss(spec: ModuleSpec, state: np.ndarray, margin: float) -> np.ndarray:
     """
     Return where the module's attribute is within ``margin`` m of a violation (..., bool).
 
-    Obstacle: ``obstacle_clearance`` < margin; door: ``door_clearance`` < margin while the
-    panel is closed or closes within DOOR_CLOSING_S; other kinds: never. The trainer adds its
-    violation penalty there (TrainConfig.violation_margin).
+    Obstacle: ``obstacle_clearance`` < margin (m); door: ``door_clearance`` < margin while the
+    panel is closed or closes within DOOR_CLOSING_S; speed limit: ``v_max`` > (1 - margin)
+    ``limit`` (margin a fraction of L(t): the limits differ between robots); force: never.
+    The trainer adds its violation penalty there (TrainConfig.violation_margin).
     """
     state = np.asarray(state)
     fields = spec.state_fields
@@ -207,6 +208,8 @@ def near_miss(spec: ModuleSpec, state: np.ndarray, margin: float) -> np.ndarray:
         closing = ((_column(fields, state, 'door_open') < 0.5)
                    | (_column(fields, state, 'door_time_to_change') <= DOOR_CLOSING_S))
         return closing & (_column(fields, state, 'door_clearance') < margin)
+    if spec.kind == 'speed_limit':
+        return _column(fields, state, 'v_max') > (1.0 - margin) * _column(fields, state, 'limit')
     return np.zeros(state.shape[:-1], dtype=bool)
 
 

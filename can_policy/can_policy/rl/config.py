@@ -173,10 +173,12 @@ class TrainConfig:
     violation_margin: float = 0.0
     """Clearance, m: the violation penalty also applies at a step after which an obstacle
     module's ``obstacle_clearance`` (a door module's ``door_clearance`` while the panel is closed
-    or closing) is below this, though nothing is touched (can_policy.model.gate.near_miss).
-    The paper's terms pay only at contact, so modules learned to pass within millimetres of
-    a moving obstacle, and a deterministic policy then touches it now and then. Training
-    reward only: the curriculum, the env's terms and the evaluation are unchanged. 0: off."""
+    or closing) is below this, though nothing is touched; for a speed-limit module a fraction
+    of L(t): v_max above (1 - margin) L(t) (can_policy.model.gate.near_miss).
+    The paper's terms pay only at contact (or excess), so modules learned to pass within
+    millimetres of a moving obstacle or just under the limit, and a deterministic policy then
+    crosses it now and then. Training reward only: the curriculum, the env's terms and the
+    evaluation are unchanged. 0: off."""
     timeout_penalty: float = 0.0
     """Training reward added when an episode hits its time limit (e.g. -1.0: timing out costs
     what reaching earns), and that step is then treated as terminal, not bootstrapped. 0 (the
