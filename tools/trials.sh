@@ -64,18 +64,37 @@ pmo_stdmin2_seed2 point_mass_obstacle --log-std-min -2.0 --seed 2
 pmo_stdmin25_seed1 point_mass_obstacle --log-std-min -2.5 --seed 1
 pmo_stdmin25_seed2 point_mass_obstacle --log-std-min -2.5 --seed 2
 ao_stdmin2        articulated_obstacle --log-std-min -2.0
-asl_stdmin2       articulated_speed_limit --log-std-min -2.0
-asl_stdmin2_long  articulated_speed_limit --log-std-min -2.0 --total-env-steps 8000000 --stop-after-terminal 2500
-asl_stdmin2_seed1 articulated_speed_limit --log-std-min -2.0 --seed 1
-asl_stdmin2_seed2 articulated_speed_limit --log-std-min -2.0 --seed 2
-asl_seed1         articulated_speed_limit --log-std-min none --seed 1
-asl_seed2         articulated_speed_limit --log-std-min none --seed 2
-asl_margin5       articulated_speed_limit --violation-margin 0.05
-asl_margin5_seed1 articulated_speed_limit --violation-margin 0.05 --seed 1
-asl_margin5_seed2 articulated_speed_limit --violation-margin 0.05 --seed 2
-asl_margin10      articulated_speed_limit --violation-margin 0.1
-asl_margin10_seed1 articulated_speed_limit --violation-margin 0.1 --seed 1
-asl_margin10_seed2 articulated_speed_limit --violation-margin 0.1 --seed 2
+asl_stdmin2       articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --log-std-min -2.0
+asl_stdmin2_long  articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --log-std-min -2.0 --total-env-steps 8000000 --stop-after-terminal 2500
+asl_stdmin2_seed1 articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --log-std-min -2.0 --seed 1
+asl_stdmin2_seed2 articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --log-std-min -2.0 --seed 2
+asl_seed1         articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --log-std-min none --seed 1
+asl_seed2         articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --log-std-min none --seed 2
+asl_seed0         articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --seed 0
+asl_margin5       articulated_speed_limit --gate-range 0.6 0.9 --violation-margin 0.05
+asl_margin5_seed1 articulated_speed_limit --gate-range 0.6 0.9 --violation-margin 0.05 --seed 1
+asl_margin5_seed2 articulated_speed_limit --gate-range 0.6 0.9 --violation-margin 0.05 --seed 2
+asl_margin10      articulated_speed_limit --gate-range 0.6 0.9 --violation-margin 0.1
+asl_margin10_seed1 articulated_speed_limit --gate-range 0.6 0.9 --violation-margin 0.1 --seed 1
+asl_margin10_seed2 articulated_speed_limit --gate-range 0.6 0.9 --violation-margin 0.1 --seed 2
+asl_nogate        articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --no-gate
+asl_nogate_seed1  articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --no-gate --seed 1
+asl_nogate_margin5 articulated_speed_limit --gate-range 0.6 0.9 --no-gate --violation-margin 0.05
+asl_nogate_margin5_seed1 articulated_speed_limit --gate-range 0.6 0.9 --no-gate --violation-margin 0.05 --seed 1
+asl_gate03_margin5 articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05
+asl_gate03_margin5_seed1 articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05 --seed 1
+asl_gate03_margin5_seed2 articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05 --seed 2
+asl_gate03        articulated_speed_limit --violation-margin 0 --gate-range 0.3 0.9
+asl_gate03_seed1  articulated_speed_limit --violation-margin 0 --gate-range 0.3 0.9 --seed 1
+asl_gate03_margin10 articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.1
+asl_gate03_margin10_seed1 articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.1 --seed 1
+asl_gate015_margin5 articulated_speed_limit --gate-range 0.15 0.9 --violation-margin 0.05
+asl_gate015_margin5_seed1 articulated_speed_limit --gate-range 0.15 0.9 --violation-margin 0.05 --seed 1
+asl_gate03_08_margin5 articulated_speed_limit --gate-range 0.3 0.8 --violation-margin 0.05
+asl_gate03_margin5_to3 articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05 --timeout-penalty -3.0
+asl_gate03_margin5_to3_seed1 articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05 --timeout-penalty -3.0 --seed 1
+asl_gate03_margin5_floor articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05 --log-std-min -2.0
+asl_gate03_margin5_floor_seed1 articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05 --log-std-min -2.0 --seed 1
 pmd_stdmin15      point_mass_door --log-std-min -1.5
 pmd_stdmin15_seed1 point_mass_door --log-std-min -1.5 --seed 1
 pmd_stdmin15_seed2 point_mass_door --log-std-min -1.5 --seed 2
@@ -88,8 +107,8 @@ pmd_f11_viol1_seed2 point_mass_door --log-std-min -1.1 --violation-penalty -1.0 
 pmd_f11_g995      point_mass_door --log-std-min -1.1 --gamma 0.995
 pmd_f11_g995_seed1 point_mass_door --log-std-min -1.1 --gamma 0.995 --seed 1
 pmd_f11_g995_seed2 point_mass_door --log-std-min -1.1 --gamma 0.995 --seed 2
-asl_long          articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min none
-asl_long_progress articulated_speed_limit --total-env-steps 8000000 --stop-after-terminal 2500 --progress-shaping 0.5 --log-std-min none
+asl_long          articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min none
+asl_long_progress articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --total-env-steps 8000000 --stop-after-terminal 2500 --progress-shaping 0.5 --log-std-min none
 pmd_behind_obstacle point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0
 pmd_behind_obstacle_door_only point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0
 pmd_behind_obstacle_thr0 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --reward-threshold 0.0
