@@ -108,6 +108,31 @@ models=can_policy/models
 # tenth session; clean % on tuning seeds 1 / 2, 200 episodes): shipped 59.5 / 60.0, asl_long
 # 51.0 / 49.0, with progress shaping 0.5 (asl_long_progress) 55.0 / 47.5: longer training
 # makes it worse, as it did the point-mass obstacle at 5M, so the shipped rule stays.
+# Since the nineteenth session (issue 12) it gates in from 0.3 of the limit (--gate-range 0.3
+# 0.9) and pays its violation penalty where v_max ends above 0.95 L(t) (--violation-margin
+# 0.05, a fraction of the limit for speed-limit modules). The module shipped before (gate from
+# 0.6) started 25 % of its violating steps below 0.6 of the limit, where its gate was shut:
+# the arm's light distal joints gain half the limit in one control step, so a gate on the
+# present speed opened too late; and it ran just under the limit (median excess 5 %), which a
+# deterministic policy crossed now and then. Clean % on tuning seeds 1 / 2, 200 episodes,
+# training seeds 0 / 1 / 2 (tools/trials.sh asl_*, all on this machine, two at a time):
+#   the command before (gate 0.6-0.9)     65.5/66.0  61.5/54.5  63.0/59.0  mean 61.6
+#   margin 0.05                           72.5/68.5  66.5/58.0  60.0/54.5  mean 63.3
+#   margin 0.1                            72.0/71.5  71.5/69.5  64.0/63.0  mean 68.6
+#   ungated (--no-gate)                   78.5/79.5  79.0/73.0             mean 77.5 (reached
+#     82 to 91 %: it brakes everywhere and times out); ungated + margin 0.05 71.5/76.5 76.5/74.5
+#   gate 0.3-0.9                          79.0/78.0  72.5/76.5             mean 76.5
+#   gate 0.3-0.9 + margin 0.05            84.0/84.0  88.5/86.0  85.0/85.5  mean 85.5 (shipped)
+#   gate 0.3-0.9 + margin 0.1             89.0/88.0  74.5/75.5             mean 81.8
+#   gate 0.15-0.9 + margin 0.05           86.5/85.5  69.5/70.0             mean 77.9
+#   gate 0.3-0.8 + margin 0.05            80.5/78.5                        (seed 0 only)
+#   the shipped setting + timeout -3      83.5/79.5  86.5/86.5             mean 84.0
+#   the shipped setting + log-std floor -2.0  77.0/77.5  85.0/81.0         mean 80.1
+# Every seed of the shipped setting beats every seed of the command before on both tuning
+# seeds. The price is sparsity: with the gate open from 0.3 the median change where the
+# speed is more than 20 % under the limit rises from 0.11 to 0.17 (tuning seed 1), and the
+# issue's 0.05 was missed before as well; the "inactive" of issue 12 is not inactive for the
+# arm, whose speed crosses that 20 % in one step.
 # A near-miss margin (--violation-margin 0.05: the violation penalty also where the clearance
 # ends below 5 cm; issue 12, eleventh session, tools/trials.sh pmo_margin5*, ao_margin5,
 # pmd_margin5*). The shipped point-mass obstacle module's contact episodes on tuning seed 1
@@ -226,7 +251,7 @@ attribute_args() {
       "--reward-threshold 0.5 --action-scale 3 --log-std-init -1.1 --timeout-penalty -3.0" \
       "--violation-penalty -0.3 --log-std-min -2.0" ;;
     articulated_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
-      "--violation-penalty -0.3 --gate-range 0.6 0.9" ;;
+      "--violation-penalty -0.3 --gate-range 0.3 0.9 --violation-margin 0.05" ;;
     point_mass_door) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
       "--violation-penalty -0.3 --no-gate --progress-shaping 0.5 --log-std-min -1.1" ;;
     *_door|*_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
