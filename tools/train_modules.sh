@@ -128,11 +128,16 @@ models=can_policy/models
 #   gate 0.3-0.8 + margin 0.05            80.5/78.5                        (seed 0 only)
 #   the shipped setting + timeout -3      83.5/79.5  86.5/86.5             mean 84.0
 #   the shipped setting + log-std floor -2.0  77.0/77.5  85.0/81.0         mean 80.1
+#   the shipped setting + progress shaping 0.5  85.0/83.0  84.0/82.0       mean 83.5
+#   gate 0.3-0.9 + margin 0.075           82.5/82.5  82.0/85.5             mean 83.1
+#   gate 0.45-0.9 + margin 0.05           80.5/79.5  77.0/81.0             mean 79.5
 # Every seed of the shipped setting beats every seed of the command before on both tuning
 # seeds. The price is sparsity: with the gate open from 0.3 the median change where the
 # speed is more than 20 % under the limit rises from 0.11 to 0.17 (tuning seed 1), and the
 # issue's 0.05 was missed before as well; the "inactive" of issue 12 is not inactive for the
-# arm, whose speed crosses that 20 % in one step.
+# arm, whose speed crosses that 20 % in one step. Held out (evaluation seed, 200 episodes):
+# 86.0 % clean, 92.0 % reached (the module before 65.5 / 98.0); of the 28 failures 16 time out
+# (6 of them with an excess too) and 12 reach the target with an excess.
 # A near-miss margin (--violation-margin 0.05: the violation penalty also where the clearance
 # ends below 5 cm; issue 12, eleventh session, tools/trials.sh pmo_margin5*, ao_margin5,
 # pmd_margin5*). The shipped point-mass obstacle module's contact episodes on tuning seed 1

@@ -95,6 +95,12 @@ asl_gate03_margin5_to3 articulated_speed_limit --gate-range 0.3 0.9 --violation-
 asl_gate03_margin5_to3_seed1 articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05 --timeout-penalty -3.0 --seed 1
 asl_gate03_margin5_floor articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05 --log-std-min -2.0
 asl_gate03_margin5_floor_seed1 articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05 --log-std-min -2.0 --seed 1
+asl_g03m5_progress articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05 --progress-shaping 0.5
+asl_g03m5_progress_seed1 articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05 --progress-shaping 0.5 --seed 1
+asl_g03m75        articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.075
+asl_g03m75_seed1  articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.075 --seed 1
+asl_g045m5        articulated_speed_limit --gate-range 0.45 0.9 --violation-margin 0.05
+asl_g045m5_seed1  articulated_speed_limit --gate-range 0.45 0.9 --violation-margin 0.05 --seed 1
 pmd_stdmin15      point_mass_door --log-std-min -1.5
 pmd_stdmin15_seed1 point_mass_door --log-std-min -1.5 --seed 1
 pmd_stdmin15_seed2 point_mass_door --log-std-min -1.5 --seed 2
