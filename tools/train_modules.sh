@@ -131,6 +131,8 @@ models=can_policy/models
 #   the shipped setting + progress shaping 0.5  85.0/83.0  84.0/82.0       mean 83.5
 #   gate 0.3-0.9 + margin 0.075           82.5/82.5  82.0/85.5             mean 83.1
 #   gate 0.45-0.9 + margin 0.05           80.5/79.5  77.0/81.0             mean 79.5
+#   the shipped setting, 1000 iterations at level 1  81.5/82.5  85.0/84.0  mean 83.3
+#   ungated + margin 0.05 + progress shaping 0.5  57.5/61.0  65.0/61.0     mean 61.1
 # Every seed of the shipped setting beats every seed of the command before on both tuning
 # seeds. The price is sparsity: with the gate open from 0.3 the median change where the
 # speed is more than 20 % under the limit rises from 0.11 to 0.17 (tuning seed 1), and the

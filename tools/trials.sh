@@ -101,6 +101,10 @@ asl_g03m75        articulated_speed_limit --gate-range 0.3 0.9 --violation-margi
 asl_g03m75_seed1  articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.075 --seed 1
 asl_g045m5        articulated_speed_limit --gate-range 0.45 0.9 --violation-margin 0.05
 asl_g045m5_seed1  articulated_speed_limit --gate-range 0.45 0.9 --violation-margin 0.05 --seed 1
+asl_g03m5_term1000 articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05 --stop-after-terminal 1000
+asl_g03m5_term1000_seed1 articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05 --stop-after-terminal 1000 --seed 1
+asl_nogate_m5_progress articulated_speed_limit --gate-range 0.6 0.9 --no-gate --violation-margin 0.05 --progress-shaping 0.5
+asl_nogate_m5_progress_seed1 articulated_speed_limit --gate-range 0.6 0.9 --no-gate --violation-margin 0.05 --progress-shaping 0.5 --seed 1
 pmd_stdmin15      point_mass_door --log-std-min -1.5
 pmd_stdmin15_seed1 point_mass_door --log-std-min -1.5 --seed 1
 pmd_stdmin15_seed2 point_mass_door --log-std-min -1.5 --seed 2
