@@ -193,7 +193,7 @@ def shaping_potential(spec: ModuleSpec, state: np.ndarray) -> np.ndarray:
 
 def near_miss(spec: ModuleSpec, state: np.ndarray, margin: float) -> np.ndarray:
     """
-    Return where the module's attribute is within ``margin`` m of a violation (..., bool).
+    Return where the module's attribute is within ``margin`` of a violation (..., bool).
 
     Obstacle: ``obstacle_clearance`` < margin (m); door: ``door_clearance`` < margin while the
     panel is closed or closes within DOOR_CLOSING_S; speed limit: ``v_max`` > (1 - margin)
