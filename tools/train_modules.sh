@@ -111,7 +111,8 @@ models=can_policy/models
 # Since the nineteenth session (issue 12) it gates in from 0.3 of the limit (--gate-range 0.3
 # 0.9) and pays its violation penalty where v_max ends above 0.95 L(t) (--violation-margin
 # 0.05, a fraction of the limit for speed-limit modules). The module shipped before (gate from
-# 0.6) started 25 % of its violating steps below 0.6 of the limit, where its gate was shut:
+# 0.6; tools/speed_limit_violations.py, tuning seed 1) started 25 % of its violating steps with
+# its gate shut:
 # the arm's light distal joints gain half the limit in one control step, so a gate on the
 # present speed opened too late; and it ran just under the limit (median excess 5 %), which a
 # deterministic policy crossed now and then. Clean % on tuning seeds 1 / 2, 200 episodes,
