@@ -117,8 +117,11 @@ def test_sim_time_stamps_scene_diagnostics_and_single_stepping(tmp_path):
         assert stamp_ns(first.header.stamp) - stamp_ns(final.header.stamp) == DT_NS
 
         # The scene, every step in lockstep, in the frame 'world', stamped as the step.
+        # (the arrays are the largest messages of a step and may arrive after the next steps'
+        # states: a full-suite run had 39 of them for 42 states; wait for them as for paired)
+        assert graph.spin_until(lambda: len(got[f'{NS}/scene/markers']) >= len(states) - 2,
+                                timeout=10)
         arrays = got[f'{NS}/scene/markers']
-        assert len(arrays) >= len(states) - 2
         markers = arrays[-1].markers
         assert markers[0].action == Marker.DELETEALL
         by_ns = {(m.ns, m.id): m for m in markers[1:]}
