@@ -240,7 +240,8 @@ def teardown_watchdog(name: str, code: int, limit: Optional[float] = None):
     Seen once in a loaded test run: an attribute node that had printed its summary on Ctrl-C
     did not exit, not even on SIGTERM (held inside the middleware's teardown, where Python's
     signal handlers do not run), and was killed. What the node owned is done by then (it has
-    no file open; the recorder does not come here), so ending the process loses nothing.
+    no file open; the recorder comes here once its bag is closed), so ending the process loses
+    nothing.
 
     Two timers: a Python one that prints the reason and exits, and NATIVE_MARGIN_S later a
     native one (:func:`native_exit_timer`) for a teardown that holds the interpreter lock,

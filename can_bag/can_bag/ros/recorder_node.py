@@ -79,7 +79,7 @@ from can_bag.qos import adapt_request_to_offers
 from can_bag.ros.qos import from_rclpy, to_rclpy
 from can_ros.convert import get_interface_class, MessageTypeError
 from can_ros.diagnostics import Diagnostics, ERROR, OK, Report, WARN, worst
-from can_ros.node_main import freeze_heap, init_ros, shutting_down
+from can_ros.node_main import freeze_heap, init_ros, shutting_down, teardown_watchdog
 from can_ros.params import declare_config, param
 from can_ros.stamps import steady_clock, uses_sim_time
 import rclpy
@@ -426,6 +426,7 @@ def main(args: Optional[list[str]] = None) -> int:
     """Entry point of ``recorder``."""
     init_ros('recorder', args)
     node = None
+    code = 1  # what an exception raised out of here exits with
     try:
         node = Recorder()
         freeze_heap()
@@ -437,15 +438,15 @@ def main(args: Optional[list[str]] = None) -> int:
         executor.add_node(node)
         while rclpy.ok() and not node.done():
             executor.spin_once(timeout_sec=0.1)
-        return _close(node)
+        code = _close(node)
     except (KeyboardInterrupt, ExternalShutdownException):
-        return _close(node)
+        code = _close(node)
     except (BagError, ValueError) as exc:
         print(f'recorder: {exc}', file=sys.stderr, flush=True)
-        return 2
+        code = 2
     except OSError as exc:
         print(f'recorder: cannot write the bag: {exc}', file=sys.stderr, flush=True)
-        return 1
+        code = 1
     except Exception:
         # Ctrl-C shuts the context down under a spin that is building its wait set: rclpy
         # then raises RCLError ("the given context is not valid"), seen under load. A stop,
@@ -453,13 +454,18 @@ def main(args: Optional[list[str]] = None) -> int:
         # keeps the context up and is raised.
         if not shutting_down(timeout=1.0):
             raise
-        return _close(node)
+        code = _close(node)
     finally:
-        if node is not None:
-            if not node.failure:
-                try:
-                    node.close()
-                except OSError:
-                    pass
-            node.destroy_node()
-        rclpy.try_shutdown()
+        if node is not None and not node.failure:
+            try:
+                node.close()
+            except OSError:
+                pass
+        # The bag is closed (footer, metadata.yaml): a middleware teardown that hangs, as one
+        # did under load (summary printed, then SIGKILLed by compose_up 10 s later, exit 137),
+        # ends the process with its code and loses nothing.
+        with teardown_watchdog('recorder', code):
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+    return code
