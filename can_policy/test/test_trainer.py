@@ -11,7 +11,7 @@ import time
 from can_policy.cli.evaluate import evaluate
 from can_policy.cli.train import main as train_main
 from can_policy.model.checkpoint import CheckpointFormatError
-from can_policy.model.modules import load_cascade, load_critic, load_module
+from can_policy.model.modules import load_cascade, load_critic, load_module, save_module
 from can_policy.rl.config import TrainConfig
 from can_policy.rl.trainer import build_learner, train
 import numpy as np
@@ -87,16 +87,20 @@ def test_attribute_training_needs_every_instance_served(tmp_path, fake_env_facto
         train(cfg, env_factory=fake_env_factory)
 
 
-def test_attribute_module_reads_the_clipped_upstream_action(tmp_path, fake_env_factory):
-    base_cfg = TrainConfig(out_dir=str(tmp_path), run_name='base', **TINY)
-    base = train(base_cfg, env_factory=fake_env_factory)
-    # A base that asks for far more than the actuators (limits +-1) give.
+def _loud_base(tmp_path, fake_env_factory, weight_scale):
+    """Train a tiny base, scale its output layer's weights and set its bias to 5; its path."""
+    base = train(TrainConfig(out_dir=str(tmp_path), run_name='base', **TINY),
+                 env_factory=fake_env_factory)
     loud = load_module(base.module_path)
     with torch.no_grad():
-        loud.net[-1].weight.mul_(2000.0)
+        loud.net[-1].weight.mul_(weight_scale)
         loud.net[-1].bias.fill_(5.0)
-    from can_policy.model.modules import save_module
-    loud_path = save_module(loud, tmp_path / 'loud')
+    return save_module(loud, tmp_path / 'loud')
+
+
+def test_attribute_module_reads_the_clipped_upstream_action(tmp_path, fake_env_factory):
+    # A base that asks for far more than the actuators (limits +-1) give.
+    loud_path = _loud_base(tmp_path, fake_env_factory, weight_scale=2000.0)
     means = {}
     for clip in (True, False):
         cfg = TrainConfig(task='point_mass:reach+obstacle', upstream=(str(loud_path),),
@@ -302,3 +306,79 @@ def test_tensorboard_is_off_by_default_and_refused_without_the_package(monkeypat
         TrainConfig(tensorboard=True)
     assert train_main(['--task', 'point_mass:reach', '--tensorboard']) == 2
     assert 'tensorboard package is not installed' in capsys.readouterr().err
+
+
+def test_upstream_pushes_are_bounded_timed_and_seeded():
+    from can_policy.rl.rollout import EpisodeState, step_pushes
+    low, high = np.array([-1.0, -0.5]), np.array([1.0, 0.5])
+
+    def run(seed, steps=400):
+        episodes = EpisodeState({}, np.zeros(64), np.zeros(64), np.zeros(64))
+        rng = np.random.default_rng(seed)
+        return np.stack([step_pushes(episodes, (0.8, 0.05, 6), low, high, rng)
+                         for _ in range(steps)])
+    pushes = run(5)
+    assert np.array_equal(pushes, run(5)) and not np.array_equal(pushes, run(6))
+    assert np.all(np.abs(pushes) <= 0.8 * (high - low) / 2 + 1e-12)
+    on = np.abs(pushes).sum(-1) > 0
+    # A push holds one value for 1 to 6 steps; with none running one starts at rate 0.05.
+    runs = []
+    for env in range(on.shape[1]):
+        length = 0
+        for t in range(on.shape[0]):
+            if on[t, env] and length and np.array_equal(pushes[t, env], pushes[t - 1, env]):
+                length += 1
+                continue
+            if length:
+                runs.append(length)
+            length = int(on[t, env])
+    assert runs and max(runs) <= 6 and min(runs) >= 1
+    # Expected share of pushed steps: mean length 3.5 against 1 / 0.05 = 20 idle steps.
+    assert 0.08 < on.mean() < 0.22, on.mean()
+
+
+class _RecordingEnv:
+    """A FakeEnv that keeps every action it is given."""
+
+    def __init__(self, env, actions):
+        self._env, self._actions = env, actions
+
+    def step(self, action):
+        self._actions.append(np.array(action))
+        return self._env.step(action)
+
+    def __getattr__(self, name):
+        return getattr(self._env, name)
+
+
+def test_upstream_push_changes_what_the_module_reads_or_only_what_is_applied(
+        tmp_path, fake_env_factory):
+    # A base saturated at the limits whatever it sees: clip(a_0) is +1.
+    loud_path = _loud_base(tmp_path, fake_env_factory, weight_scale=0.0)
+    actions = {}
+    for name, push, hidden in (('none', (), False), ('read', (1.0, 1.0, 3), False),
+                               ('hidden', (1.0, 1.0, 3), True)):
+        seen = actions.setdefault(name, [])
+        cfg = TrainConfig(task='point_mass:reach+obstacle', upstream=(str(loud_path),),
+                          out_dir=str(tmp_path), run_name=name, upstream_push=push,
+                          upstream_push_hidden=hidden, **TINY)
+        train(cfg, env_factory=lambda task, num_envs, seen=seen: _RecordingEnv(
+            fake_env_factory(task, num_envs), seen))
+        actions[name] = np.abs(np.concatenate(seen))
+    # The compensation alone (w = 0.1 at first) moves a saturated +1 by little; a pushed
+    # a_(i-1) is clipped to the limits before it is read, so it goes inside them, and a
+    # hidden push is added after the compensation, so it goes beyond them.
+    small = actions['none'].max() - 1.0
+    assert (actions['none'] < 0.5).mean() == 0.0
+    assert (actions['read'] < 0.5).mean() > 0.05 and actions['read'].max() - 1.0 < small + 0.1
+    assert actions['hidden'].max() - 1.0 > small + 0.3
+
+
+def test_upstream_push_is_checked():
+    for bad in ((1.0, 0.1), (0.0, 0.1, 5), (1.0, 1.5, 5), (1.0, 0.1, 2.5),
+                (float('nan'), 0.1, 5), (float('inf'), 0.1, 5)):
+        with pytest.raises(ValueError, match='upstream_push'):
+            TrainConfig(upstream_push=bad)
+    with pytest.raises(ValueError, match='from scratch'):
+        TrainConfig(upstream_push=(1.0, 0.1, 5), scratch=True, task='point_mass:reach')
+    assert train_main(['--upstream-push', '1', '0.1']) == 2

@@ -179,6 +179,19 @@ class TrainConfig:
     millimetres of a moving obstacle or just under the limit, and a deterministic policy then
     crosses it now and then. Training reward only: the curriculum, the env's terms and the
     evaluation are unchanged. 0: off."""
+    upstream_push: tuple[float, ...] = ()
+    """(magnitude, rate, max_steps): train an attribute module against pushes of a_{i-1}, as
+    another module upstream of it in a cascade gives. Each env starts a push with probability
+    ``rate`` per step while none runs; it lasts 1 to ``max_steps`` steps (uniform) and is a
+    random direction in action space scaled by U(0, ``magnitude``) times the actuator
+    half-ranges. Its sum with a_{i-1} is clipped to the limits and is what the module reads
+    and compensates (``upstream_push_hidden`` adds it after the compensation instead, as a
+    module downstream in a cascade changes the action). The one-module training sees only
+    the base's a_{i-1}; a module cascaded zero-shot meets other modules' compensations there.
+    Empty: off (the paper's training)."""
+    upstream_push_hidden: bool = False
+    """Add the upstream push to the applied action after the compensation (the module sees its
+    effect one step later) instead of to the a_{i-1} it reads."""
     timeout_penalty: float = 0.0
     """Training reward added when an episode hits its time limit (e.g. -1.0: timing out costs
     what reaching earns), and that step is then treated as terminal, not bootstrapped. 0 (the
@@ -267,6 +280,18 @@ class TrainConfig:
             raise ValueError(f'violation_margin must be >= 0 (m), got {self.violation_margin}')
         if self.violation_margin and not self.violation_penalty:
             raise ValueError('violation_margin needs a violation_penalty (a near miss pays it)')
+        if self.upstream_push:
+            if len(self.upstream_push) != 3:
+                raise ValueError(f'upstream_push takes magnitude, rate, max_steps, got '
+                                 f'{list(self.upstream_push)}')
+            magnitude, rate, steps = self.upstream_push
+            if not (math.isfinite(magnitude) and magnitude > 0.0 and 0.0 < rate <= 1.0
+                    and steps >= 1 and float(steps).is_integer()):
+                raise ValueError(f'upstream_push needs magnitude > 0, 0 < rate <= 1 and a whole '
+                                 f'max_steps >= 1, got {list(self.upstream_push)}')
+            if self.scratch:
+                raise ValueError('upstream_push pushes a_{i-1}: a policy trained from scratch '
+                                 'has none')
         if self.tensorboard and importlib.util.find_spec('tensorboard') is None:
             raise ValueError('tensorboard: the tensorboard package is not installed '
                              '(pip install tensorboard, then --tensorboard); it is off by '

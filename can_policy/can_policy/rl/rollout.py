@@ -189,6 +189,37 @@ class EpisodeState:
     """Training reward of each episode so far, (N,)."""
     episode_return: np.ndarray
     """Total env reward (all terms) of each episode so far, (N,)."""
+    push: Optional[np.ndarray] = None
+    """The upstream push of each env (TrainConfig.upstream_push), (N, A); None: none yet."""
+    push_left: Optional[np.ndarray] = None
+    """Steps each env's push has still to run, (N,)."""
+
+
+def step_pushes(episodes: EpisodeState, push: Sequence[float], low: np.ndarray,
+                high: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """
+    Advance the upstream pushes one step and return this step's (N, A) (TrainConfig).
+
+    An env with no push running starts one with probability ``rate``: 1 to ``max_steps``
+    steps, a uniform random direction scaled by U(0, magnitude) times the half-ranges of
+    [low, high]. Draws come from ``rng`` (the trainer's, so a seed gives the same pushes).
+    """
+    magnitude, rate, max_steps = push
+    n, a_dim = episodes.episode_reward.shape[0], low.shape[0]
+    if episodes.push is None or episodes.push_left is None:
+        episodes.push, episodes.push_left = np.zeros((n, a_dim)), np.zeros(n, np.int64)
+    start = (episodes.push_left == 0) & (rng.random(n) < rate)
+    count = int(start.sum())
+    if count:
+        direction = rng.standard_normal((count, a_dim))
+        direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-12)
+        size = magnitude * rng.random((count, 1))
+        episodes.push[start] = direction * size * (high - low) / 2.0
+        episodes.push_left[start] = rng.integers(1, int(max_steps) + 1, count)
+    running = episodes.push_left > 0
+    out = np.where(running[:, None], episodes.push, 0.0)
+    episodes.push_left[running] -= 1
+    return out
 
 
 class FinishedEpisodes(NamedTuple):
@@ -305,12 +336,20 @@ def collect_rollout(env: Any, learner: Learner, policy: RolloutPolicy, weight: f
     # A monolithic policy reads the whole state, which is the critic's input.
     whole_state = module.spec.role == ROLE_MONOLITHIC
     finished = FinishedEpisodes([], [], [])
+    push = tuple(config.upstream_push) if is_attr else ()
+    if push and not module.spec.action_low:
+        raise ValueError('upstream_push needs the actuator limits in the module spec')
+    push_low = np.asarray(module.spec.action_low, np.float64)
+    push_high = np.asarray(module.spec.action_high, np.float64)
     obs = episodes.obs
     for t in range(buffers.rewards.shape[0]):
         buffers.critic_raw[t] = concat_obs(obs, needed)
         state = buffers.critic_raw[t] if whole_state else obs[learner.instance]
         if is_attr:
             a_prev = clip_to_limits(module.spec, policy.upstream_action(obs))
+            pushed = step_pushes(episodes, push, push_low, push_high, rng) if push else None
+            if push and not config.upstream_push_hidden:
+                a_prev = np.minimum(np.maximum(a_prev + pushed, push_low), push_high)
             buffers.actor_raw[t, :, :state.shape[1]] = state
             buffers.actor_raw[t, :, state.shape[1]:] = a_prev
         else:
@@ -321,6 +360,8 @@ def collect_rollout(env: Any, learner: Learner, policy: RolloutPolicy, weight: f
             # a_i = clip(a_{i-1}) + w_i g_i(s_i) a^c_i (can_policy.model.gate).
             gate = gate_values(module.spec, state)[:, None]
             action = a_prev + weight * gate * buffers.outputs[t]
+            if push and config.upstream_push_hidden:
+                action = action + pushed
         else:
             action = buffers.outputs[t]
         if progress:
@@ -357,6 +398,8 @@ def collect_rollout(env: Any, learner: Learner, policy: RolloutPolicy, weight: f
                               episodes.start_levels[done])
             episodes.episode_reward[done] = 0.0
             episodes.episode_return[done] = 0.0
+            if episodes.push_left is not None:
+                episodes.push_left[done] = 0
             episodes.start_levels[done] = curriculum.levels(int(done.sum()), rng)
             env.reset_envs(done, episodes.start_levels)
             obs = observe(env, needed)
