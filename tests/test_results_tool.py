@@ -37,6 +37,11 @@ def test_results_tool_writes_every_section_with_measured_numbers(tmp_path):
         for kind in ('obstacle', 'door', 'speed_limit'):
             assert re.search(rf'^  \| {robot}:reach\+{kind} \| \*\*[0-9.]+ %\*\* \| '
                              r'[0-9.]+ % \| [0-9.]+ % \|$', text, re.MULTILINE), (robot, kind)
+    # ... and for the point mass's zero-shot cascades.
+    for kinds in ('obstacle+obstacle', 'obstacle+obstacle+obstacle',
+                  'obstacle+door+speed_limit+force'):
+        assert re.search(rf'^  \| point_mass:reach\+{re.escape(kinds)} \| \*\*[0-9.]+ %\*\* \| ',
+                         text, re.MULTILINE), kinds
     assert '--episodes 2 --samples 16' in text
     assert '3 episodes per task' in text
     assert (out / 'figures' / 'training_point_mass.png').stat().st_size > 0

@@ -187,19 +187,20 @@ PROBE_EPISODES = 100
 """Episodes of each task the probe runs (``--probe-episodes``)."""
 
 
-def probe_argv(robot: str, kind: str, out: Path) -> list[str]:
+def probe_argv(robot: str, kinds: Sequence[str], out: Path) -> list[str]:
     """Arguments of tools/feasibility_probe.py around the shipped cascade of one task."""
-    return ['--task', task_of(robot, [kind]), '--modules', *module_args(robot, [kind], False),
+    return ['--task', task_of(robot, kinds), '--modules', *module_args(robot, kinds, False),
             '--episodes', str(PROBE_EPISODES), '--samples', str(PROBE_SAMPLES),
             '--seed', str(EVAL_SEED), '--json', str(out)]
 
 
-def run_probe(robot: str, kind: str, skip: bool) -> tuple[Optional[dict], str]:
+def run_probe(robot: str, kinds: Sequence[str], skip: bool) -> tuple[Optional[dict], str]:
     """Run the feasibility probe of one task (cached like the evaluations); (JSON, command)."""
-    out = EVAL_DIR / f'probe__{robot}_{kind}.json'
-    argv = probe_argv(robot, kind, out)
+    out = EVAL_DIR / (f'probe__{robot}' + ''.join(f'_{kind}' for kind in kinds) + '.json')
+    argv = probe_argv(robot, kinds, out)
     command = 'python tools/feasibility_probe.py ' + ' '.join(argv)
-    if not all(shipped(name) for name in (f'{robot}_base', module_name(robot, kind))):
+    needed = [f'{robot}_base'] + [module_name(robot, kind) for kind in kinds]
+    if not all(shipped(name) for name in needed):
         return None, command
     if not (skip and out.is_file()):
         if PLAN is not None:  # planning the Ray evaluations: the probes run afterwards
@@ -861,27 +862,31 @@ def build_document(args: argparse.Namespace, skip: bool) -> list[str]:
 def probe_lines(skip: bool) -> list[str]:
     """Return the feasibility probe's lower bounds: one bullet, its table and commands."""
     rows, commands = [], []
-    for robot in ROBOTS:
-        for kind in KINDS:
-            if kind == 'force':  # no reward term: every reached episode is clean
-                continue
-            data, command = run_probe(robot, kind, skip)
-            commands.append(command)
-            if data is None:
-                continue
-            share = data['share']
-            rows.append(f'| {task_of(robot, [kind])} | **{pct(share["any_clean"])}** | '
-                        f'{pct(share["cascade_clean"])} | {pct(share["cascade_success"])} |')
+    # Each task with a reward term of its own (force has none: every reached episode is clean),
+    # then the point mass's zero-shot cascades.
+    tasks = [(robot, (kind,)) for robot in ROBOTS for kind in KINDS if kind != 'force']
+    tasks += [('point_mass', kinds) for kinds, _ in ZERO_SHOT]
+    for robot, kinds in tasks:
+        data, command = run_probe(robot, kinds, skip)
+        commands.append(command)
+        if data is None:
+            continue
+        share = data['share']
+        rows.append(f'| {task_of(robot, kinds)} | **{pct(share["any_clean"])}** | '
+                    f'{pct(share["cascade_clean"])} | {pct(share["cascade_success"])} |')
     if not rows:
         return []
     return ['- **How many episodes can be done cleanly at all** (a lower bound, '
             f'`tools/feasibility_probe.py`): each of {PROBE_EPISODES} level-1 episodes (seed '
             f'{EVAL_SEED}) is run as {PROBE_SAMPLES} copies, copy 0 the shipped cascade '
-            '(base and module) alone, the others perturbed at random around it (additive '
-            'offsets, or a detour toward a random action for a random first stretch). An '
+            '(the base and one module per attribute instance) alone, the others perturbed at '
+            'random around it (additive offsets, or a detour toward a random action for a '
+            'random first stretch). An '
             'episode where some copy reaches the target with no violation is solvable, so the '
             'share found is a lower bound on the solvable share; a target above it may be '
-            'out of reach, a module far below it is a learning failure, not the task.', '',
+            'out of reach, a module far below it is a learning failure, not the task. The '
+            "point mass's zero-shot cascades (section 4) are probed too; the arm's are not "
+            '(an arm probe takes ~7 min of the two cores).', '',
             '  | task | a clean solution found | the cascade alone: clean | reached |',
             '  |---|---|---|---|', *('  ' + row for row in rows), '',
             '  ```', *('  ' + c for c in commands), '  ```', '']
