@@ -92,3 +92,20 @@ def test_an_unknown_trial_is_one_line_and_exit_2():
     assert done.returncode == 2
     assert done.stderr.strip().splitlines() == [
         'trials.sh: unknown trial or set no_such_trial (tools/trials.sh --list)']
+
+
+def test_door_trials_keep_the_budget_they_were_trained_with():
+    # The shipped door command trains 2500 iterations at level 1 since the twentieth session;
+    # the trials from before it name the 500 they had, the budget trials their own.
+    before, floor, long_run, longer = (
+        _parsed(line) for line in _printed('pmd_gated', 'pmd_stdmin11_seed2', 'pmd_long_seed1',
+                                           'pmd_long5k'))
+    assert [(a.total_env_steps, a.stop_after_terminal) for a in (before, floor)] == [
+        (5_000_000, 500)] * 2
+    assert (long_run.total_env_steps, long_run.stop_after_terminal, long_run.seed) == (
+        8_000_000, 2500, 1)
+    assert (longer.total_env_steps, longer.stop_after_terminal) == (14_000_000, 5000)
+    assert long_run.log_std_min == -1.1 and long_run.progress_shaping == 0.5
+    push, hidden = (_parsed(line) for line in _printed('pmo_push_seed2', 'pmo_push_hidden'))
+    assert list(push.upstream_push) == [1.0, 0.02, 20.0] and not push.upstream_push_hidden
+    assert push.seed == 2 and hidden.upstream_push_hidden and hidden.log_std_min == -2.0
