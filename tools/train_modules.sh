@@ -89,6 +89,29 @@ models=can_policy/models
 # 64.5 / 71.5 cascaded on the tuning seeds, this machine's run 86.5 / 90.5 and 75.0 / 75.5.
 # Articulated obstacle with -3 and --violation-penalty -0.3: the curriculum stalled at level
 # 0.53 (5M env steps), 20.5 / 13.5 % clean against the shipped 23 / 15 (ao_h1).
+# Pushes of a_{i-1} in training (--upstream-push 1.0 0.02 20: a push starts at 2 % of the steps,
+# lasts up to 20, up to the actuator half-range; twentieth session, tools/trials.sh pmo_push*),
+# for the zero-shot cascades: each module there reads an a_{i-1} holding the other modules'
+# pushes (visible), and its own output is changed after it by the modules downstream
+# (--upstream-push-hidden). Clean % on tuning seeds 1 / 2, 200 episodes, training seeds 0 / 1 / 2,
+# one obstacle, then two zero-shot:
+#   the shipped setting (pmo_stdmin2*)  92.0/95.5 93.0/95.5 92.5/94.0 mean 93.8; two 78.5/80.0
+#                                       81.5/88.0 79.5/81.5 mean 81.5
+#   visible pushes (pmo_push*)          94.5/94.5 92.0/94.5 92.0/93.5 mean 93.5; two 81.0/78.0
+#                                       81.5/81.5 83.5/79.0 mean 80.8
+#   hidden pushes (pmo_push_hidden*)    93.0/94.5 91.5/92.0 (seeds 0, 1) mean 92.8; two 80.0/79.0
+#                                       72.0/80.0 mean 77.8
+# No gain alone or cascaded (three obstacles: 69.2 visible, 69.0 hidden, the shipped module
+# 63.5 / 68.5 on seed 0), so the obstacle module keeps its command. The feasibility probe finds
+# a clean solution in 100 % of the held-out two- and three-obstacle episodes
+# (docs/results.md, section 1): the cascades' shortfall is the modules', not the tasks'.
+# The articulated door's command rerun on this machine (twentieth session, two jobs beside it)
+# took 702 s (the shipped log: 1264 s, over 20 min, with heavier load), but its weights differ
+# from the shipped ones from the first iteration on (policy loss -0.0084181847 against
+# -0.0084181789: another CPU's rounding, README "What is reproducible"), and it scored 8.0 /
+# 7.5 % clean on tuning seeds 1 / 2 against the shipped 9.5 / 7.0, with sparsity 0.40 against
+# 0.32 / 0.28; it fails tests/test_shipped_modules.py's guard (1 of 16 clean, at least 2;
+# sparsity 0.56 over 0.45), so the shipped module stays.
 # The articulated obstacle and door modules were re-shipped (issue 12, eighth session) as this
 # machine's runs of their unchanged commands (the earlier weights came from another machine or
 # code state; this command did not reproduce them). Clean % on tuning seeds 1 / 2, 200
@@ -252,6 +275,19 @@ models=can_policy/models
 # action range ungated, 0.17 to 0.22 with the plane gate, target 0.05. A penalty on ||mu^c||^2
 # of 0.1 / 1.0 instead of 0.01 (ungated) makes it sparse, 0.112 / 0.021, and loses the task:
 # 14.0 / 13.0 % clean. So the door ships the setting that solves the most episodes.
+# Since the twentieth session (issue 12) it trains on for 2500 iterations at level 1, as the
+# point-mass obstacle does (--total-env-steps 8000000 --stop-after-terminal 2500; it reaches
+# level 1.0 at ~1M env steps, then 5.1M more). Clean % on tuning seeds 1 / 2, 200 episodes,
+# training seeds 0 / 1 / 2 (tools/trials.sh pmd_long*, this machine, four jobs on the cores):
+#   500 iterations at level 1 (pmd_stdmin11*)   83.0/74.5  84.0/78.5  75.5/67.0  mean 77.1
+#   2500 (pmd_long*)                            83.5/88.0  84.0/83.0  81.0/83.0  mean 83.8
+# Every seed gains on both tuning seeds (up to 16 points), the spread between training seeds
+# shrinks from 17 to 7 points, and the target is reached in 94.5 to 99 % of the episodes; the
+# cascade of all four point-mass modules is unchanged (tuning seeds 1 / 2, clean: 21.5 / 24.0
+# with the door before, 24.0 / 25.5, 22.0 / 21.5, 25.0 / 29.0 with the three pmd_long).
+# 5000 iterations (pmd_long5k, seed 0 only: 81.0 / 83.0 against 83.5 / 88.0) was no better, and
+# its other seeds were not run. Held out (evaluation seed, 200 episodes): 87.5 % clean, 97.0 %
+# reached (the module before: 71.0 / 93.5).
 attribute_args() {
   local common="--reward-threshold 0.5 --action-scale 3 --log-std-init -1.1 --timeout-penalty -1.0"
   case $1 in
@@ -260,7 +296,7 @@ attribute_args() {
       "--violation-penalty -0.3 --log-std-min -2.0" ;;
     articulated_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
       "--violation-penalty -0.3 --gate-range 0.3 0.9 --violation-margin 0.05" ;;
-    point_mass_door) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
+    point_mass_door) echo "--total-env-steps 8000000 --stop-after-terminal 2500 $common" \
       "--violation-penalty -0.3 --no-gate --progress-shaping 0.5 --log-std-min -1.1" ;;
     *_door|*_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
       "--violation-penalty -0.3" ;;
