@@ -123,6 +123,15 @@ pmd_long_seed2    point_mass_door --total-env-steps 8000000 --stop-after-termina
 pmd_long5k        point_mass_door --total-env-steps 14000000 --stop-after-terminal 5000
 pmd_long5k_seed1  point_mass_door --total-env-steps 14000000 --stop-after-terminal 5000 --seed 1
 pmd_long5k_seed2  point_mass_door --total-env-steps 14000000 --stop-after-terminal 5000 --seed 2
+pmd_long_anneal point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr
+pmd_long_anneal_seed1 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --seed 1
+pmd_long_anneal_seed2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --seed 2
+pmd_long_to3 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --timeout-penalty -3.0
+pmd_long_to3_seed1 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --timeout-penalty -3.0 --seed 1
+pmd_long_to3_seed2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --timeout-penalty -3.0 --seed 2
+pmd_long_stdmin2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min -2.0
+pmd_long_stdmin2_seed1 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min -2.0 --seed 1
+pmd_long_stdmin2_seed2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min -2.0 --seed 2
 pmo_push point_mass_obstacle --upstream-push 1.0 0.02 20
 pmo_push_seed1 point_mass_obstacle --upstream-push 1.0 0.02 20 --seed 1
 pmo_push_seed2 point_mass_obstacle --upstream-push 1.0 0.02 20 --seed 2
