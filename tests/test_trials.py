@@ -109,3 +109,18 @@ def test_door_trials_keep_the_budget_they_were_trained_with():
     push, hidden = (_parsed(line) for line in _printed('pmo_push_seed2', 'pmo_push_hidden'))
     assert list(push.upstream_push) == [1.0, 0.02, 20.0] and not push.upstream_push_hidden
     assert push.seed == 2 and hidden.upstream_push_hidden and hidden.log_std_min == -2.0
+
+
+def test_the_refining_door_trials_and_the_level_one_arm_trials():
+    # Twenty-first session: on top of the 2500-iteration door run, and the arm trained at the
+    # terminal level from its first iteration.
+    anneal, both, floor = (_parsed(line) for line in _printed(
+        'pmd_long_anneal_seed4', 'pmd_long_anneal_to3_seed1', 'pmd_long_stdmin2'))
+    assert anneal.anneal_lr and anneal.seed == 4 and anneal.timeout_penalty == -1.0
+    assert both.anneal_lr and both.timeout_penalty == -3.0 and both.seed == 1
+    assert not floor.anneal_lr and floor.log_std_min == -2.0
+    assert {(a.total_env_steps, a.stop_after_terminal) for a in (anneal, both, floor)} == {
+        (8_000_000, 2500)}
+    obstacle, door = (_parsed(line) for line in _printed('ao_level1', 'ad_level1'))
+    assert obstacle.curriculum == door.curriculum == 'none'
+    assert obstacle.task == 'articulated:reach+obstacle' and door.task == 'articulated:reach+door'

@@ -17,6 +17,9 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 
 # trial | module | flags appended to the module's shipped command
+# pmd_tuned_* start from the shipped door module (--init-module): the figures quoted for them
+# were measured from the one shipped before the twentieth session (git show
+# 7ab1a6e:can_policy/models/point_mass_door.safetensors and .json), not today's.
 TRIALS='
 pmd_gated         point_mass_door --gate --gate-range --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
 pmd_gated_seed1   point_mass_door --gate --gate-range --seed 1 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
@@ -132,6 +135,13 @@ pmd_long_to3_seed2 point_mass_door --total-env-steps 8000000 --stop-after-termin
 pmd_long_stdmin2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min -2.0
 pmd_long_stdmin2_seed1 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min -2.0 --seed 1
 pmd_long_stdmin2_seed2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min -2.0 --seed 2
+pmd_long_anneal_seed3 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --seed 3
+pmd_long_anneal_seed4 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --seed 4
+pmd_long_anneal_to3 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --timeout-penalty -3.0
+pmd_long_anneal_to3_seed1 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --timeout-penalty -3.0 --seed 1
+pmd_long_anneal_to3_seed2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --timeout-penalty -3.0 --seed 2
+ao_level1 articulated_obstacle --curriculum none --total-env-steps 5000000 --stop-after-terminal 2500
+ad_level1 articulated_door --curriculum none --total-env-steps 5000000 --stop-after-terminal 2500
 pmo_push point_mass_obstacle --upstream-push 1.0 0.02 20
 pmo_push_seed1 point_mass_obstacle --upstream-push 1.0 0.02 20 --seed 1
 pmo_push_seed2 point_mass_obstacle --upstream-push 1.0 0.02 20 --seed 2
