@@ -24,7 +24,7 @@ ROBOTS = ('point_mass', 'articulated')
 KINDS = ('obstacle', 'door', 'speed_limit', 'force')
 EPISODES = 16
 """Episodes per module, one batch; at 1.0 the whole file takes about ten seconds."""
-MIN_CLEAN = {'point_mass_obstacle': 13, 'point_mass_door': 11, 'articulated_obstacle': 3,
+MIN_CLEAN = {'point_mass_obstacle': 13, 'point_mass_door': 13, 'articulated_obstacle': 3,
              'articulated_door': 2, 'articulated_speed_limit': 11}
 """
 Least clean successes (reached, no attribute violated) of the 16, per module, where lower
@@ -34,9 +34,9 @@ catches a regression (docs/results.md has the 200-episode figures on the held-ou
 DEFAULT_MIN_CLEAN = 15
 SPARSITY_LIMIT = 0.05
 """Largest median applied change / action range where the attribute is inactive (issue 12)."""
-MAX_SPARSITY = {'point_mass_door': 0.35, 'articulated_speed_limit': 0.2, 'articulated_door': 0.45}
+MAX_SPARSITY = {'point_mass_door': 0.37, 'articulated_speed_limit': 0.2, 'articulated_door': 0.45}
 """Per module, where above ``SPARSITY_LIMIT``: those modules miss the sparsity target (measured
-when shipped, 16 episodes: 0.330, 0.160 and 0.338; the point-mass door module is ungated, the
+when shipped, 16 episodes: 0.340, 0.160 and 0.338; the point-mass door module is ungated, the
 articulated speed-limit module gates in from 0.3 of the limit), so the bound only catches a
 regression."""
 

@@ -124,3 +124,19 @@ def test_the_refining_door_trials_and_the_level_one_arm_trials():
     obstacle, door = (_parsed(line) for line in _printed('ao_level1', 'ad_level1'))
     assert obstacle.curriculum == door.curriculum == 'none'
     assert obstacle.task == 'articulated:reach+obstacle' and door.task == 'articulated:reach+door'
+
+
+def test_door_trials_keep_their_seed_and_learning_rate_now_the_shipped_one_anneals():
+    # The shipped door command anneals the learning rate and trains seed 2 since the
+    # twenty-first session: every door trial from before names the seed 0 and the constant
+    # rate it was trained with.
+    lines = _printed('point_mass_door')
+    parsed = {shlex.split(line)[shlex.split(line).index('--run-name') + 1]: _parsed(line)
+              for line in lines}
+    assert len(parsed) > 60
+    assert (parsed['pmd_long'].seed, parsed['pmd_long'].anneal_lr) == (0, False)
+    assert (parsed['pmd_gated'].seed, parsed['pmd_gated'].anneal_lr) == (0, False)
+    assert (parsed['pmd_long_anneal'].seed, parsed['pmd_long_anneal'].anneal_lr) == (0, True)
+    assert parsed['pmd_long_anneal_seed2'].seed == 2
+    annealed = {name for name, args in parsed.items() if args.anneal_lr}
+    assert annealed == {name for name in parsed if name.startswith('pmd_long_anneal')}

@@ -288,6 +288,25 @@ models=can_policy/models
 # 5000 iterations (pmd_long5k, seed 0 only: 81.0 / 83.0 against 83.5 / 88.0) was no better, and
 # its other seeds were not run. Held out (evaluation seed, 200 episodes): 87.5 % clean, 97.0 %
 # reached (the module before: 71.0 / 93.5).
+# Since the twenty-first session it anneals the learning rate linearly to 0 over the 8M env
+# steps (--anneal-lr; ~2e-5 when it stops at ~6.2M) and trains seed 2. Clean % on tuning seeds
+# 1 / 2, 200 episodes, by training seed (tools/trials.sh pmd_long*, this machine, two jobs):
+#   constant rate (pmd_long, _seed1, _seed2)    83.5/88.0 84.0/83.0 81.0/83.0            mean 83.8
+#   annealed (pmd_long_anneal*, seeds 0 to 4)   51.0/48.0 95.5/92.0 96.0/93.5 94.0/92.5
+#                                               86.5/90.5                                mean 83.9
+#   annealed, -3 timeout (pmd_long_anneal_to3*) 91.0/88.0 87.5/82.5 89.5/88.5            mean 87.8
+#   -3 timeout (pmd_long_to3*)                  79.5/80.0 82.0/78.5 82.0/82.0            mean 80.7
+#   log-std floor -2.0 (pmd_long_stdmin2, _seed1) 86.0/80.5 85.0/78.5 (seed 2 not run)   mean 82.5
+# Annealed, four of five training seeds are clean in 86.5 to 96.0 % (mean 92.6), each above
+# every constant-rate seed; seed 0 collapsed into waiting: 92 of its 98 failures on tuning
+# seed 1 time out without touching the door (tools/door_contacts.py). A -3 timeout penalty
+# prevents that at a price (every seed 82.5 to 91.0). So the door ships the annealed setting
+# with the training seed that did best on the tuning seeds (seed 2, chosen on them only); a
+# retrain with another seed can collapse (1 of 5 here): check it on the tuning seeds with
+# tools/door_contacts.py or can_evaluate before shipping it. The articulated obstacle and
+# door trained at level 1 from the start (--curriculum none, 5M env steps; ao_level1,
+# ad_level1, seed 0) did worse than their shipped modules: 14.5 / 8.5 % clean against 19.0 / 15.5
+# and 3.5 / 6.5 against 9.5 / 7.0, so the curricula stay.
 attribute_args() {
   local common="--reward-threshold 0.5 --action-scale 3 --log-std-init -1.1 --timeout-penalty -1.0"
   case $1 in
@@ -297,7 +316,8 @@ attribute_args() {
     articulated_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
       "--violation-penalty -0.3 --gate-range 0.3 0.9 --violation-margin 0.05" ;;
     point_mass_door) echo "--total-env-steps 8000000 --stop-after-terminal 2500 $common" \
-      "--violation-penalty -0.3 --no-gate --progress-shaping 0.5 --log-std-min -1.1" ;;
+      "--violation-penalty -0.3 --no-gate --progress-shaping 0.5 --log-std-min -1.1" \
+      "--anneal-lr --seed 2" ;;
     *_door|*_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
       "--violation-penalty -0.3" ;;
     *_force) echo "--total-env-steps 3000000 --reward-threshold 0.8 --stop-after-terminal 100" \

@@ -21,29 +21,29 @@ cd "$root"
 # were measured from the one shipped before the twentieth session (git show
 # 7ab1a6e:can_policy/models/point_mass_door.safetensors and .json), not today's.
 TRIALS='
-pmd_gated         point_mass_door --gate --gate-range --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_gated_seed1   point_mass_door --gate --gate-range --seed 1 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_gated_seed2   point_mass_door --gate --gate-range --seed 2 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_t1_margin     point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.3 0.1 0.1 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_t2_progress   point_mass_door --gate --gate-range --progress-shaping 0.5 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_t3_lookahead  point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.3 0.1 0.05 0.5 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_t4_plane      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_t4_seed1      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --seed 1 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_t4_seed2      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --seed 2 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_t7_plane1s    point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.6 0.2 0.05 1.0 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_t8_plane_progress point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --progress-shaping 0.5 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_t9_plane_wall point_mass_door --gate --gate-range 0.5 0.15 0.08 0.03 0.5 0.15 0.05 0.5 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_nogate        point_mass_door --no-gate --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_nogate_seed1  point_mass_door --no-gate --seed 1 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_nogate_seed2  point_mass_door --no-gate --seed 2 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_t6_nogate_progress point_mass_door --no-gate --progress-shaping 0.5 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_t6_seed1      point_mass_door --no-gate --progress-shaping 0.5 --seed 1 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_t6_seed2      point_mass_door --no-gate --progress-shaping 0.5 --seed 2 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_nogate_pen0.1 point_mass_door --no-gate --compensation-penalty 0.1 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_nogate_pen1   point_mass_door --no-gate --compensation-penalty 1.0 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_margin5       point_mass_door --violation-margin 0.05 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_margin5_seed1 point_mass_door --violation-margin 0.05 --seed 1 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
-pmd_margin5_seed2 point_mass_door --violation-margin 0.05 --seed 2 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500
+pmd_gated         point_mass_door --gate --gate-range --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_gated_seed1   point_mass_door --gate --gate-range --seed 1 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_gated_seed2   point_mass_door --gate --gate-range --seed 2 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_t1_margin     point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.3 0.1 0.1 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_t2_progress   point_mass_door --gate --gate-range --progress-shaping 0.5 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_t3_lookahead  point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.3 0.1 0.05 0.5 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_t4_plane      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_t4_seed1      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --seed 1 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_t4_seed2      point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --seed 2 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_t7_plane1s    point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.6 0.2 0.05 1.0 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_t8_plane_progress point_mass_door --gate --gate-range 0.5 0.15 0.05 0.015 0.5 0.15 0.05 0.5 --progress-shaping 0.5 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_t9_plane_wall point_mass_door --gate --gate-range 0.5 0.15 0.08 0.03 0.5 0.15 0.05 0.5 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_nogate        point_mass_door --no-gate --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_nogate_seed1  point_mass_door --no-gate --seed 1 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_nogate_seed2  point_mass_door --no-gate --seed 2 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_t6_nogate_progress point_mass_door --no-gate --progress-shaping 0.5 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_t6_seed1      point_mass_door --no-gate --progress-shaping 0.5 --seed 1 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_t6_seed2      point_mass_door --no-gate --progress-shaping 0.5 --seed 2 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_nogate_pen0.1 point_mass_door --no-gate --compensation-penalty 0.1 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_nogate_pen1   point_mass_door --no-gate --compensation-penalty 1.0 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_margin5       point_mass_door --violation-margin 0.05 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_margin5_seed1 point_mass_door --violation-margin 0.05 --seed 1 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_margin5_seed2 point_mass_door --violation-margin 0.05 --seed 2 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
 ad_nogate         articulated_door --no-gate --progress-shaping 0
 ad_progress       articulated_door --gate --gate-range --progress-shaping 0.5
 ao_nogate         articulated_obstacle --no-gate --progress-shaping 0
@@ -108,36 +108,36 @@ asl_g03m5_term1000 articulated_speed_limit --gate-range 0.3 0.9 --violation-marg
 asl_g03m5_term1000_seed1 articulated_speed_limit --gate-range 0.3 0.9 --violation-margin 0.05 --stop-after-terminal 1000 --seed 1
 asl_nogate_m5_progress articulated_speed_limit --gate-range 0.6 0.9 --no-gate --violation-margin 0.05 --progress-shaping 0.5
 asl_nogate_m5_progress_seed1 articulated_speed_limit --gate-range 0.6 0.9 --no-gate --violation-margin 0.05 --progress-shaping 0.5 --seed 1
-pmd_stdmin15      point_mass_door --log-std-min -1.5 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_stdmin15_seed1 point_mass_door --log-std-min -1.5 --seed 1 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_stdmin15_seed2 point_mass_door --log-std-min -1.5 --seed 2 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_stdmin11      point_mass_door --log-std-min -1.1 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_stdmin11_seed1 point_mass_door --log-std-min -1.1 --seed 1 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_stdmin11_seed2 point_mass_door --log-std-min -1.1 --seed 2 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_f11_viol1     point_mass_door --log-std-min -1.1 --violation-penalty -1.0 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_f11_viol1_seed1 point_mass_door --log-std-min -1.1 --violation-penalty -1.0 --seed 1 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_f11_viol1_seed2 point_mass_door --log-std-min -1.1 --violation-penalty -1.0 --seed 2 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_f11_g995      point_mass_door --log-std-min -1.1 --gamma 0.995 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_f11_g995_seed1 point_mass_door --log-std-min -1.1 --gamma 0.995 --seed 1 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_f11_g995_seed2 point_mass_door --log-std-min -1.1 --gamma 0.995 --seed 2 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_long          point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500
-pmd_long_seed1    point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --seed 1
-pmd_long_seed2    point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --seed 2
-pmd_long5k        point_mass_door --total-env-steps 14000000 --stop-after-terminal 5000
-pmd_long5k_seed1  point_mass_door --total-env-steps 14000000 --stop-after-terminal 5000 --seed 1
-pmd_long5k_seed2  point_mass_door --total-env-steps 14000000 --stop-after-terminal 5000 --seed 2
-pmd_long_anneal point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr
+pmd_stdmin15      point_mass_door --log-std-min -1.5 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_stdmin15_seed1 point_mass_door --log-std-min -1.5 --seed 1 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_stdmin15_seed2 point_mass_door --log-std-min -1.5 --seed 2 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_stdmin11      point_mass_door --log-std-min -1.1 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_stdmin11_seed1 point_mass_door --log-std-min -1.1 --seed 1 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_stdmin11_seed2 point_mass_door --log-std-min -1.1 --seed 2 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_f11_viol1     point_mass_door --log-std-min -1.1 --violation-penalty -1.0 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_f11_viol1_seed1 point_mass_door --log-std-min -1.1 --violation-penalty -1.0 --seed 1 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_f11_viol1_seed2 point_mass_door --log-std-min -1.1 --violation-penalty -1.0 --seed 2 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_f11_g995      point_mass_door --log-std-min -1.1 --gamma 0.995 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_f11_g995_seed1 point_mass_door --log-std-min -1.1 --gamma 0.995 --seed 1 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_f11_g995_seed2 point_mass_door --log-std-min -1.1 --gamma 0.995 --seed 2 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
+pmd_long          point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --no-anneal-lr --seed 0
+pmd_long_seed1    point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --seed 1 --no-anneal-lr
+pmd_long_seed2    point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --seed 2 --no-anneal-lr
+pmd_long5k        point_mass_door --total-env-steps 14000000 --stop-after-terminal 5000 --no-anneal-lr --seed 0
+pmd_long5k_seed1  point_mass_door --total-env-steps 14000000 --stop-after-terminal 5000 --seed 1 --no-anneal-lr
+pmd_long5k_seed2  point_mass_door --total-env-steps 14000000 --stop-after-terminal 5000 --seed 2 --no-anneal-lr
+pmd_long_anneal point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --seed 0
 pmd_long_anneal_seed1 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --seed 1
 pmd_long_anneal_seed2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --seed 2
-pmd_long_to3 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --timeout-penalty -3.0
-pmd_long_to3_seed1 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --timeout-penalty -3.0 --seed 1
-pmd_long_to3_seed2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --timeout-penalty -3.0 --seed 2
-pmd_long_stdmin2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min -2.0
-pmd_long_stdmin2_seed1 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min -2.0 --seed 1
-pmd_long_stdmin2_seed2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min -2.0 --seed 2
+pmd_long_to3 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --timeout-penalty -3.0 --no-anneal-lr --seed 0
+pmd_long_to3_seed1 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --timeout-penalty -3.0 --seed 1 --no-anneal-lr
+pmd_long_to3_seed2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --timeout-penalty -3.0 --seed 2 --no-anneal-lr
+pmd_long_stdmin2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min -2.0 --no-anneal-lr --seed 0
+pmd_long_stdmin2_seed1 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min -2.0 --seed 1 --no-anneal-lr
+pmd_long_stdmin2_seed2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min -2.0 --seed 2 --no-anneal-lr
 pmd_long_anneal_seed3 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --seed 3
 pmd_long_anneal_seed4 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --seed 4
-pmd_long_anneal_to3 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --timeout-penalty -3.0
+pmd_long_anneal_to3 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --timeout-penalty -3.0 --seed 0
 pmd_long_anneal_to3_seed1 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --timeout-penalty -3.0 --seed 1
 pmd_long_anneal_to3_seed2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --timeout-penalty -3.0 --seed 2
 ao_level1 articulated_obstacle --curriculum none --total-env-steps 5000000 --stop-after-terminal 2500
@@ -150,18 +150,18 @@ pmo_push_hidden_seed1 point_mass_obstacle --upstream-push 1.0 0.02 20 --upstream
 pmo_push_hidden_seed2 point_mass_obstacle --upstream-push 1.0 0.02 20 --upstream-push-hidden --seed 2
 asl_long          articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min none
 asl_long_progress articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --total-env-steps 8000000 --stop-after-terminal 2500 --progress-shaping 0.5 --log-std-min none
-pmd_behind_obstacle point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_behind_obstacle_door_only point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_behind_obstacle_thr0 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --reward-threshold 0.0 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_behind_obstacle_thr-0.5 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --reward-threshold -0.5 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_behind_obstacle_to3 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --timeout-penalty -3.0 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_behind_obstacle_to3_thr0 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --timeout-penalty -3.0 --reward-threshold 0.0 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_tuned_behind_obstacle point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --init-module can_policy/models/point_mass_door --weight-initial 1.0 --initial-random-level 1.0 --extra-reward obstacle_0 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_tuned_behind_obstacle_door_only point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --init-module can_policy/models/point_mass_door --weight-initial 1.0 --initial-random-level 1.0 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_tuned_warm_door_only point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --init-module can_policy/models/point_mass_door --weight-initial 1.0 --initial-random-level 1.0 --critic-warmup-iterations 50 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_tuned_warm_to3 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --init-module can_policy/models/point_mass_door --weight-initial 1.0 --initial-random-level 1.0 --critic-warmup-iterations 50 --extra-reward obstacle_0 --timeout-penalty -3.0 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_tuned_warm_to10_viol0 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --init-module can_policy/models/point_mass_door --weight-initial 1.0 --initial-random-level 1.0 --critic-warmup-iterations 50 --extra-reward obstacle_0 --timeout-penalty -10.0 --violation-penalty 0.0 --total-env-steps 5000000 --stop-after-terminal 500
-pmd_tuned_warm_to10_g995 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --init-module can_policy/models/point_mass_door --weight-initial 1.0 --initial-random-level 1.0 --critic-warmup-iterations 50 --extra-reward obstacle_0 --timeout-penalty -10.0 --gamma 0.995 --total-env-steps 5000000 --stop-after-terminal 500'
+pmd_behind_obstacle point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_behind_obstacle_door_only point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_behind_obstacle_thr0 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --reward-threshold 0.0 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_behind_obstacle_thr-0.5 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --reward-threshold -0.5 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_behind_obstacle_to3 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --timeout-penalty -3.0 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_behind_obstacle_to3_thr0 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --timeout-penalty -3.0 --reward-threshold 0.0 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_tuned_behind_obstacle point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --init-module can_policy/models/point_mass_door --weight-initial 1.0 --initial-random-level 1.0 --extra-reward obstacle_0 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_tuned_behind_obstacle_door_only point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --init-module can_policy/models/point_mass_door --weight-initial 1.0 --initial-random-level 1.0 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_tuned_warm_door_only point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --init-module can_policy/models/point_mass_door --weight-initial 1.0 --initial-random-level 1.0 --critic-warmup-iterations 50 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_tuned_warm_to3 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --init-module can_policy/models/point_mass_door --weight-initial 1.0 --initial-random-level 1.0 --critic-warmup-iterations 50 --extra-reward obstacle_0 --timeout-penalty -3.0 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_tuned_warm_to10_viol0 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --init-module can_policy/models/point_mass_door --weight-initial 1.0 --initial-random-level 1.0 --critic-warmup-iterations 50 --extra-reward obstacle_0 --timeout-penalty -10.0 --violation-penalty 0.0 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
+pmd_tuned_warm_to10_g995 point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --init-module can_policy/models/point_mass_door --weight-initial 1.0 --initial-random-level 1.0 --critic-warmup-iterations 50 --extra-reward obstacle_0 --timeout-penalty -10.0 --gamma 0.995 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0'
 # Sets: the first word of a trial name (pmd: point_mass_door, ad: articulated_door,
 # ao: articulated_obstacle, asl: articulated_speed_limit, pmo: point_mass_obstacle); pmd_key
 # is the part that decided the shipped door setting
