@@ -4,7 +4,7 @@ import pathlib
 import sys
 
 import numpy as np
-from tool_run import run_tool
+from tool_run import evaluate_as_can_evaluate, run_tool
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TOOL = ROOT / 'tools' / 'door_contacts.py'
@@ -37,16 +37,10 @@ def test_contact_kinds_follow_the_door_before_and_after_the_step():
 
 
 def test_the_episodes_and_counts_are_those_of_can_evaluate():
-    import can_sim
-    from can_policy.cli.evaluate import evaluate
-    from mixed_cascade import build_cascade
     steps, runs = dc.door_run('point_mass', MODULE, 100, seed=1)
-    task = 'point_mass:reach+door'
-    cascade = build_cascade(task, ['reach=can_policy/models/point_mass_base',
-                                   f'door_0={MODULE}'])
-    result = evaluate(cascade, can_sim.make_env, task, 100, seed=1)
-    assert runs['clean'].mean() == result.clean_success_rate
-    assert runs['reached'].mean() == result.success_rate
+    result = evaluate_as_can_evaluate(
+        'point_mass:reach+door', ['reach=can_policy/models/point_mass_base', f'door_0={MODULE}'],
+        100, 1, runs)
     assert len(steps['kind']) == result.violation_steps['door_0'] > 0
     assert int((runs['first'] >= 0).sum()) == result.violation_episodes['door_0']
     # Every contact has a kind; a clean episode has no first contact.

@@ -4,7 +4,7 @@ import pathlib
 import sys
 
 import numpy as np
-from tool_run import run_tool
+from tool_run import evaluate_as_can_evaluate, run_tool
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TOOL = ROOT / 'tools' / 'speed_limit_violations.py'
@@ -16,16 +16,10 @@ MODULE = 'can_policy/models/articulated_speed_limit'
 
 
 def test_the_episodes_and_counts_are_those_of_can_evaluate():
-    import can_sim
-    from can_policy.cli.evaluate import evaluate
-    from mixed_cascade import build_cascade
     steps, runs = slv.speed_limit_run('articulated', MODULE, 60, seed=1)
-    task = 'articulated:reach+speed_limit'
-    cascade = build_cascade(task, ['reach=can_policy/models/articulated_base',
-                                   f'speed_limit_0={MODULE}'])
-    result = evaluate(cascade, can_sim.make_env, task, 60, seed=1)
-    assert runs['clean'].mean() == result.clean_success_rate
-    assert runs['reached'].mean() == result.success_rate
+    result = evaluate_as_can_evaluate(
+        'articulated:reach+speed_limit',
+        ['reach=can_policy/models/articulated_base', f'speed_limit_0={MODULE}'], 60, 1, runs)
     assert len(steps['excess']) == result.violation_steps['speed_limit_0'] > 0
     # A step above the limit ends above it; the gate and the limit's fall are flags per step.
     assert (steps['excess'] > 1.0).all()

@@ -22,12 +22,10 @@ failures: reached with a contact, or timed out with or without one::
     ./can-env python tools/door_contacts.py --robot point_mass --seed 1
 """
 
-import argparse
 import sys
 
+from module_tool import MODELS, run_module_tool
 import numpy as np
-
-MODELS = 'can_policy/models'
 KINDS = ('closed', 'caught', 'frame', 'wall')
 
 
@@ -95,8 +93,9 @@ def door_run(robot: str, module: str, episodes: int, seed: int, batch: int = 256
             {k: np.array(v) for k, v in runs.items()})
 
 
-def summary(robot: str, module: str, seed: int, steps: dict, runs: dict) -> list[str]:
-    """Return the printed lines for :func:`door_run`'s result."""
+def summary(robot: str, module: str, seed: int, result: tuple) -> list[str]:
+    """Return the printed lines for :func:`door_run`'s ``result``."""
+    steps, runs = result
     first, reached = runs['first'], runs['reached']
     lines = [f'{robot}:reach+door with {module}, {len(first)} episodes, seed {seed}:',
              f'  clean {runs["clean"].mean():.3f}, reached {reached.mean():.3f}, '
@@ -118,29 +117,8 @@ def summary(robot: str, module: str, seed: int, steps: dict, runs: dict) -> list
 
 def main(argv=None) -> int:
     """Run the cascade and print the summary; return the exit code."""
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip(),
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--robot', default='point_mass', choices=('point_mass', 'articulated'))
-    parser.add_argument('--module', default='',
-                        help='the door module (default: the shipped ROBOT_door)')
-    parser.add_argument('--episodes', type=int, default=200)
-    parser.add_argument('--seed', type=int, default=1, help='use a tuning seed (1, 2)')
-    args = parser.parse_args(argv)
-    if args.episodes < 1:
-        print(f'door_contacts: --episodes must be >= 1, got {args.episodes}', file=sys.stderr)
-        return 2
-    module = args.module or f'{MODELS}/{args.robot}_door'
-    import torch
-    # Rows of a few hundred through small MLPs: a second intra-op thread gains nothing.
-    torch.set_num_threads(1)
-    from can_policy.model.checkpoint import CheckpointError
-    try:
-        steps, runs = door_run(args.robot, module, args.episodes, args.seed)
-    except (CheckpointError, ValueError) as error:
-        print(f'door_contacts: {error}', file=sys.stderr)
-        return 2
-    print('\n'.join(summary(args.robot, module, args.seed, steps, runs)))
-    return 0
+    return run_module_tool('door_contacts', __doc__, 'door', 'point_mass', door_run, summary,
+                           argv)
 
 
 if __name__ == '__main__':

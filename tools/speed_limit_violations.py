@@ -12,12 +12,10 @@ not reach the target: their start and final distance to it and their mean v_max 
     ./can-env python tools/speed_limit_violations.py --robot articulated --seed 1
 """
 
-import argparse
 import sys
 
+from module_tool import MODELS, run_module_tool
 import numpy as np
-
-MODELS = 'can_policy/models'
 
 
 def speed_limit_run(robot: str, module: str, episodes: int, seed: int, batch: int = 256):
@@ -82,46 +80,30 @@ def _median(values: np.ndarray, digits: int = 2) -> str:
     return f'{np.median(values):.{digits}f}' if values.size else '-'
 
 
-def main(argv=None) -> int:
-    """Run the cascade and print the summary; return the exit code."""
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip(),
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--robot', default='articulated', choices=('point_mass', 'articulated'))
-    parser.add_argument('--module', default='',
-                        help='the speed-limit module (default: the shipped ROBOT_speed_limit)')
-    parser.add_argument('--episodes', type=int, default=200)
-    parser.add_argument('--seed', type=int, default=1, help='use a tuning seed (1, 2)')
-    args = parser.parse_args(argv)
-    if args.episodes < 1:
-        print(f'speed_limit_violations: --episodes must be >= 1, got {args.episodes}',
-              file=sys.stderr)
-        return 2
-    module = args.module or f'{MODELS}/{args.robot}_speed_limit'
-    import torch
-    # Rows of a few hundred through small MLPs: a second intra-op thread gains nothing.
-    torch.set_num_threads(1)
-    from can_policy.model.checkpoint import CheckpointError
-    try:
-        steps, runs = speed_limit_run(args.robot, module, args.episodes, args.seed)
-    except (CheckpointError, ValueError) as error:
-        print(f'speed_limit_violations: {error}', file=sys.stderr)
-        return 2
+def summary(robot: str, module: str, seed: int, result: tuple) -> list[str]:
+    """Return the printed lines for :func:`speed_limit_run`'s ``result``."""
+    steps, runs = result
     over = len(steps['excess'])
     missed = ~runs['reached']
-    print(f'{args.robot}:reach+speed_limit with {module}, {len(missed)} episodes, '
-          f'seed {args.seed}:')
-    print(f'  clean {runs["clean"].mean():.3f}, reached {runs["reached"].mean():.3f}')
+    lines = [f'{robot}:reach+speed_limit with {module}, {len(missed)} episodes, seed {seed}:',
+             f'  clean {runs["clean"].mean():.3f}, reached {runs["reached"].mean():.3f}']
     if over:
-        print(f'  {over} steps above the limit: {steps["gate_shut"].mean() * 100:.1f} % began '
-              f'with the gate shut, median v_max / L {_median(steps["excess"], 3)}, L falling in '
-              f'{steps["falling"].mean() * 100:.1f} %')
+        lines.append(f'  {over} steps above the limit: {steps["gate_shut"].mean() * 100:.1f} % '
+                     f'began with the gate shut, median v_max / L {_median(steps["excess"], 3)},'
+                     f' L falling in {steps["falling"].mean() * 100:.1f} %')
     else:
-        print('  0 steps above the limit')
-    print(f'  {int(missed.sum())} not reached: start {_median(runs["start"][missed])} m from the '
-          f'target (reached: {_median(runs["start"][~missed])} m), final '
-          f'{_median(runs["final"][missed])} m, mean v_max / L {_median(runs["ratio"][missed])} '
-          f'(reached: {_median(runs["ratio"][~missed])})')
-    return 0
+        lines.append('  0 steps above the limit')
+    lines.append(f'  {int(missed.sum())} not reached: start {_median(runs["start"][missed])} m '
+                 f'from the target (reached: {_median(runs["start"][~missed])} m), final '
+                 f'{_median(runs["final"][missed])} m, mean v_max / L '
+                 f'{_median(runs["ratio"][missed])} (reached: {_median(runs["ratio"][~missed])})')
+    return lines
+
+
+def main(argv=None) -> int:
+    """Run the cascade and print the summary; return the exit code."""
+    return run_module_tool('speed_limit_violations', __doc__, 'speed_limit', 'articulated',
+                           speed_limit_run, summary, argv)
 
 
 if __name__ == '__main__':
