@@ -130,9 +130,7 @@ def test_door_trials_keep_their_seed_and_learning_rate_now_the_shipped_one_annea
     # The shipped door command anneals the learning rate and trains seed 2 since the
     # twenty-first session: every door trial from before names the seed 0 and the constant
     # rate it was trained with.
-    lines = _printed('point_mass_door')
-    parsed = {shlex.split(line)[shlex.split(line).index('--run-name') + 1]: _parsed(line)
-              for line in lines}
+    parsed = {args.run_name: args for args in map(_parsed, _printed('point_mass_door'))}
     assert len(parsed) > 60
     assert (parsed['pmd_long'].seed, parsed['pmd_long'].anneal_lr) == (0, False)
     assert (parsed['pmd_gated'].seed, parsed['pmd_gated'].anneal_lr) == (0, False)

@@ -117,6 +117,18 @@ def task_of(robot: str, kinds: Sequence[str]) -> str:
     return f'{robot}:reach' + ''.join(f'+{k}' for k in kinds)
 
 
+def slug_of(robot: str, kinds: Sequence[str]) -> str:
+    """Return ``ROBOT_KIND...``, the stem of a task's JSON files under EVAL_DIR."""
+    return robot + ''.join(f'_{k}' for k in kinds)
+
+
+def cascade_shipped(robot: str, kinds: Sequence[str], base_only: bool = False,
+                    variant: str = '') -> bool:
+    """Return whether every module of the cascade (the base, one module per kind) is shipped."""
+    attributes = [] if base_only else [module_name(robot, k, variant) for k in kinds]
+    return all(shipped(name) for name in [f'{robot}_base'] + attributes)
+
+
 def instances_of(kinds: Sequence[str]) -> list[str]:
     """Return the instance names of an attribute list, in task order."""
     counts: dict[str, int] = {}
@@ -165,7 +177,7 @@ def evaluate_cached(argv: list[str], out: Path, skip: bool) -> Optional[dict]:
 def run_eval(robot: str, kinds: Sequence[str], base_only: bool, episodes: int,
              skip: bool, variant: str = '') -> tuple[Optional[dict], str]:
     """Evaluate one cascade with can_evaluate; return (result dict or None, command)."""
-    slug = robot + ''.join(f'_{k}' for k in kinds) + ('__base' if base_only else '__can')
+    slug = slug_of(robot, kinds) + ('__base' if base_only else '__can')
     slug += f'_{variant}' if variant else ''
     out = EVAL_DIR / f'{slug}.json'
     argv = ['--task', task_of(robot, kinds), '--modules',
@@ -173,9 +185,7 @@ def run_eval(robot: str, kinds: Sequence[str], base_only: bool, episodes: int,
             '--episodes', str(episodes), '--random-level', '1.0', '--seed', str(EVAL_SEED),
             '--json', str(out)]
     command = 'python -m can_policy.cli.evaluate ' + ' '.join(argv)
-    attributes = [] if base_only else [module_name(robot, k, variant) for k in kinds]
-    needed = [f'{robot}_base'] + attributes
-    if not all(shipped(name) for name in needed):
+    if not cascade_shipped(robot, kinds, base_only, variant):
         return None, command
     return evaluate_cached(argv, out, skip), command
 
@@ -196,11 +206,10 @@ def probe_argv(robot: str, kinds: Sequence[str], out: Path) -> list[str]:
 
 def run_probe(robot: str, kinds: Sequence[str], skip: bool) -> tuple[Optional[dict], str]:
     """Run the feasibility probe of one task (cached like the evaluations); (JSON, command)."""
-    out = EVAL_DIR / (f'probe__{robot}' + ''.join(f'_{kind}' for kind in kinds) + '.json')
+    out = EVAL_DIR / f'probe__{slug_of(robot, kinds)}.json'
     argv = probe_argv(robot, kinds, out)
     command = 'python tools/feasibility_probe.py ' + ' '.join(argv)
-    needed = [f'{robot}_base'] + [module_name(robot, kind) for kind in kinds]
-    if not all(shipped(name) for name in needed):
+    if not cascade_shipped(robot, kinds):
         return None, command
     if not (skip and out.is_file()):
         if PLAN is not None:  # planning the Ray evaluations: the probes run afterwards
@@ -242,8 +251,7 @@ def run_eval_old(robot: str, kinds: Sequence[str], episodes: int,
     stems = [old_module(robot, kind) for kind in kinds]
     if None in stems or not shipped(f'{robot}_base'):
         return None
-    slug = robot + ''.join(f'_{k}' for k in kinds)
-    out = EVAL_DIR / f'{slug}__can0.2.json'
+    out = EVAL_DIR / f'{slug_of(robot, kinds)}__can0.2.json'
     argv = ['--task', task_of(robot, kinds), '--modules', f'reach={MODELS}/{robot}_base',
             *(f'{inst}={stem}' for inst, stem in zip(instances_of(kinds), stems)),
             '--episodes', str(episodes), '--random-level', '1.0', '--seed', str(EVAL_SEED),
