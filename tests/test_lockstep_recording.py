@@ -25,7 +25,7 @@ import rosproc
 from scripted import PrivateGraph, QOS
 
 STEPS = 100
-EPISODES = 8
+EPISODES = 16
 STALL_S = 0.3
 STALL_LIMIT_S = 20.0
 """The longest the recorder is held stopped while waiting for the graph to run on."""
@@ -45,7 +45,7 @@ def test_the_recorder_keeps_all_from_reliable_publishers():
 
 @pytest.mark.ros
 def test_a_stalled_recorder_misses_no_step_of_a_lockstep_run(tmp_path):
-    from can_msgs.msg import RobotState, StepReward
+    from can_msgs.msg import RobotState
 
     ns = '/stalled_recorder'
     base = random_module(tmp_path, 'point_mass', 'reach', 1)
@@ -61,14 +61,16 @@ def test_a_stalled_recorder_misses_no_step_of_a_lockstep_run(tmp_path):
                         '-p', 'min_subscribers:=3', '-p', 'scene_rate_hz:=0.0',
                         log=str(tmp_path / 'sim.log'))
     graph = PrivateGraph()
-    rewards: list = []
+    states: list = []
     stalled = False
     try:
         node = graph.add(rclpy.create_node('stall_probe', context=graph.context))
-        node.create_subscription(StepReward, f'{ns}/reward', rewards.append, QOS)
-        # sim_node starts once the module, the recorder and this probe take its state.
-        node.create_subscription(RobotState, f'{ns}/state/robot', lambda _: None, QOS)
-        assert graph.spin_until(lambda: len(rewards) >= 20, timeout=60), \
+        # sim_node starts once the module, the recorder and this probe take its state, so this
+        # probe sees every step. (It counted rewards before, a reader sim_node does not wait
+        # for: matched late on a loaded machine, it saw its 20 steps when sim_node had only a
+        # few left, and the stall then found no steps to run through.)
+        node.create_subscription(RobotState, f'{ns}/state/robot', states.append, QOS)
+        assert graph.spin_until(lambda: len(states) >= 20, timeout=60), \
             (tmp_path / 'sim.log').read_text()
         recorder.send_signal(signal.SIGSTOP)
         stalled = True
@@ -79,15 +81,18 @@ def test_a_stalled_recorder_misses_no_step_of_a_lockstep_run(tmp_path):
         # whole 0.3 s for a few steps, and a stall the graph did not run through tests nothing.
         assert graph.spin_until(
             lambda: time.monotonic() > end and sum(
-                msg.stamp_ns > stopped_ns for msg in rewards) > STALL_STEPS,
+                msg.stamp_ns > stopped_ns for msg in states) > STALL_STEPS,
             timeout=STALL_LIMIT_S), \
             f'sim_node took no {STALL_STEPS} steps in {STALL_LIMIT_S} s with the recorder ' \
-            'stopped'
+            f'stopped: {sum(msg.stamp_ns > stopped_ns for msg in states)} since the stop, ' \
+            f'{len(states)} in all, sim_node ' \
+            f'{"running" if sim.poll() is None else f"exited {sim.poll()}"}; ' \
+            + (tmp_path / 'sim.log').read_text()[-2000:]
         continued_ns = time.time_ns()
         recorder.send_signal(signal.SIGCONT)
         stalled = False
         # Steps sim_node published while the recorder was stopped (its wall-clock stamps).
-        during = sum(stopped_ns < msg.stamp_ns < continued_ns for msg in rewards)
+        during = sum(stopped_ns < msg.stamp_ns < continued_ns for msg in states)
         code, _, sim_log = rosproc.finish(sim, timeout=120)
         assert code == 0, sim_log
     finally:
