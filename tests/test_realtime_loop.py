@@ -74,9 +74,14 @@ def graph():
 
 
 def _late_answers(ctrl: ScriptedController) -> list[int]:
-    """Return the steps from 3 on whose action was sent over half a period after their state."""
+    """
+    Return the steps from 2 on whose action was sent over half a period after their state.
+
+    From 2, not 3: the tests assert on the steps from 3 on, and a step-2 answer held up in
+    this process arrives when step 3 is awaited (refused: wrong step) and delays step 3's.
+    """
     return [a.step for a in ctrl.sent
-            if a.step >= 3 and a.stamp_ns - a.state_stamp_ns > 0.5 * PERIOD * 1e9]
+            if a.step >= 2 and a.stamp_ns - a.state_stamp_ns > 0.5 * PERIOD * 1e9]
 
 
 def _late_step_run(graph) -> tuple:
@@ -90,17 +95,18 @@ def _late_step_run(graph) -> tuple:
         graph.remove(ctrl)
     assert done and code == 0, err
     steps = {r.step: r for r in ctrl.rewards}
-    # The scenario holds only when nothing else was late from step 3 on: the machine stalling
-    # sim_node (two steps more than 1.5 periods apart) or this process (an answer sent more
-    # than half a period after its state).
-    stamps = [steps[k].stamp_ns for k in sorted(steps) if k >= 3]
+    # The scenario holds only when nothing else was late from step 2 on (a hold-up there makes
+    # step 3 late): the machine stalling sim_node (two steps more than 1.5 periods apart) or
+    # this process (an answer sent more than half a period after its state).
+    stamps = [steps[k].stamp_ns for k in sorted(steps) if k >= 2]
     held_up = [b - a for a, b in zip(stamps, stamps[1:]) if b - a > 1.5 * PERIOD * 1e9]
     return steps, err, bool(held_up or _late_answers(ctrl))
 
 
 def test_a_late_step_falls_back_once_and_the_next_are_on_time(graph):
-    # A loaded machine (CI: a 257 ms stall of sim_node) moves the fallback to another step;
-    # such a run shows the stall and is run again, at most three times in all.
+    # A loaded machine (CI: a 257 ms stall of sim_node; another time a 252 ms one that made
+    # step 3 fall back too) moves the fallback to another step or adds one; such a run shows
+    # the stall and is run again, at most three times in all.
     runs = []
     for _ in range(3):
         steps, err, stalled = _late_step_run(graph)
