@@ -88,8 +88,11 @@ def test_realtime_steps_at_its_rate_and_falls_back_when_the_controller_stops(gra
     ctrl = graph.add(ScriptedController(graph.context, p_controller))
     assert graph.spin_until(lambda: len(ctrl.rewards) >= 60, timeout=30)
     window = ctrl.rewards[5:60]
-    span = (window[-1].stamp_ns - window[0].stamp_ns) * 1e-9
-    assert (len(window) - 1) / span == pytest.approx(50.0, rel=0.1)
+    # The median period, not the mean: a machine that holds sim_node up once (seen: 38.8 Hz
+    # over this window on a loaded machine) re-phases its timer and slips the mean, while
+    # a timer at the wrong rate moves every period.
+    periods = sorted((b.stamp_ns - a.stamp_ns) * 1e-9 for a, b in zip(window, window[1:]))
+    assert periods[len(periods) // 2] == pytest.approx(1 / 50.0, rel=0.1), periods
     answered = [r for r in ctrl.rewards if not r.fallback]
     assert len(answered) >= 0.9 * len(ctrl.rewards)
     ctrl.answering = False
