@@ -151,6 +151,9 @@ pmo_push_hidden_seed2 point_mass_obstacle --upstream-push 1.0 0.02 20 --upstream
 asl_anneal articulated_speed_limit --anneal-lr --seed 0
 asl_anneal_seed1 articulated_speed_limit --anneal-lr --seed 1
 asl_anneal_seed2 articulated_speed_limit --anneal-lr --seed 2
+asl_anneal24 articulated_speed_limit --anneal-lr --total-env-steps 2400000 --seed 0
+asl_anneal24_seed1 articulated_speed_limit --anneal-lr --total-env-steps 2400000 --seed 1
+asl_anneal24_seed2 articulated_speed_limit --anneal-lr --total-env-steps 2400000 --seed 2
 pmo_anneal point_mass_obstacle --anneal-lr --seed 0
 pmo_anneal_seed1 point_mass_obstacle --anneal-lr --seed 1
 pmo_anneal_seed2 point_mass_obstacle --anneal-lr --seed 2
