@@ -138,3 +138,11 @@ def test_door_trials_keep_their_seed_and_learning_rate_now_the_shipped_one_annea
     assert parsed['pmd_long_anneal_seed2'].seed == 2
     annealed = {name for name, args in parsed.items() if args.anneal_lr}
     assert annealed == {name for name in parsed if name.startswith('pmd_long_anneal')}
+
+
+def test_the_comparison_trains_its_own_seeds_not_the_shipped_one():
+    printed = subprocess.run(['bash', str(ROOT / 'tools' / 'run_comparison.sh'), '--print',
+                              'can', '0', '1'], capture_output=True, text=True, check=True,
+                             cwd=ROOT).stdout.splitlines()
+    assert [_parsed(line).seed for line in printed] == [0, 1]
+    assert all(_parsed(line).stop_after_terminal == 100 for line in printed)

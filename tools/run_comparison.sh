@@ -14,8 +14,9 @@
 # tools/fair_comparison.py; docs/results.md no longer reads these runs.
 #
 # The CAN arm uses exactly the trainer arguments of point_mass_obstacle in
-# tools/train_modules.sh (clip_upstream, curriculum threshold 0.5) with seeds 0, 1, 2, but it
-# stops 100 iterations after reaching the terminal level (the shipped module trains on). The
+# tools/train_modules.sh (clip_upstream, curriculum threshold 0.5) with seeds 0, 1, 2 (not the
+# seed that command ships), but it stops 100 iterations after reaching the terminal level (the
+# shipped module trains on). The
 # baselines are policies trained from scratch (can_train --scratch: no upstream, input every
 # instance's S_i, reward every term) with the trainer's PPO defaults (those of the base
 # modules) and the same curriculum settings; their budget is 10x the most env steps any CAN
@@ -45,7 +46,7 @@ seeds=("$@")
 ((${#seeds[@]})) || seeds=(0 1 2)
 
 can_args=$(bash tools/train_modules.sh --print point_mass_obstacle |
-  sed -e 's/.*--resume //' -e 's/--module-name [^ ]* //' \
+  sed -e 's/.*--resume //' -e 's/--module-name [^ ]* //' -e 's/ --seed [0-9]*//' \
     -e 's/--stop-after-terminal [0-9-]*/--stop-after-terminal 100/')
 can_steps=$(sed -n 's/.*--total-env-steps \([0-9]*\).*/\1/p' <<<"$can_args")
 
