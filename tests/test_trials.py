@@ -140,6 +140,22 @@ def test_door_trials_keep_their_seed_and_learning_rate_now_the_shipped_one_annea
     assert annealed == {name for name in parsed if name.startswith('pmd_long_anneal')}
 
 
+def test_obstacle_trials_keep_their_seed_and_rate_now_the_shipped_one_anneals():
+    # The shipped point-mass obstacle command anneals and trains seed 2 since the twenty-second
+    # session: the obstacle trials from before name the seed 0 and the constant rate.
+    parsed = {args.run_name: args for args in map(_parsed, _printed('point_mass_obstacle'))}
+    assert (parsed['pmo_stdmin2'].seed, parsed['pmo_stdmin2'].anneal_lr) == (0, False)
+    assert (parsed['pmo_push_hidden'].seed, parsed['pmo_push_hidden'].anneal_lr) == (0, False)
+    assert (parsed['pmo_stdmin2_seed1'].seed, parsed['pmo_stdmin2_seed1'].anneal_lr) == (1, False)
+    assert (parsed['pmo_anneal'].seed, parsed['pmo_anneal'].anneal_lr) == (0, True)
+    annealed = {name for name, args in parsed.items() if args.anneal_lr}
+    assert annealed == {'pmo_anneal', 'pmo_anneal_seed1', 'pmo_anneal_seed2'}
+    speed = {args.run_name: args for args in map(_parsed, _printed('articulated_speed_limit'))}
+    assert speed['asl_anneal24_seed1'].anneal_lr and speed['asl_anneal24_seed1'].seed == 1
+    assert speed['asl_anneal24'].total_env_steps == 2_400_000
+    assert not speed['asl_gate03_margin5'].anneal_lr
+
+
 def test_the_comparison_trains_its_own_seeds_not_the_shipped_one():
     printed = subprocess.run(['bash', str(ROOT / 'tools' / 'run_comparison.sh'), '--print',
                               'can', '0', '1'], capture_output=True, text=True, check=True,

@@ -105,6 +105,17 @@ models=can_policy/models
 # 63.5 / 68.5 on seed 0), so the obstacle module keeps its command. The feasibility probe finds
 # a clean solution in 100 % of the held-out two- and three-obstacle episodes
 # (docs/results.md, section 1): the cascades' shortfall is the modules', not the tasks'.
+# Since the twenty-second session it anneals the learning rate linearly to 0 over the 8M env
+# steps (--anneal-lr; ~2.5e-5 when it stops near 5.8M) and trains seed 2, as the point-mass
+# door does (tools/trials.sh pmo_anneal*, this machine, one other job beside it). Clean % on
+# tuning seeds 1 / 2, 200 episodes, training seeds 0 / 1 / 2; one obstacle, then two zero-shot:
+#   the command before (pmo_stdmin2*)  92.0/95.5 93.0/95.5 92.5/94.0 mean 93.8; two 78.5/80.0
+#                                      81.5/88.0 79.5/81.5 mean 81.5
+#   annealed (pmo_anneal*)             94.5/98.5 90.5/95.5 96.0/98.0 mean 95.5; two 84.0/86.5
+#                                      82.0/87.0 87.5/85.0 mean 85.3
+# Three obstacles zero-shot: the module before 63.5 / 68.5, annealed seed 2 78.0 / 76.5.
+# Seed 2 did best alone and cascaded on both tuning seeds (chosen on them only). The module
+# before was seed 0 of the command before (the same figures on this machine).
 # The articulated door's command rerun on this machine (twentieth session, two jobs beside it)
 # took 702 s (the shipped log: 1264 s, over 20 min, with heavier load), but its weights differ
 # from the shipped ones from the first iteration on (policy loss -0.0084181847 against
@@ -312,7 +323,7 @@ attribute_args() {
   case $1 in
     point_mass_obstacle) echo "--total-env-steps 8000000 --stop-after-terminal 2500" \
       "--reward-threshold 0.5 --action-scale 3 --log-std-init -1.1 --timeout-penalty -3.0" \
-      "--violation-penalty -0.3 --log-std-min -2.0" ;;
+      "--violation-penalty -0.3 --log-std-min -2.0 --anneal-lr --seed 2" ;;
     articulated_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
       "--violation-penalty -0.3 --gate-range 0.3 0.9 --violation-margin 0.05" ;;
     point_mass_door) echo "--total-env-steps 8000000 --stop-after-terminal 2500 $common" \
