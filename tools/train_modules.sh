@@ -168,6 +168,12 @@ models=can_policy/models
 #   gate 0.45-0.9 + margin 0.05           80.5/79.5  77.0/81.0             mean 79.5
 #   the shipped setting, 1000 iterations at level 1  81.5/82.5  85.0/84.0  mean 83.3
 #   ungated + margin 0.05 + progress shaping 0.5  57.5/61.0  65.0/61.0     mean 61.1
+#   the shipped setting, learning rate annealed over the 5M env steps (--anneal-lr: ~6e-5
+#     where it stops, near 1.9M; asl_anneal*)  85.0/87.0  83.0/85.5  88.5/86.0  mean 85.8
+#   annealed over 2.4M (~2e-5 at the stop; asl_anneal24*)  81.5/87.0  87.0/87.5  89.0/88.0
+#                                                                               mean 86.7
+#   (twenty-second session, this machine, one or two jobs beside; within the spread between
+#   training seeds of the shipped setting, so the command stays unannealed)
 # Every seed of the shipped setting beats every seed of the command before on both tuning
 # seeds. The price is sparsity: with the gate open from 0.3 the median change where the
 # speed is more than 20 % under the limit rises from 0.11 to 0.17 (tuning seed 1), and the
