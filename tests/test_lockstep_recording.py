@@ -25,7 +25,10 @@ import rosproc
 from scripted import PrivateGraph, QOS
 
 STEPS = 100
-EPISODES = 16
+EPISODES = 8
+"""800 steps, under CONTROL_DEPTH messages a topic: a lockstep graph can outrun a recorder on a
+loaded machine, and with 1600 steps a fresh clone's recorder, behind before the stall and after
+it, lost 243 of 4546 messages that the publishers no longer kept. The test is about the stall."""
 STALL_S = 0.3
 STALL_LIMIT_S = 20.0
 """The longest the recorder is held stopped while waiting for the graph to run on."""
