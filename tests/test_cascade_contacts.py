@@ -59,3 +59,44 @@ def test_the_summary_and_bad_arguments():
         done = _run(*args)
         assert done.returncode == 2 and needle in done.stderr, (args, done.stderr)
         assert len(done.stderr.strip().splitlines()) == 1 and 'Traceback' not in done.stderr
+
+
+def _states(obstacles, n=64, seed=3):
+    import can_sim
+    task, cascade = cc.obstacle_cascade(cc.MODULE, obstacles)
+    env = can_sim.make_env(task, n)
+    env.reset(seed=seed, random_level=1.0)
+    column = list(cascade.stages[1][0].spec.state_fields).index('obstacle_clearance')
+    return cascade, {i: env.observe(i) for i in cascade.observed_instances}, column
+
+
+def test_the_orders_combine_the_stages_as_documented():
+    from can_policy.model.modules import Cascade
+    cascade, obs, column = _states(2)
+    base, first, second = cascade.stages
+    spec = first[0].spec
+    a0 = np.clip(Cascade([base]).act(obs).action, spec.action_low, spec.action_high)
+    alone = [Cascade([base, stage]).act(obs).action for stage in (first, second)]
+    summed = cc.ReorderedCascade(cascade, 'sum', column).act(obs).action
+    assert np.allclose(summed, a0 + (alone[0] - a0) + (alone[1] - a0))
+    fixed = cascade.act(obs).action
+    swapped = Cascade([base, second, first]).act(obs).action
+    assert not np.allclose(fixed, swapped), 'the two orders agree: nothing is tested'
+    near_first = obs['obstacle_0'][:, column] < obs['obstacle_1'][:, column]
+    assert near_first.any() and (~near_first).any()
+    last = cc.ReorderedCascade(cascade, 'closest-last', column).act(obs).action
+    # closest last: obstacle_0 nearer, so its module goes last (the swapped chain)
+    assert np.array_equal(last[near_first], swapped[near_first])
+    assert np.array_equal(last[~near_first], fixed[~near_first])
+    first_ = cc.ReorderedCascade(cascade, 'closest-first', column).act(obs).action
+    assert np.array_equal(first_[near_first], fixed[near_first])
+    assert np.array_equal(first_[~near_first], swapped[~near_first])
+
+
+def test_with_one_obstacle_every_order_is_the_cascade():
+    counts = {order: [a.tolist() for a in cc.first_contacts(cc.MODULE, 1, 30, seed=2,
+                                                             order=order)[:3]]
+              for order in cc.ORDERS}
+    assert all(c == counts['cascade'] for c in counts.values()), counts
+    done = _run('--obstacles', '2', '--episodes', '10', '--order', 'sum')
+    assert done.returncode == 0 and 'stages combined: sum' in done.stdout, done.stderr

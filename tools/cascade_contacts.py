@@ -14,6 +14,13 @@ obstacle within 0.1 / 0.3 m. The episodes are those of ``can_evaluate`` with the
 ``--seed`` (deterministic policies)::
 
     ./can-env python tools/cascade_contacts.py --obstacles 2 --seed 1
+
+``--order`` asks whether the order of the stages is what loses the crowded episodes (the last
+stage has the last word): ``cascade`` (default) is the paper's fixed chain, obstacle_0 first;
+``closest-last`` and ``closest-first`` re-order the obstacle stages at every step by each
+one's clearance (the module of the nearest obstacle last, or first); ``sum`` runs every
+obstacle module on the base's clipped a_0 and adds their changes, so no module reads another's
+push. Only ``cascade`` is what the ROS graph deploys (a chain of topics in a fixed order).
 """
 
 import argparse
@@ -27,6 +34,65 @@ NEAR = (0.1, 0.3)
 """Clearances (m) of the other obstacle that the summary counts first contacts within."""
 CROWD = 0.1
 """An episode is crowded when two obstacles were within this clearance (m) at one step."""
+ORDERS = ('cascade', 'closest-last', 'closest-first', 'sum')
+"""How the obstacle stages are combined (the module docstring, ``--order``)."""
+
+
+class _Output:
+    """What :class:`ReorderedCascade` returns: the final action (and no per-stage records)."""
+
+    def __init__(self, action):
+        self.action = action
+        self.stages = ()
+
+
+class ReorderedCascade:
+    """
+    The obstacle stages of ``cascade`` combined another way at every step (``ORDERS``).
+
+    ``cascade``'s first stage is the base, every other an obstacle stage reading
+    ``obstacle_clearance`` at ``column`` of its S_i. ``closest-last`` / ``closest-first`` run,
+    for each env row, the fixed-order cascade of that row's stage permutation (every
+    permutation is run on the whole batch and each row keeps its own); ``sum`` adds to the
+    clipped a_0 the change each obstacle stage makes to it alone.
+    """
+
+    def __init__(self, cascade, order: str, column: int):
+        import itertools
+        from can_policy.model.modules import Cascade
+        if order not in ORDERS[1:]:
+            raise ValueError(f'order must be one of {ORDERS[1:]}, got {order!r}')
+        self.order, self.column = order, column
+        self.stages = cascade.stages
+        self.observed_instances = cascade.observed_instances
+        base, rest = self.stages[0], self.stages[1:]
+        self._instances = [instance for _, instance in rest]
+        spec = rest[0][0].spec
+        self._low, self._high = np.asarray(spec.action_low), np.asarray(spec.action_high)
+        self._base = Cascade([base])
+        self._singles = [Cascade([base, stage]) for stage in rest]
+        self._perms = list(itertools.permutations(range(len(rest))))
+        self._chains = [Cascade([base] + [rest[k] for k in perm]) for perm in self._perms]
+
+    def act(self, obs, deterministic: bool = True, generator=None) -> _Output:
+        """Return the combined final action for the S_i ``obs`` (deterministic only)."""
+        if not deterministic:
+            raise ValueError('a re-ordered cascade is evaluated deterministically only')
+        if self.order == 'sum':
+            a0 = np.clip(self._base.act(obs).action, self._low, self._high)
+            return _Output(a0 + sum(single.act(obs).action - a0 for single in self._singles))
+        clearance = np.stack([obs[i][:, self.column] for i in self._instances], axis=1)
+        # stable sorts: equal clearances keep the cascade's order
+        rank = np.argsort(-clearance if self.order == 'closest-last' else clearance,
+                          axis=1, kind='stable')
+        action = None
+        for perm, chain in zip(self._perms, self._chains):
+            rows = (rank == np.array(perm)).all(axis=1)
+            if rows.any():
+                out = chain.act(obs).action
+                action = out.copy() if action is None else action
+                action[rows] = out[rows]
+        return _Output(action)
 
 
 def obstacle_cascade(module: str, obstacles: int):
@@ -37,10 +103,12 @@ def obstacle_cascade(module: str, obstacles: int):
                                                           for k in range(obstacles)])
 
 
-def first_contacts(module: str, obstacles: int, episodes: int, seed: int, batch: int = 256):
+def first_contacts(module: str, obstacles: int, episodes: int, seed: int, batch: int = 256,
+                   order: str = 'cascade'):
     """
     Run the cascade; return (clean, reached, contacted, other, crowded).
 
+    ``order`` (:data:`ORDERS`) says how its obstacle stages are combined.
     ``contacted`` (n, k): which obstacles an episode touched; ``other`` (n,): the clearance of
     the nearest other obstacle at the episode's first contact (NaN without contact);
     ``crowded`` (n,): whether two obstacles were within ``CROWD`` m of the robot at one step
@@ -52,6 +120,8 @@ def first_contacts(module: str, obstacles: int, episodes: int, seed: int, batch:
     instances = [f'obstacle_{k}' for k in range(obstacles)]
     fields = list(cascade.stages[1][0].spec.state_fields)
     column = fields.index('obstacle_clearance')
+    if order != 'cascade':
+        cascade = ReorderedCascade(cascade, order, column)
     cleans, reaches, touched, others, crowds = [], [], [], [], []
     # can_evaluate's episodes of --seed
     for episode_batch in episode_batches(cascade, can_sim.make_env, task, episodes, 1.0, seed,
@@ -93,6 +163,8 @@ def main(argv=None) -> int:
     parser.add_argument('--module', default=MODULE, help='the obstacle module (every stage)')
     parser.add_argument('--episodes', type=int, default=200)
     parser.add_argument('--seed', type=int, default=1, help='use a tuning seed (1, 2)')
+    parser.add_argument('--order', choices=ORDERS, default='cascade',
+                        help='how the obstacle stages are combined (see above)')
     args = parser.parse_args(argv)
     if not 1 <= args.obstacles <= 3:
         print(f'cascade_contacts: --obstacles must be 1 to 3, got {args.obstacles}',
@@ -108,14 +180,14 @@ def main(argv=None) -> int:
     from can_policy.model.checkpoint import CheckpointError
     try:
         clean, reached, contact, other, crowded = first_contacts(
-            args.module, args.obstacles, args.episodes, args.seed)
+            args.module, args.obstacles, args.episodes, args.seed, order=args.order)
     except (CheckpointError, ValueError) as error:
         print(f'cascade_contacts: {error}', file=sys.stderr)
         return 2
     n = len(clean)
     touched = contact.any(axis=1)
     print(f'point_mass, {args.obstacles} obstacle(s), one module per obstacle ({args.module}), '
-          f'{n} episodes, seed {args.seed}:')
+          f'stages combined: {args.order}, {n} episodes, seed {args.seed}:')
     print(f'  clean {clean.mean():.3f}, reached {reached.mean():.3f}, episodes with a contact '
           f'{int(touched.sum())} (per obstacle: '
           + ', '.join(f'obstacle_{k} {int(c)}' for k, c in enumerate(contact.sum(axis=0)))
