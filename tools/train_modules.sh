@@ -222,6 +222,10 @@ models=can_policy/models
 # Nor is it only the levels it never trained on: on the levels where the shipped module
 # trained (tuning seed 1, 200 episodes) it is clean in 92.0 / 74.5 / 57.0 / 19.0 % at levels
 # 0.3 / 0.5 / 0.64 / 1.0, the base alone 88.5 / 58.0 / 35.0 / 16.5 %.
+# With the learning rate annealed to 0 over the 5M env steps (--anneal-lr, which lifted the
+# point-mass obstacle and door; twenty-third session, tools/trials.sh ao_anneal*, seed 0, two
+# jobs on the cores): level 0.64, 25.0 / 16.5 (reached 91.5 / 97.0 %); with threshold -1.0 too,
+# level 0.92, 24.5 / 17.0 (reached 97.0 / 98.5 %). Within the spread above: the command stays.
 # A floor on the log-std (--log-std-min, TrainConfig.log_std_min; issue 12, fifteenth session).
 # The obstacle modules' Gaussians collapse (above), and on the point mass that is what holds
 # PPO back: tools/reactive_reference.py (a hand-written push away from the obstacle on the

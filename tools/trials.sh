@@ -162,6 +162,8 @@ asl_anneal24_seed2 articulated_speed_limit --anneal-lr --total-env-steps 2400000
 pmo_anneal point_mass_obstacle --anneal-lr --seed 0
 pmo_anneal_seed1 point_mass_obstacle --anneal-lr --seed 1
 pmo_anneal_seed2 point_mass_obstacle --anneal-lr --seed 2
+ao_anneal articulated_obstacle --anneal-lr --seed 0
+ao_anneal_thr articulated_obstacle --anneal-lr --reward-threshold -1.0 --seed 0
 asl_long          articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min none
 asl_long_progress articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --total-env-steps 8000000 --stop-after-terminal 2500 --progress-shaping 0.5 --log-std-min none
 pmd_behind_obstacle point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
