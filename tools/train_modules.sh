@@ -174,6 +174,12 @@ models=can_policy/models
 #                                                                               mean 86.7
 #   (twenty-second session, this machine, one or two jobs beside; within the spread between
 #   training seeds of the shipped setting, so the command stays unannealed)
+#   the rate of the limit as a fourth S_i column (dL/dt, a prototype outside the trainer:
+#     L(t) alone does not say whether the limit is about to fall, and 45 % of the shipped
+#     module's violating steps come while it falls, tools/speed_limit_violations.py on tuning
+#     seed 1; twenty-third session, two or three jobs beside)
+#                                         90.5/89.0  77.0/77.5  87.5/85.5  mean 84.5
+#   (no gain, so S_i keeps limit, v_max and limit_margin)
 # Every seed of the shipped setting beats every seed of the command before on both tuning
 # seeds. The price is sparsity: with the gate open from 0.3 the median change where the
 # speed is more than 20 % under the limit rises from 0.11 to 0.17 (tuning seed 1), and the
