@@ -24,7 +24,8 @@ cd "$root"
 # (--upstream obstacle_0=...): their figures were measured with the one shipped before the
 # twenty-second session (git show 4d7cc2e:can_policy/models/point_mass_obstacle.safetensors
 # and .json). The pmo trials from before then pin the constant rate and seed 0 the shipped
-# obstacle command had (--no-anneal-lr --seed 0).
+# obstacle command had (--no-anneal-lr --seed 0), and those from before the twenty-third
+# session its budget (--total-env-steps 8000000 --stop-after-terminal 2500).
 TRIALS='
 pmd_gated         point_mass_door --gate --gate-range --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
 pmd_gated_seed1   point_mass_door --gate --gate-range --seed 1 --progress-shaping 0 --log-std-min none --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr
@@ -54,9 +55,9 @@ ad_progress       articulated_door --gate --gate-range --progress-shaping 0.5
 ao_nogate         articulated_obstacle --no-gate --progress-shaping 0
 ao_progress       articulated_obstacle --gate --gate-range --progress-shaping 0.5
 ao_wide           articulated_obstacle --hidden-sizes 256 256
-pmo_margin5       point_mass_obstacle --violation-margin 0.05 --log-std-min none --no-anneal-lr --seed 0
-pmo_margin5_seed1 point_mass_obstacle --violation-margin 0.05 --seed 1 --log-std-min none --no-anneal-lr
-pmo_margin5_seed2 point_mass_obstacle --violation-margin 0.05 --seed 2 --log-std-min none --no-anneal-lr
+pmo_margin5       point_mass_obstacle --violation-margin 0.05 --log-std-min none --no-anneal-lr --seed 0 --total-env-steps 8000000 --stop-after-terminal 2500
+pmo_margin5_seed1 point_mass_obstacle --violation-margin 0.05 --seed 1 --log-std-min none --no-anneal-lr --total-env-steps 8000000 --stop-after-terminal 2500
+pmo_margin5_seed2 point_mass_obstacle --violation-margin 0.05 --seed 2 --log-std-min none --no-anneal-lr --total-env-steps 8000000 --stop-after-terminal 2500
 ao_margin5        articulated_obstacle --violation-penalty -0.3 --violation-margin 0.05
 ao_thr_m1         articulated_obstacle --reward-threshold -1.0
 ao_ent01          articulated_obstacle --ent-coef 0.01
@@ -65,12 +66,12 @@ ao_ent001_thr     articulated_obstacle --ent-coef 0.001 --reward-threshold -1.0
 ao_kl_thr         articulated_obstacle --target-kl 0.02 --reward-threshold -1.0
 ao_viol1_thr      articulated_obstacle --violation-penalty -1.0 --reward-threshold -2.0
 ao_gamma97_thr    articulated_obstacle --gamma 0.97 --reward-threshold -1.0
-pmo_stdmin2       point_mass_obstacle --log-std-min -2.0 --no-anneal-lr --seed 0
-pmo_stdmin25      point_mass_obstacle --log-std-min -2.5 --no-anneal-lr --seed 0
-pmo_stdmin2_seed1 point_mass_obstacle --log-std-min -2.0 --seed 1 --no-anneal-lr
-pmo_stdmin2_seed2 point_mass_obstacle --log-std-min -2.0 --seed 2 --no-anneal-lr
-pmo_stdmin25_seed1 point_mass_obstacle --log-std-min -2.5 --seed 1 --no-anneal-lr
-pmo_stdmin25_seed2 point_mass_obstacle --log-std-min -2.5 --seed 2 --no-anneal-lr
+pmo_stdmin2       point_mass_obstacle --log-std-min -2.0 --no-anneal-lr --seed 0 --total-env-steps 8000000 --stop-after-terminal 2500
+pmo_stdmin25      point_mass_obstacle --log-std-min -2.5 --no-anneal-lr --seed 0 --total-env-steps 8000000 --stop-after-terminal 2500
+pmo_stdmin2_seed1 point_mass_obstacle --log-std-min -2.0 --seed 1 --no-anneal-lr --total-env-steps 8000000 --stop-after-terminal 2500
+pmo_stdmin2_seed2 point_mass_obstacle --log-std-min -2.0 --seed 2 --no-anneal-lr --total-env-steps 8000000 --stop-after-terminal 2500
+pmo_stdmin25_seed1 point_mass_obstacle --log-std-min -2.5 --seed 1 --no-anneal-lr --total-env-steps 8000000 --stop-after-terminal 2500
+pmo_stdmin25_seed2 point_mass_obstacle --log-std-min -2.5 --seed 2 --no-anneal-lr --total-env-steps 8000000 --stop-after-terminal 2500
 ao_stdmin2        articulated_obstacle --log-std-min -2.0
 asl_stdmin2       articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --log-std-min -2.0
 asl_stdmin2_long  articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --log-std-min -2.0 --total-env-steps 8000000 --stop-after-terminal 2500
@@ -147,23 +148,29 @@ pmd_long_anneal_to3_seed1 point_mass_door --total-env-steps 8000000 --stop-after
 pmd_long_anneal_to3_seed2 point_mass_door --total-env-steps 8000000 --stop-after-terminal 2500 --anneal-lr --timeout-penalty -3.0 --seed 2
 ao_level1 articulated_obstacle --curriculum none --total-env-steps 5000000 --stop-after-terminal 2500
 ad_level1 articulated_door --curriculum none --total-env-steps 5000000 --stop-after-terminal 2500
-pmo_push point_mass_obstacle --upstream-push 1.0 0.02 20 --no-anneal-lr --seed 0
-pmo_push_seed1 point_mass_obstacle --upstream-push 1.0 0.02 20 --seed 1 --no-anneal-lr
-pmo_push_seed2 point_mass_obstacle --upstream-push 1.0 0.02 20 --seed 2 --no-anneal-lr
-pmo_push_hidden point_mass_obstacle --upstream-push 1.0 0.02 20 --upstream-push-hidden --no-anneal-lr --seed 0
-pmo_push_hidden_seed1 point_mass_obstacle --upstream-push 1.0 0.02 20 --upstream-push-hidden --seed 1 --no-anneal-lr
-pmo_push_hidden_seed2 point_mass_obstacle --upstream-push 1.0 0.02 20 --upstream-push-hidden --seed 2 --no-anneal-lr
+pmo_push point_mass_obstacle --upstream-push 1.0 0.02 20 --no-anneal-lr --seed 0 --total-env-steps 8000000 --stop-after-terminal 2500
+pmo_push_seed1 point_mass_obstacle --upstream-push 1.0 0.02 20 --seed 1 --no-anneal-lr --total-env-steps 8000000 --stop-after-terminal 2500
+pmo_push_seed2 point_mass_obstacle --upstream-push 1.0 0.02 20 --seed 2 --no-anneal-lr --total-env-steps 8000000 --stop-after-terminal 2500
+pmo_push_hidden point_mass_obstacle --upstream-push 1.0 0.02 20 --upstream-push-hidden --no-anneal-lr --seed 0 --total-env-steps 8000000 --stop-after-terminal 2500
+pmo_push_hidden_seed1 point_mass_obstacle --upstream-push 1.0 0.02 20 --upstream-push-hidden --seed 1 --no-anneal-lr --total-env-steps 8000000 --stop-after-terminal 2500
+pmo_push_hidden_seed2 point_mass_obstacle --upstream-push 1.0 0.02 20 --upstream-push-hidden --seed 2 --no-anneal-lr --total-env-steps 8000000 --stop-after-terminal 2500
 asl_anneal articulated_speed_limit --anneal-lr --seed 0
 asl_anneal_seed1 articulated_speed_limit --anneal-lr --seed 1
 asl_anneal_seed2 articulated_speed_limit --anneal-lr --seed 2
 asl_anneal24 articulated_speed_limit --anneal-lr --total-env-steps 2400000 --seed 0
 asl_anneal24_seed1 articulated_speed_limit --anneal-lr --total-env-steps 2400000 --seed 1
 asl_anneal24_seed2 articulated_speed_limit --anneal-lr --total-env-steps 2400000 --seed 2
-pmo_anneal point_mass_obstacle --anneal-lr --seed 0
-pmo_anneal_seed1 point_mass_obstacle --anneal-lr --seed 1
-pmo_anneal_seed2 point_mass_obstacle --anneal-lr --seed 2
+pmo_anneal point_mass_obstacle --anneal-lr --seed 0 --total-env-steps 8000000 --stop-after-terminal 2500
+pmo_anneal_seed1 point_mass_obstacle --anneal-lr --seed 1 --total-env-steps 8000000 --stop-after-terminal 2500
+pmo_anneal_seed2 point_mass_obstacle --anneal-lr --seed 2 --total-env-steps 8000000 --stop-after-terminal 2500
 ao_anneal articulated_obstacle --anneal-lr --seed 0
 ao_anneal_thr articulated_obstacle --anneal-lr --reward-threshold -1.0 --seed 0
+pmo_anneal12 point_mass_obstacle --total-env-steps 12000000 --stop-after-terminal 5500 --anneal-lr --seed 0
+pmo_anneal12_seed1 point_mass_obstacle --total-env-steps 12000000 --stop-after-terminal 5500 --anneal-lr --seed 1
+pmo_anneal12_seed2 point_mass_obstacle --total-env-steps 12000000 --stop-after-terminal 5500 --anneal-lr --seed 2
+pmd_anneal12 point_mass_door --total-env-steps 12000000 --stop-after-terminal 5500 --anneal-lr --seed 0
+pmd_anneal12_seed1 point_mass_door --total-env-steps 12000000 --stop-after-terminal 5500 --anneal-lr --seed 1
+pmd_anneal12_seed2 point_mass_door --total-env-steps 12000000 --stop-after-terminal 5500 --anneal-lr --seed 2
 asl_long          articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min none
 asl_long_progress articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --total-env-steps 8000000 --stop-after-terminal 2500 --progress-shaping 0.5 --log-std-min none
 pmd_behind_obstacle point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
