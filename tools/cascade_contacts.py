@@ -4,8 +4,8 @@ Where a zero-shot obstacle cascade touches an obstacle: near the other one, or a
 
 One obstacle module serves every obstacle of ``point_mass:reach+obstacle+...`` (one stage per
 instance, as the README's zero-shot cascades). Clean success falls short of the product of the
-single-obstacle rate (0.97^2 = 0.94 for two obstacles, 84.5 % measured on the held-out seed);
-this tool tells whether the failures come where the obstacles crowd the robot, each module
+single-obstacle rate (two obstacles: docs/results.md, section 4); this tool tells whether the
+failures come where the obstacles crowd the robot, each module
 pushing away from its own obstacle only, or where one obstacle is alone and the module's
 upstream action (already compensated by the other module) misleads it. For each episode's
 first contact it records the clearance of the nearest *other* obstacle at that step (from that
