@@ -342,7 +342,17 @@ models=can_policy/models
 # prevents that at a price (every seed 82.5 to 91.0). So the door ships the annealed setting
 # with the training seed that did best on the tuning seeds (seed 2, chosen on them only); a
 # retrain with another seed can collapse (1 of 5 here): check it on the tuning seeds with
-# tools/door_contacts.py or can_evaluate before shipping it. The articulated obstacle and
+# tools/door_contacts.py or can_evaluate before shipping it.
+# Since the twenty-third session it trains 12M env steps, 5500 iterations at level 1, as the
+# point-mass obstacle does (the annealed rate was ~2e-5 where the 8M run stopped). Clean % on
+# tuning seeds 1 / 2, 200 episodes, training seeds 0 / 1 / 2 (tools/trials.sh pmd_anneal12*,
+# this machine, two jobs):
+#   8M, 2500 at level 1 (pmd_long_anneal*)   51.0/48.0 95.5/92.0 96.0/93.5   mean 79.3
+#   12M, 5500 at level 1 (pmd_anneal12*)     94.5/95.0 96.5/92.5 97.0/95.5   mean 95.2
+# Seed 0 no longer collapses into waiting, seeds 1 and 2 gain 0.5 to 2 points; seed 2 is again
+# the best on both tuning seeds. The cascade of all four point-mass modules (with the 12M
+# obstacle module) on tuning seeds 1 / 2: 31.0 / 29.5 % clean, with the 8M door 29.5 / 29.5.
+# The articulated obstacle and
 # door trained at level 1 from the start (--curriculum none, 5M env steps; ao_level1,
 # ad_level1, seed 0) did worse than their shipped modules: 14.5 / 8.5 % clean against 19.0 / 15.5
 # and 3.5 / 6.5 against 9.5 / 7.0, so the curricula stay.
@@ -354,7 +364,7 @@ attribute_args() {
       "--violation-penalty -0.3 --log-std-min -2.0 --anneal-lr --seed 2" ;;
     articulated_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
       "--violation-penalty -0.3 --gate-range 0.3 0.9 --violation-margin 0.05" ;;
-    point_mass_door) echo "--total-env-steps 8000000 --stop-after-terminal 2500 $common" \
+    point_mass_door) echo "--total-env-steps 12000000 --stop-after-terminal 5500 $common" \
       "--violation-penalty -0.3 --no-gate --progress-shaping 0.5 --log-std-min -1.1" \
       "--anneal-lr --seed 2" ;;
     *_door|*_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
