@@ -94,9 +94,10 @@ def test_the_orders_combine_the_stages_as_documented():
 
 
 def test_with_one_obstacle_every_order_is_the_cascade():
-    counts = {order: [a.tolist() for a in cc.first_contacts(cc.MODULE, 1, 30, seed=2,
-                                                             order=order)[:3]]
-              for order in cc.ORDERS}
+    counts = {}
+    for order in cc.ORDERS:
+        found = cc.first_contacts(cc.MODULE, 1, 30, seed=2, order=order)
+        counts[order] = [a.tolist() for a in found[:3]]
     assert all(c == counts['cascade'] for c in counts.values()), counts
     done = _run('--obstacles', '2', '--episodes', '10', '--order', 'sum')
     assert done.returncode == 0 and 'stages combined: sum' in done.stdout, done.stderr
