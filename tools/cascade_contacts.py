@@ -38,14 +38,6 @@ ORDERS = ('cascade', 'closest-last', 'closest-first', 'sum')
 """How the obstacle stages are combined (the module docstring, ``--order``)."""
 
 
-class _Output:
-    """What :class:`ReorderedCascade` returns: the final action (and no per-stage records)."""
-
-    def __init__(self, action):
-        self.action = action
-        self.stages = ()
-
-
 class ReorderedCascade:
     """
     The obstacle stages of ``cascade`` combined another way at every step (``ORDERS``).
@@ -67,20 +59,24 @@ class ReorderedCascade:
         self.observed_instances = cascade.observed_instances
         base, rest = self.stages[0], self.stages[1:]
         self._instances = [instance for _, instance in rest]
-        spec = rest[0][0].spec
-        self._low, self._high = np.asarray(spec.action_low), np.asarray(spec.action_high)
-        self._base = Cascade([base])
-        self._singles = [Cascade([base, stage]) for stage in rest]
-        self._perms = list(itertools.permutations(range(len(rest))))
-        self._chains = [Cascade([base] + [rest[k] for k in perm]) for perm in self._perms]
+        self._spec = rest[0][0].spec
+        if order == 'sum':
+            self._base = Cascade([base])
+            self._singles = [Cascade([base, stage]) for stage in rest]
+        else:
+            self._perms = list(itertools.permutations(range(len(rest))))
+            self._chains = [Cascade([base] + [rest[k] for k in perm]) for perm in self._perms]
 
-    def act(self, obs, deterministic: bool = True, generator=None) -> _Output:
+    def act(self, obs, deterministic: bool = True, generator=None):
         """Return the combined final action for the S_i ``obs`` (deterministic only)."""
+        from can_policy.model.inference import CascadeOutput, clip_to_limits
         if not deterministic:
             raise ValueError('a re-ordered cascade is evaluated deterministically only')
         if self.order == 'sum':
-            a0 = np.clip(self._base.act(obs).action, self._low, self._high)
-            return _Output(a0 + sum(single.act(obs).action - a0 for single in self._singles))
+            # a_0 as each module reads it (clipped to the actuator limits)
+            a0 = clip_to_limits(self._spec, self._base.act(obs).action)
+            return CascadeOutput(
+                a0 + sum(single.act(obs).action - a0 for single in self._singles), ())
         clearance = np.stack([obs[i][:, self.column] for i in self._instances], axis=1)
         # stable sorts: equal clearances keep the cascade's order
         rank = np.argsort(-clearance if self.order == 'closest-last' else clearance,
@@ -92,7 +88,7 @@ class ReorderedCascade:
                 out = chain.act(obs).action
                 action = out.copy() if action is None else action
                 action[rows] = out[rows]
-        return _Output(action)
+        return CascadeOutput(action, ())
 
 
 def obstacle_cascade(module: str, obstacles: int):
