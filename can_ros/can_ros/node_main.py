@@ -44,8 +44,10 @@ def control_qos() -> QoSProfile:
     steps on a busy machine lost 28 steps of every topic (the demo's bag; its replay then
     ran out of actions). With 1000 it loses nothing up to a hold-up of 1000 steps (5 s at
     200 Hz); the recorder counts what is lost beyond. Subscribers choose their own depth
-    (modules keep 10), and a keep-last writer never blocks, so the loop never waits for a
-    slow reader. Cost: 0.3 MiB more in a process with seven such publishers.
+    (modules keep 10), and a keep-last writer never blocks; a lockstep sim_node holds its
+    next step instead once a reliable subscriber may be ``max_backlog_steps`` (800) steps
+    behind (can_sim.ros.sim_node, ``SimNode.held_back``), so a stopped recorder stops the
+    graph rather than lose steps. Cost: 0.3 MiB more in a process with seven such publishers.
     """
     return QoSProfile(depth=CONTROL_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 

@@ -16,4 +16,5 @@
     action_topic: action    # the final action; `ros2 param set` moves it at runtime
     paused: false           # settable at runtime: hold the simulation between two steps
     scene_rate_hz: -1.0     # scene topics: -1 every step (lockstep) / 30 a wall second (realtime); 0 off
+    max_backlog_steps: 800  # lockstep: each 800 steps, hold until subscribers acknowledged them; 0 off
     use_sim_time: false     # the standard parameter: stamps from the simulated clock (/clock)

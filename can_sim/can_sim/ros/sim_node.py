@@ -15,6 +15,11 @@ Two modes:
 - ``realtime``: a timer at ``rate_hz`` steps the physics. An action for step k must arrive before
   the tick that follows the state of step k.
 
+A lockstep graph waits for slow subscribers too: every ``max_backlog_steps`` (800) steps
+sim_node holds the next step until every reliable subscriber of its topics (a recorder)
+acknowledged what it was sent, so that none falls further behind than the 1000 steps a
+publisher keeps (``SimNode.held_back``). Realtime never holds.
+
 Time: sim_node publishes ``/clock`` (rosgraph_msgs/Clock) with the simulated time of each step,
 in both modes: the control period times the steps taken since the node started, plus one
 control period per reset (so that the last state of an episode and the first of the next have
@@ -65,8 +70,8 @@ from can_msgs.msg import Action, RobotState, StepReward
 from can_msgs.srv import Reset
 from can_ros.convert import get_interface_class
 from can_ros.diagnostics import Diagnostics, ERROR, OK, Report, WARN, worst
-from can_ros.node_main import (ACTION_DRAIN_S, action_qos, control_qos, events_executor,
-                               quiet_after_shutdown, run_node)
+from can_ros.node_main import (ACTION_DRAIN_S, action_qos, CONTROL_DEPTH, control_qos,
+                               events_executor, quiet_after_shutdown, run_node)
 from can_ros.params import check_changes, declare_config, param
 from can_ros.publisher_watch import PublisherWatch
 from can_ros.stamps import header, steady_clock, time_msg, uses_sim_time, WORLD_FRAME
@@ -96,6 +101,9 @@ STATE_MESSAGES = {kind: get_interface_class(state.message)
 
 WAIT_LOG_PERIOD = 3.0
 """While the first episode waits for the cascade, say what is missing this often, s."""
+HOLD_POLL_S = 0.005
+"""Lockstep: while a step is held for a subscriber's acknowledgements, look again this often, s."""
+NO_WAIT = Duration(seconds=0)
 LATE_TICK = 0.25
 """Realtime: a tick later than this fraction of the period re-phases the timer (see on_tick)."""
 
@@ -159,6 +167,11 @@ class SimNodeConfig:
     scene_rate_hz: float = param(-1.0, low=-1.0, high=1000.0)
     """Rate of the scene topics in simulated time, Hz: -1 for the default (every step in
     lockstep, 30 a second of wall time in realtime, whatever rate_hz), 0 for no scene."""
+    max_backlog_steps: int = param(800, low=0, high=CONTROL_DEPTH - 1)
+    """Lockstep: after this many steps, hold the next one until every reliable subscriber of
+    sim_node's topics (a recorder) acknowledged them all, so that none falls further behind
+    than the CONTROL_DEPTH (1000) steps a publisher keeps for it; 0: never hold (see
+    ``SimNode.held_back``). Realtime never holds."""
 
     def __post_init__(self) -> None:
         TaskSpec.parse(self.task)
@@ -198,6 +211,14 @@ class SimNode(Node):
         """The simulated clock: ns since the node started (steps and resets)."""
         self.step_stamp_ns = 0
         """header.stamp of the current step's messages, ns."""
+        self.backlog_steps = 0
+        """Steps published since every reliable subscriber was last seen to have acknowledged
+        all (looked at when it reaches max_backlog_steps): a bound on what one may not have."""
+        self.holding_since: float | None = None
+        """When the step being held for acknowledgements began to wait (None: not holding)."""
+        self.hold_logged = 0.0
+        self.holds = 0
+        self.held_s = 0.0
 
         qos = control_qos()
         # rclpy's TimeSource subscribes best effort, keep last 1; a reliable offer matches it
@@ -253,6 +274,8 @@ class SimNode(Node):
         self.start_timer = self.create_timer(0.05, self.on_start_timer, clock=steady)
         self.scene_timer = self.create_timer(0.0, self.flush_scenes, clock=steady)
         self.scene_timer.cancel()
+        self.hold_timer = self.create_timer(HOLD_POLL_S, self.on_hold_timer, clock=steady)
+        self.hold_timer.cancel()
         self.period = 1.0 / self.config.rate_hz
         self.late_ticks = 0
         self.stale_ticks = 0
@@ -361,6 +384,7 @@ class SimNode(Node):
         With ``final`` the states are those reached by the episode's last step: published for
         the logs (s' of the last transition), with no action awaited.
         """
+        self.backlog_steps += 1
         self.clock_pub.publish(Clock(clock=time_msg(self.clock_ns)))
         stamp = time.time_ns()
         self.step_stamp_ns = self.clock_ns if self.sim_time_stamps else stamp
@@ -556,7 +580,72 @@ class SimNode(Node):
             self.env.reset_envs(np.ones(1, bool), self.random_level)
             self.episode_index += 1
             self.clock_ns += self.dt_ns
+        if self.held_back():
+            self.holding_since = self.hold_logged = time.monotonic()
+            self.holds += 1
+            self.hold_timer.reset()
+            return
         self.publish_state()
+
+    # -- flow control to slow subscribers (lockstep) -------------------------------------------
+    def acknowledging_publishers(self) -> list:
+        """Return sim_node's reliable publishers of a step (the scene's when it has one)."""
+        scene = list(self.scene_pubs) if self.scene_period_ns >= 0 else []
+        return [self.robot_pub, self.reward_pub, *self.attr_pubs.values(), self.clock_pub,
+                *scene]
+
+    def held_back(self) -> bool:
+        """
+        Whether to hold the next step: ``max_backlog_steps`` went out unacknowledged.
+
+        A reliable writer keeps the last CONTROL_DEPTH messages for a subscriber that has not
+        acknowledged them; a subscriber stopped longer (a recorder held up by the machine or a
+        debugger) lost the excess before. Holding the lockstep graph keeps it within the depth:
+        once every reliable subscriber acknowledged all, or left the graph (its participant's
+        lease expired), the step goes out and the count restarts. Only then is it asked: a
+        ``Publisher.wait_for_all_acked`` with no wait takes ~0.1 ms of a writer that is not
+        acknowledged (measured, Fast DDS), and a writer publishing every step is nearly never
+        all acknowledged, since a reader acknowledges at the writer's heartbeat. So a running
+        graph holds every ``max_backlog_steps`` steps until its writers' next heartbeats: up to
+        50 ms under the stack's Fast DDS profile (can_ros.dds_profile; 3 s under Fast DDS's
+        default, where 0 is the better setting). Never in realtime mode.
+        """
+        limit = self.config.max_backlog_steps
+        if not limit or self.config.mode != 'lockstep' or self.backlog_steps < limit:
+            return False
+        if all(pub.wait_for_all_acked(NO_WAIT) for pub in self.acknowledging_publishers()):
+            self.backlog_steps = 0
+            return False
+        return True
+
+    def on_hold_timer(self) -> None:
+        """Publish the held step once its subscribers have acknowledged (the hold timer)."""
+        if self.holding_since is None or self.finished:
+            self.hold_timer.cancel()
+            return
+        now = time.monotonic()
+        if self.held_back():
+            if now - self.hold_logged >= WAIT_LOG_PERIOD:
+                self.hold_logged = now
+                late = [pub.topic_name for pub in self.acknowledging_publishers()
+                        if not pub.wait_for_all_acked(NO_WAIT)]
+                self.get_logger().warning(
+                    f'holding {self._where()} for {now - self.holding_since:.0f} s: a reliable '
+                    f'subscriber has not acknowledged the last {self.backlog_steps} steps of '
+                    f'{", ".join(late)} (max_backlog_steps {self.config.max_backlog_steps}; '
+                    'a recorder held up?)')
+            return
+        self.end_hold(now)
+        self.publish_state()
+
+    def end_hold(self, now: float) -> None:
+        """Leave a hold (acknowledged, or a reset publishes a new episode's state itself)."""
+        if self.holding_since is None:
+            return
+        self.held_s += now - self.holding_since
+        self.holding_since = None
+        self.hold_timer.cancel()
+        self.last_step_at = now
 
     # -- simulator control -------------------------------------------------------------------
     def on_pause(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -589,6 +678,8 @@ class SimNode(Node):
         if self.gate.awaiting is None or self.finished:
             response.success = False
             response.message = ('finished' if self.finished else
+                                'holding: a subscriber has not acknowledged the last steps'
+                                if self.holding_since is not None else
                                 'not started: the cascade is not connected yet')
             return response
         where = self._where()
@@ -625,6 +716,7 @@ class SimNode(Node):
                   'fallbacks last s': delta['fallbacks'],
                   'rejected': self.rejections.total,
                   'late ticks': self.late_ticks,
+                  'holds': self.holds, 'held s': round(self.held_s, 3),
                   'sim time s': self.clock_ns / 1e9,
                   'action topic': self.action_sub.topic_name,
                   'switching from': self.action_sub.previous_topic_name}
@@ -638,7 +730,11 @@ class SimNode(Node):
                                   'in the last second'))
         elif delta['fallbacks']:
             checks.append((WARN, f"{delta['fallbacks']} fallbacks in the last second"))
-        if running and now - self.last_step_at > 1.0:
+        if running and self.holding_since is not None and now - self.holding_since > 1.0:
+            checks.append((ERROR, f'no step for {now - self.holding_since:.1f} s: holding '
+                                  f'{self._where()} until a reliable subscriber acknowledges '
+                                  f'the last {self.backlog_steps} steps (max_backlog_steps)'))
+        elif running and now - self.last_step_at > 1.0:
             checks.append((ERROR, f'no step for {now - self.last_step_at:.1f} s: waiting for '
                                   f'the action of {self._where()}'))
         if delta['rejected']:
@@ -685,6 +781,7 @@ class SimNode(Node):
         response.task = str(self.env.spec)
         response.message = f'episode {self.episode} of {response.task} at level {level}'
         if self.started:
+            self.end_hold(time.monotonic())
             self._restart_period()
             self.publish_state()
         return response
@@ -707,7 +804,8 @@ class SimNode(Node):
                 + (f' ({reasons})' if reasons else '')
                 + (f' late_ticks={self.late_ticks} (latest {1e3 * self.latest_tick:.1f} ms)'
                    f' stale_ticks={self.stale_ticks}'
-                   if self.config.mode == 'realtime' else ''))
+                   if self.config.mode == 'realtime' else
+                   f' holds={self.holds} (held {self.held_s:.1f} s)'))
 
 
 def _spin_until_finished(node: SimNode) -> None:
@@ -719,9 +817,7 @@ def _spin_until_finished(node: SimNode) -> None:
     # subscriber (a recorder) acknowledge them before the node goes away (else a loaded
     # machine loses them at exit).
     deadline = time.monotonic() + 2.0
-    scene = list(node.scene_pubs) if node.scene_period_ns >= 0 else []
-    for publisher in [node.robot_pub, node.reward_pub, *node.attr_pubs.values(),
-                      node.clock_pub, *scene]:
+    for publisher in node.acknowledging_publishers():
         left = deadline - time.monotonic()
         if not rclpy.ok() or left <= 0 or not publisher.wait_for_all_acked(Duration(seconds=left)):
             break
