@@ -1,7 +1,7 @@
 """
 What sim_node's hold for slow subscribers costs a lockstep graph, and what it saves a recorder.
 
-sim_node (lockstep, ``point_mass:reach``, the scene every step), a base attribute_node and the
+sim_node (lockstep, ``point_mass:reach``, no scene), a base attribute_node and the
 recorder (tests/recorder_stall.py), ``--rounds`` times with ``max_backlog_steps`` 800 (the
 default) and 0 (never hold, the behaviour before) alternating, in the same invocation:
 
@@ -36,8 +36,7 @@ SETTINGS = (800, 0)
 
 def measure(tmp: pathlib.Path, backlog: int, episodes: int, stop_s: float) -> dict:
     """Run one graph (stopping the recorder for ``stop_s`` s unless 0); return its figures."""
-    run = StalledRun(tmp, f'/backlog_{backlog}', episodes, '-p', f'max_backlog_steps:={backlog}',
-                     '-p', 'scene_rate_hz:=-1.0')
+    run = StalledRun(tmp, f'/backlog_{backlog}', episodes, '-p', f'max_backlog_steps:={backlog}')
     during = 0
     try:
         if stop_s:

@@ -805,7 +805,7 @@ class SimNode(Node):
                 + (f' late_ticks={self.late_ticks} (latest {1e3 * self.latest_tick:.1f} ms)'
                    f' stale_ticks={self.stale_ticks}'
                    if self.config.mode == 'realtime' else
-                   f' holds={self.holds} (held {self.held_s:.1f} s)'))
+                   f' holds={self.holds} (held {self.held_s:.2f} s)'))
 
 
 def _spin_until_finished(node: SimNode) -> None:
