@@ -192,6 +192,10 @@ models=can_policy/models
 #     seed 1; twenty-third session, two or three jobs beside)
 #                                         90.5/89.0  77.0/77.5  87.5/85.5  mean 84.5
 #   (no gain, so S_i keeps limit, v_max and limit_margin)
+#   12M env steps, 5500 iterations at level 1, annealed (as the point-mass obstacle and door
+#     since the twenty-third session; asl_anneal12*, twenty-fourth session, two jobs)
+#                                         74.5/73.0  86.5/86.5  74.0/66.5  mean 76.8
+#   (reached 95.5 to 98 %: longer training brakes more, as asl_long did; the 5M command stays)
 # Every seed of the shipped setting beats every seed of the command before on both tuning
 # seeds. The price is sparsity: with the gate open from 0.3 the median change where the
 # speed is more than 20 % under the limit rises from 0.11 to 0.17 (tuning seed 1), and the
@@ -244,6 +248,9 @@ models=can_policy/models
 # point-mass obstacle and door; twenty-third session, tools/trials.sh ao_anneal*, seed 0, two
 # jobs on the cores): level 0.64, 25.0 / 16.5 (reached 91.5 / 97.0 %); with threshold -1.0 too,
 # level 0.92, 24.5 / 17.0 (reached 97.0 / 98.5 %). Within the spread above: the command stays.
+# Annealed over 12M env steps with 5500 iterations at level 1 (ao_anneal12, twenty-fourth
+# session, seed 0): the curriculum stays at 0.64 for the whole 12M, 19.0 / 13.5 % clean
+# (reached 96.0 / 96.0 %), the shipped 19.0 / 15.5: more steps at the stalled level do not help.
 # A floor on the log-std (--log-std-min, TrainConfig.log_std_min; issue 12, fifteenth session).
 # The obstacle modules' Gaussians collapse (above), and on the point mass that is what holds
 # PPO back: tools/reactive_reference.py (a hand-written push away from the obstacle on the
