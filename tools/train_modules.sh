@@ -128,6 +128,15 @@ models=can_policy/models
 # (tools/cascade_contacts.py --module runs/trial/T/module --obstacles 3 for the three). Every
 # seed gains alone on both tuning seeds; summed over the six figures the three seeds are
 # within a point, so it keeps seed 2.
+# Since the twenty-fourth session it trains 16M env steps, 7400 iterations at level 1 (854 and
+# 952 s beside one or two other jobs; tools/trials.sh pmo_anneal16*, seeds 0 and 2). Clean %
+# on tuning seeds 1 / 2, one obstacle, two and three zero-shot, against 12M of the same seeds:
+#   seed 0, 12M / 16M   98.0/98.5 / 97.0/98.0; two 88.5/89.0 / 89.5/89.5; three 78.5/80.0 /
+#                       79.0/80.5
+#   seed 2, 12M / 16M   99.0/98.0 / 98.5/98.5; two 90.0/86.0 / 90.0/89.5; three 79.0/80.0 /
+#                       82.0/86.0
+# Alone within half a point; cascaded, the two seeds gain 1.2 points (two) and 2.5 (three) on
+# average, seed 2 on every cascaded figure, so it ships seed 2's 16M run.
 # The articulated door's command rerun on this machine (twentieth session, two jobs beside it)
 # took 702 s (the shipped log: 1264 s, over 20 min, with heavier load), but its weights differ
 # from the shipped ones from the first iteration on (policy loss -0.0084181847 against
@@ -366,7 +375,7 @@ models=can_policy/models
 attribute_args() {
   local common="--reward-threshold 0.5 --action-scale 3 --log-std-init -1.1 --timeout-penalty -1.0"
   case $1 in
-    point_mass_obstacle) echo "--total-env-steps 12000000 --stop-after-terminal 5500" \
+    point_mass_obstacle) echo "--total-env-steps 16000000 --stop-after-terminal 7400" \
       "--reward-threshold 0.5 --action-scale 3 --log-std-init -1.1 --timeout-penalty -3.0" \
       "--violation-penalty -0.3 --log-std-min -2.0 --anneal-lr --seed 2" ;;
     articulated_speed_limit) echo "--total-env-steps 5000000 --stop-after-terminal 500 $common" \
