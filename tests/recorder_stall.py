@@ -26,6 +26,16 @@ STALL_LIMIT_S = 20.0
 """The longest the recorder is held stopped while waiting for the stall's condition."""
 
 
+def log_counts(sim_log: str, rec_log: str) -> dict:
+    """Read sim_node's exit line (steps, holds, held s) and the recorder's (published, lost)."""
+    steps = re.search(r'steps=(\d+) ', sim_log)
+    holds = re.search(r'holds=(\d+) \(held ([\d.]+) s\)', sim_log)
+    lost = re.search(r'\(published (\d+), lost (\d+)\)', rec_log)
+    assert steps and holds and lost, (sim_log[-2000:], rec_log[-2000:])
+    return {'steps': int(steps[1]), 'holds': int(holds[1]), 'held': float(holds[2]),
+            'published': int(lost[1]), 'lost': int(lost[2])}
+
+
 class StalledRun:
     """A lockstep graph (sim_node, a base module, the recorder) with a probe on the states."""
 
@@ -111,13 +121,16 @@ class StalledRun:
             assert code == 0, self.recorder_log
         return self.recorder_log
 
+    def recorded_rewards(self) -> list:
+        """Return the StepReward messages in the bag, in the order recorded."""
+        return [msg for _, type_name, _, msg in decoded_messages([self.tmp_path / 'bag'])
+                if type_name == 'can_msgs/msg/StepReward']
+
     def assert_every_step_recorded(self, sim_log: str, rec_log: str) -> int:
         """Check that the recorder lost nothing and the bag holds each step once; return them."""
-        found = re.search(r'\(published (\d+), lost (\d+)\)', rec_log)
-        assert found and int(found[2]) == 0, rec_log
-        steps = int(re.search(r'steps=(\d+) ', sim_log)[1])
-        recorded = [(msg.episode, msg.step) for _, type_name, _, msg in
-                    decoded_messages([self.tmp_path / 'bag'])
-                    if type_name == 'can_msgs/msg/StepReward']
+        counts = log_counts(sim_log, rec_log)
+        assert counts['lost'] == 0, rec_log
+        steps = counts['steps']
+        recorded = [(msg.episode, msg.step) for msg in self.recorded_rewards()]
         assert len(recorded) == steps == len(set(recorded)), (len(recorded), steps)
         return steps

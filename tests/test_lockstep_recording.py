@@ -22,7 +22,7 @@ from can_bag.qos import adapt_request_to_offers
 from can_bag.records import QosProfile
 from can_ros.node_main import CONTROL_DEPTH
 import pytest
-from recorder_stall import StalledRun
+from recorder_stall import log_counts, StalledRun
 
 EPISODES = 8
 """800 steps (of recorder_stall.STEPS), under CONTROL_DEPTH messages a topic: before sim_node
@@ -87,6 +87,6 @@ def test_a_recorder_stopped_for_long_holds_the_graph_and_misses_nothing(tmp_path
     assert during <= BACKLOG, (during, sim_log)
     assert re.search(r'holding episode \d+ step \d+ for \d+ s: a reliable subscriber has not '
                      r'acknowledged the last \d+ steps of .*state/robot', sim_log), sim_log
-    holds = re.search(r'holds=(\d+) \(held ([\d.]+) s\)', sim_log)
-    assert holds and int(holds[1]) >= 1 and float(holds[2]) >= HELD_S, sim_log
+    counts = log_counts(sim_log, rec_log)
+    assert counts['holds'] >= 1 and counts['held'] >= HELD_S, sim_log
     assert run.assert_every_step_recorded(sim_log, rec_log) > CONTROL_DEPTH

@@ -26,6 +26,7 @@ push. Only ``cascade`` is what the ROS graph deploys (a chain of topics in a fix
 import argparse
 import sys
 
+from can_policy.model.inference import CascadeOutput, clip_to_limits
 import numpy as np
 
 BASE = 'can_policy/models/point_mass_base'
@@ -69,7 +70,6 @@ class ReorderedCascade:
 
     def act(self, obs, deterministic: bool = True, generator=None):
         """Return the combined final action for the S_i ``obs`` (deterministic only)."""
-        from can_policy.model.inference import CascadeOutput, clip_to_limits
         if not deterministic:
             raise ValueError('a re-ordered cascade is evaluated deterministically only')
         if self.order == 'sum':

@@ -18,7 +18,6 @@ Every line carries the 1-minute load average. Run it inside the environment, DDS
 import argparse
 import os
 import pathlib
-import re
 import statistics
 import sys
 import tempfile
@@ -27,8 +26,7 @@ import time
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / 'tests'))
 
-from can_policy.offline.bag_transitions import decoded_messages  # noqa: E402
-from recorder_stall import StalledRun  # noqa: E402
+from recorder_stall import log_counts, StalledRun  # noqa: E402
 
 SETTINGS = (800, 0)
 """max_backlog_steps of the two arms: the default, and never hold."""
@@ -47,15 +45,10 @@ def measure(tmp: pathlib.Path, backlog: int, episodes: int, stop_s: float) -> di
         sim_log, rec_log = run.finish()
     finally:
         run.close()
-    stamps = sorted(msg.stamp_ns for _, type_name, _, msg in decoded_messages([tmp / 'bag'])
-                    if type_name == 'can_msgs/msg/StepReward')
-    steps = int(re.search(r'steps=(\d+) ', sim_log)[1])
-    holds = re.search(r'holds=(\d+) \(held ([\d.]+) s\)', sim_log)
-    lost = re.search(r'\(published (\d+), lost (\d+)\)', rec_log)
+    stamps = sorted(msg.stamp_ns for msg in run.recorded_rewards())
     span = (stamps[-1] - stamps[0]) / 1e9 if len(stamps) > 1 else float('nan')
-    return {'steps': steps, 'recorded': len(stamps), 'rate': (len(stamps) - 1) / span,
-            'holds': int(holds[1]), 'held': float(holds[2]), 'published': int(lost[1]),
-            'lost': int(lost[2]), 'during': during}
+    return {**log_counts(sim_log, rec_log), 'recorded': len(stamps),
+            'rate': (len(stamps) - 1) / span, 'during': during}
 
 
 def line(phase: str, backlog: int, r: dict) -> str:
