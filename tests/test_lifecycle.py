@@ -3,6 +3,7 @@
 import signal
 
 from can_msgs.msg import Action, ObstacleState, RobotState
+from can_policy.ros.attribute_node import AttributeNode
 from can_ros.lifecycle_tools import lifecycle_get, lifecycle_set
 from can_sim.env import make_env
 from modules_fixture import random_module
@@ -104,3 +105,29 @@ def test_configure_activate_deactivate_cleanup_shutdown(tmp_path):
             p.send_signal(signal.SIGINT)
         (code, _, err), _ = rosproc.finish(proc, timeout=40), rosproc.finish(bad, timeout=40)
     assert code == 0, err
+
+
+def test_a_destroyed_attribute_node_leaves_the_graph(tmp_path):
+    # rclpy's lifecycle node left its state machine, and with it the rcl node, to the garbage
+    # collector: a destroyed module stayed in the graph and kept its participant open.
+    module = random_module(tmp_path, 'point_mass', 'obstacle', 7)
+    observer = PrivateGraph()
+    probe = observer.add(rclpy.create_node('destroy_probe', context=observer.context))
+    graph = PrivateGraph()
+    node = graph.add(AttributeNode(context=graph.context, cli_args=[
+        '--ros-args', '-r', f'__ns:={NS}_gone', '-p', f'module:={module}',
+        '-p', 'instance:=obstacle_0']))
+
+    def in_graph() -> bool:
+        return ('attribute_node', f'{NS}_gone') in probe.get_node_names_and_namespaces()
+
+    try:
+        assert observer.spin_until(in_graph, 20)
+        assert node.lifecycle_state == 'active'
+        graph.remove(node)
+        assert node.lifecycle_state == 'active'  # read after the state machine is gone
+        node.destroy_node()  # a second destroy does nothing
+        assert observer.spin_until(lambda: not in_graph(), 10)
+    finally:
+        graph.close()
+        observer.close()

@@ -108,6 +108,8 @@ class AttributeNode(LifecycleNode):
     """Runs one CAN module on paired (state, attribute state, upstream action) messages."""
 
     def __init__(self, **kwargs: Any) -> None:
+        self._final_state: str | None = None
+        """The lifecycle state when the node was destroyed (its state machine is gone)."""
         super().__init__('attribute_node', **kwargs)
         self.config: AttributeNodeConfig = declare_config(self, AttributeNodeConfig)
         self.module: NumpyModule | None = None
@@ -232,7 +234,27 @@ class AttributeNode(LifecycleNode):
     @property
     def lifecycle_state(self) -> str:
         """Label of the current lifecycle state ('unconfigured', 'inactive', 'active', ...)."""
+        if self._final_state is not None:
+            return self._final_state
         return self._state_machine.current_state[1]
+
+    def destroy_node(self) -> None:
+        """
+        Destroy the node and its lifecycle state machine.
+
+        rclpy's lifecycle node leaves the state machine, which holds the rcl node, to the
+        garbage collector. Until it runs, the node stays in the graph and its context's DDS
+        participant stays open: a process that builds and closes graphs (the one-process
+        runner, a test) kept every one, and with the LOCALHOST discovery range rmw_fastrtps
+        announces a participant to the first 32 participant ids only, so newer processes
+        stopped finding each other (a CI run's ``ros2 node list`` never saw a node started
+        after them). The state it was in stays readable (a destroyed state machine must not be
+        touched: it segfaults).
+        """
+        if self._final_state is None:
+            self._final_state = self.lifecycle_state
+            super().destroy_node()
+            self._state_machine.destroy_when_not_in_use()
 
     def report(self) -> Report:
         """
