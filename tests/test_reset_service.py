@@ -14,9 +14,10 @@ from scripted import shutdown_context
 def test_reset_service_request_and_response_cross_dds():
     context = Context()
     rclpy.init(context=context)
+    server = rclpy.create_node('reset_server', context=context)
+    client_node = rclpy.create_node('reset_client', context=context)
+    executor = SingleThreadedExecutor(context=context)
     try:
-        server = rclpy.create_node('reset_server', context=context)
-        client_node = rclpy.create_node('reset_client', context=context)
         seen = []
 
         def on_reset(request, response):
@@ -28,7 +29,6 @@ def test_reset_service_request_and_response_cross_dds():
 
         server.create_service(Reset, '/sim/reset', on_reset)
         client = client_node.create_client(Reset, '/sim/reset')
-        executor = SingleThreadedExecutor(context=context)
         executor.add_node(server)
         executor.add_node(client_node)
         deadline = time.monotonic() + 20
@@ -44,4 +44,6 @@ def test_reset_service_request_and_response_cross_dds():
         assert response.task == 'point_mass:reach+obstacle+obstacle'
     finally:
         executor.shutdown()
+        client_node.destroy_node()
+        server.destroy_node()
         shutdown_context(context)
