@@ -32,10 +32,12 @@ def test_a_flood_on_both_action_topics_costs_no_steps_and_every_message_is_count
     # realtime, the base's late action of a step it already gave up unpaired ('dropped');
     # sim_node may also refuse the real action of a step it already stepped without (late).
     given_up = flood_scenario.counter(r.summaries['upstream'], 'dropped')
-    assert mode == 'realtime' or given_up == 0, (r, logs)
+    late = flood_scenario.counter(r.summaries['sim'], 'fallbacks')
+    # In lockstep only a step sim_node stepped without (a fallback, at most one in the flood
+    # below) leaves the module a step to give up: the next state came before its upstream.
+    assert mode == 'realtime' or given_up <= late, (r, logs)
     assert r.sent['upstream'] <= r.counted['upstream'] <= r.sent['upstream'] + given_up, \
         (r, logs)
-    late = flood_scenario.counter(r.summaries['sim'], 'fallbacks')
     assert r.sent['sim'] <= r.counted['sim'] <= r.sent['sim'] + late, (r, logs)
     assert r.far_ahead_lost == 0, r
     if mode == 'lockstep':
