@@ -152,7 +152,7 @@ def test_obstacle_trials_keep_their_seed_and_rate_now_the_shipped_one_anneals():
     annealed = {name for name, args in parsed.items() if args.anneal_lr}
     assert annealed == {'pmo_anneal', 'pmo_anneal_seed1', 'pmo_anneal_seed2', 'pmo_anneal12',
                         'pmo_anneal12_seed1', 'pmo_anneal12_seed2', 'pmo_anneal16',
-                        'pmo_anneal16_seed2'}
+                        'pmo_anneal16_seed2', 'pmo_anneal20_seed2'}
     # ... and since the twenty-third session it trains 12M env steps, 5500 iterations at the
     # terminal level: the trials from before name the 8M and 2500 they trained with.
     budgets = {name: (args.total_env_steps, args.stop_after_terminal)
@@ -160,8 +160,10 @@ def test_obstacle_trials_keep_their_seed_and_rate_now_the_shipped_one_anneals():
     assert budgets['pmo_anneal12_seed1'] == (12_000_000, 5500)
     assert budgets['pmo_anneal16'] == budgets['pmo_anneal16_seed2'] == (16_000_000, 7400)
     assert parsed['pmo_anneal16'].seed == 0 and parsed['pmo_anneal16_seed2'].seed == 2
+    assert budgets['pmo_anneal20_seed2'] == (20_000_000, 9400)
     assert {budgets[name] for name in budgets
-            if not name.startswith(('pmo_anneal12', 'pmo_anneal16'))} == {(8_000_000, 2500)}
+            if not name.startswith(('pmo_anneal12', 'pmo_anneal16', 'pmo_anneal20'))} \
+        == {(8_000_000, 2500)}
     speed = {args.run_name: args for args in map(_parsed, _printed('articulated_speed_limit'))}
     assert speed['asl_anneal24_seed1'].anneal_lr and speed['asl_anneal24_seed1'].seed == 1
     assert speed['asl_anneal24'].total_env_steps == 2_400_000

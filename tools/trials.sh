@@ -177,6 +177,7 @@ asl_anneal12_seed2 articulated_speed_limit --total-env-steps 12000000 --stop-aft
 ao_anneal12 articulated_obstacle --total-env-steps 12000000 --stop-after-terminal 5500 --anneal-lr --seed 0
 pmo_anneal16 point_mass_obstacle --total-env-steps 16000000 --stop-after-terminal 7400 --anneal-lr --seed 0
 pmo_anneal16_seed2 point_mass_obstacle --total-env-steps 16000000 --stop-after-terminal 7400 --anneal-lr --seed 2
+pmo_anneal20_seed2 point_mass_obstacle --total-env-steps 20000000 --stop-after-terminal 9400 --anneal-lr --seed 2
 asl_long          articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --total-env-steps 8000000 --stop-after-terminal 2500 --log-std-min none
 asl_long_progress articulated_speed_limit --violation-margin 0 --gate-range 0.6 0.9 --total-env-steps 8000000 --stop-after-terminal 2500 --progress-shaping 0.5 --log-std-min none
 pmd_behind_obstacle point_mass_door --task point_mass:reach+obstacle+door --upstream reach=can_policy/models/point_mass_base obstacle_0=can_policy/models/point_mass_obstacle --instance door_0 --extra-reward obstacle_0 --total-env-steps 5000000 --stop-after-terminal 500 --no-anneal-lr --seed 0
