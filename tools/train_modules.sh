@@ -137,6 +137,12 @@ models=can_policy/models
 #                       82.0/86.0
 # Alone within half a point; cascaded, the two seeds gain 1.2 points (two) and 2.5 (three) on
 # average, seed 2 on every cascaded figure, so it ships seed 2's 16M run.
+# 20M, 9400 iterations at level 1 (twenty-fifth session, pmo_anneal20_seed2, 1033 s beside the
+# test suite) against the shipped 16M, tuning seeds 1 / 2 / 3 / 4 / 5: two obstacles 91.5 /
+# 92.5 / 83.5 / 89.5 / 89.5 against 90.0 / 89.5 / 88.0 / 86.5 / 88.5 (mean 89.3 against 88.5),
+# three 80.5 / 82.5 / 77.0 / 88.5 / 82.0 against 82.0 / 86.0 / 78.5 / 84.5 / 80.5 (82.1 against
+# 82.3), one obstacle 98.5 / 99.0 against 98.5 / 98.5 (seeds 1 / 2): within the spread of a
+# 200-episode share, so it stays at 16M.
 # The articulated door's command rerun on this machine (twentieth session, two jobs beside it)
 # took 702 s (the shipped log: 1264 s, over 20 min, with heavier load), but its weights differ
 # from the shipped ones from the first iteration on (policy loss -0.0084181847 against
