@@ -171,6 +171,7 @@ pmo_anneal12_seed2 point_mass_obstacle --total-env-steps 12000000 --stop-after-t
 pmd_anneal12 point_mass_door --total-env-steps 12000000 --stop-after-terminal 5500 --anneal-lr --seed 0
 pmd_anneal12_seed1 point_mass_door --total-env-steps 12000000 --stop-after-terminal 5500 --anneal-lr --seed 1
 pmd_anneal12_seed2 point_mass_door --total-env-steps 12000000 --stop-after-terminal 5500 --anneal-lr --seed 2
+pmd_anneal12_gate point_mass_door --gate --seed 2
 asl_anneal12 articulated_speed_limit --total-env-steps 12000000 --stop-after-terminal 5500 --anneal-lr --seed 0
 asl_anneal12_seed1 articulated_speed_limit --total-env-steps 12000000 --stop-after-terminal 5500 --anneal-lr --seed 1
 asl_anneal12_seed2 articulated_speed_limit --total-env-steps 12000000 --stop-after-terminal 5500 --anneal-lr --seed 2
