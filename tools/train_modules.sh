@@ -374,6 +374,12 @@ models=can_policy/models
 # Seed 0 no longer collapses into waiting, seeds 1 and 2 gain 0.5 to 2 points; seed 2 is again
 # the best on both tuning seeds. The cascade of all four point-mass modules (with the 12M
 # obstacle module) on tuning seeds 1 / 2: 31.0 / 29.5 % clean, with the 8M door 29.5 / 29.5.
+# The same command with the door's gate on (twenty-fifth session, pmd_anneal12_gate, seed 2,
+# ~12 min alone) is sparse (median change where inactive 0.000 / 0.000 against 0.335 / 0.319)
+# but worse alone, 83.5 / 87.0 % clean against 97.0 / 95.5, and in the cascades
+# (tools/mixed_cascade.py --models with it): obstacle + door 43.5 / 47.0 % against
+# 50.0 / 56.5, all four 29.0 / 26.5 against 31.0 / 30.5. Sparsity alone does not stop the
+# interference, so the door ships without a gate.
 # The articulated obstacle and
 # door trained at level 1 from the start (--curriculum none, 5M env steps; ao_level1,
 # ad_level1, seed 0) did worse than their shipped modules: 14.5 / 8.5 % clean against 19.0 / 15.5
